@@ -1,0 +1,1 @@
+"""Hosting one component: control context, exec tasks, activity state machines, clocks."""

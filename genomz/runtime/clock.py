@@ -1,0 +1,71 @@
+"""Clocks: the only source of time for exec tasks and codels (DESIGN §4).
+
+An exec task never sleeps or reads the time by itself: it asks the clock the runtime handed
+it. The realtime clock below waits on the wall clock with absolute deadlines, so periods do not
+drift; the lockstep clock (driven by the twin) implements the same protocol.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Protocol
+
+__all__ = ["Clock", "RealtimeClock"]
+
+
+class Clock(Protocol):
+    """What an exec task needs from time."""
+
+    def now_s(self) -> float:
+        """Current time in seconds on this clock's time line."""
+        ...
+
+    def wait_until(self, t_s: float) -> bool:
+        """Block until ``now_s() >= t_s``; False when the clock was stopped meanwhile."""
+        ...
+
+    def cycle_done(self, task: str, t_s: float) -> None:
+        """A task finished the cycle it started at ``t_s`` (lockstep uses it to advance)."""
+        ...
+
+    def stop(self) -> None:
+        """Wake every waiter; later waits return False at once."""
+        ...
+
+
+class RealtimeClock:
+    """The wall clock (monotonic), with time 0 at creation.
+
+    Waiting sleeps until shortly before the deadline and then spins on the monotonic clock for
+    the last fraction of a millisecond: Linux's sleep overshoots by 50–100 µs, which would eat
+    most of the 0.5 ms lateness budget of a 5 ms task. The spin yields the GIL.
+    """
+
+    SPIN_S = 0.0003
+
+    def __init__(self) -> None:
+        self._t0 = time.monotonic()
+        self._stopped = threading.Event()
+
+    def now_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def wait_until(self, t_s: float) -> bool:
+        while True:
+            remaining = t_s - self.now_s()
+            if remaining <= 0:
+                return not self._stopped.is_set()
+            if remaining > self.SPIN_S:
+                if self._stopped.wait(remaining - self.SPIN_S):
+                    return False
+            elif self._stopped.is_set():
+                return False
+            else:
+                time.sleep(0)  # let other threads of this process have the GIL while spinning
+
+    def cycle_done(self, task: str, t_s: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        self._stopped.set()

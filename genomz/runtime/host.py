@@ -1,0 +1,383 @@
+"""Hosting one component: the control context, its exec tasks, ports and standard services.
+
+The control context answers requests on ``<ns>/<comp>/rq/*`` (DESIGN §2): it decodes and
+validates the input, runs attributes and functions at once, and hands activities to their task
+with a fresh id ("sent"). Final replies are kept by id for :attr:`RESULT_RETENTION_S` so that
+any client, including one that was not there when the request was made, can fetch them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import sys
+import threading
+import time
+from typing import Any, Callable, Mapping
+
+import zenoh
+
+from genomz.model import (
+    STATE_PORT, Activity, Attribute, Component, Function, Service, Throw,
+)
+from genomz.runtime.activity import ActivityInstance, done_reply, exception_reply
+from genomz.runtime.clock import Clock, RealtimeClock
+from genomz.runtime.codels import CodelCaller, IdsStore
+from genomz.runtime.ports import InPort, OutPort
+from genomz.runtime.task import ExecTask
+from genomz.transport import (
+    RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session, request_key,
+)
+from genomz.types import Struct, ValidationError, decode, encode
+
+__all__ = ["ComponentHost"]
+
+RESULT_RETENTION_S = 600.0
+"""How long a finished activity's reply stays retrievable by id."""
+MAX_RESULTS = 1000
+INTERRUPT_WAIT_S = 5.0
+"""How long a function or abort waits for the activities it interrupted to end."""
+HOUSEKEEPING_PERIOD_S = 0.5
+
+
+class ComponentHost:
+    """A component brought to life on a zenoh session.
+
+    ``params`` sets initial ids values; ``connections`` maps in ports to ``COMP/PORT`` sources
+    (default: the port's declared ``source``). The clock is the runtime's: realtime unless the
+    deployment hands another one.
+    """
+
+    def __init__(self, component: Component, ns: str | None = None,
+                 params: Mapping[str, Any] | None = None,
+                 connections: Mapping[str, str] | None = None,
+                 settings: ZenohSettings | None = None, clock: Clock | None = None,
+                 session: zenoh.Session | None = None,
+                 log: Callable[[str], None] | None = None):
+        self.component = component.check()
+        self.ns = ns or default_ns()
+        self.clock: Clock = clock or RealtimeClock()
+        self._settings = settings
+        self._given_session = session
+        self._params = dict(params or {})
+        self._connections = dict(connections or {})
+        self._log = log or (lambda msg: print(f"[{component.name}] {msg}", file=sys.stderr, flush=True))
+        self.interface = component.interface()
+        self.stopped = threading.Event()
+        self._ids_counter = itertools.count(1)
+        self._lock = threading.RLock()
+        self._instances: dict[int, ActivityInstance] = {}
+        self._finished_at: dict[int, float] = {}
+        self._waiters: dict[int, list[tuple[zenoh.Query, float]]] = {}
+        self._shutdown_lock = threading.Lock()
+        self._started = False
+
+    # -- life cycle ----------------------------------------------------------------------
+    def start(self) -> "ComponentHost":
+        c = self.component
+        self.session = self._given_session or open_session(self._settings)
+        self.ids = IdsStore(c, self._params)
+        self.ports: dict[str, OutPort | InPort] = {}
+        for p in c.ports:
+            self.ports[p.name] = (OutPort(p, self.session, self.ns, c.name, self.clock.now_s)
+                                  if p.direction == "out" else InPort(p, self.session, self.ns))
+        for p in c.ports:
+            source = self._connections.get(p.name, p.source)
+            if p.direction == "in" and source:
+                self.ports[p.name].connect(source)
+        self.tasks = {t.name: ExecTask(t, self.clock, self._caller(t.start, f"task {t.name} start"),
+                                       self._caller(t.stop, f"task {t.name} stop"),
+                                       self._on_finished, self._log)
+                      for t in c.tasks}
+        self._callers = {s.name: {st: self._caller(cd, f"{s.name}")
+                                  for cd in s.codels() for st in cd.states}
+                         for s in c.services if isinstance(s, Activity)}
+        self._rq_prefix = request_key(self.ns, c.name, "")
+        self._queryable = self.session.declare_queryable(self._rq_prefix + "*", self._on_query)
+        # '@result' is a verbatim chunk: '**' does not match it, so it has its own queryable
+        self._result_queryable = self.session.declare_queryable(self._rq_prefix + "@result/*",
+                                                                self._on_query)
+        self._iface_queryable = self.session.declare_queryable(interface_key(self.ns, c.name),
+                                                               self._on_interface)
+        for t in self.tasks.values():
+            t.start()
+        self._housekeeper = threading.Thread(target=self._housekeeping, name="housekeeping", daemon=True)
+        self._housekeeper.start()
+        self._publish_state()
+        self._token = self.session.liveliness().declare_token(alive_key(self.ns, c.name))
+        self._started = True
+        return self
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until the component stopped (``kill`` or :meth:`shutdown`); Ctrl-C still works."""
+        end = None if timeout_s is None else time.monotonic() + timeout_s
+        while not self.stopped.wait(0.2):
+            if end is not None and time.monotonic() >= end:
+                return False
+        return True
+
+    def shutdown(self) -> None:
+        """Interrupt every activity, run the stop codels, leave the network, close the session."""
+        with self._shutdown_lock:
+            if self.stopped.is_set() or not self._started:
+                return
+            self._token.undeclare()
+            self._queryable.undeclare()
+            self._result_queryable.undeclare()
+            self._iface_queryable.undeclare()
+            for t in self.tasks.values():
+                t.request_stop()
+            self.clock.stop()
+            for t in self.tasks.values():
+                t.stop()
+            self._release_all_waiters()
+            for p in self.ports.values():
+                p.close()
+            if self._given_session is None:
+                self.session.close()
+            self.stopped.set()
+
+    def __enter__(self) -> "ComponentHost":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+    # -- requests ------------------------------------------------------------------------
+    def _on_query(self, query: zenoh.Query) -> None:
+        name = str(query.key_expr)[len(self._rq_prefix):]
+        try:
+            if name.startswith("@result/"):
+                self._answer_result(query, name[len("@result/"):])  # replies now, or holds it
+                return
+            reply = self.handle(name, query.payload.to_bytes() if query.payload is not None else b"")
+        except Exception as e:  # never let a request kill the control context
+            reply = exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}")
+            self._log(f"request {name}: {type(e).__name__}: {e}")
+        self._reply(query, reply)
+
+    def _reply(self, query: zenoh.Query, reply: dict) -> None:
+        try:
+            query.reply(query.key_expr, encode(reply), congestion_control=RELIABLE)
+        finally:
+            query.drop()
+
+    def handle(self, service_name: str, payload: bytes) -> dict:
+        """Carry out one request; the first (or only) reply."""
+        c = self.component
+        try:
+            s = c.service(service_name)
+        except KeyError:
+            return exception_reply("genomz::unknown_service", service=service_name,
+                                   known=[x.name for x in c.services])
+        try:
+            message = decode(payload) if payload else {}
+        except ValueError as e:
+            return exception_reply("genomz::bad_input", field="", reason=str(e))
+        if not isinstance(message, dict) or not isinstance(message.get("input", {}), dict):
+            return exception_reply("genomz::bad_input", field="",
+                                   reason="a request is a map {input: {...}}")
+        try:
+            inputs = c.inputs_of(s).validate(message.get("input", {}), "")
+        except ValidationError as e:
+            return exception_reply("genomz::bad_input", field=e.path, reason=e.reason)
+        if isinstance(s, Attribute):
+            return self._run_attribute(s, inputs)
+        if isinstance(s, Activity):
+            return self._start_activity(s, inputs)
+        return self._run_function(s, inputs)
+
+    def _run_attribute(self, s: Attribute, inputs: dict) -> dict:
+        if s.validate:
+            try:
+                self._caller(s.validate, s.name).call(inputs)
+            except Throw as t:
+                return self._qualify(s, t)
+        self._interrupt(s, wait=True)
+        with self.ids.locked(set(s.sets) | set(s.gets)):
+            self.ids.values.update(inputs)
+            return done_reply({n: self.ids.values[n] for n in s.gets})
+
+    def _run_function(self, s: Function, inputs: dict) -> dict:
+        standard = {"kill": self._kill, "abort_activity": self._abort,
+                    "connect_port": self._connect_port}
+        if s.name in standard and s.codel is None:
+            return standard[s.name](**inputs)
+        self._interrupt(s, wait=True)
+        output = {n: f.initial() for n, f in s.outputs.items()}
+        if s.codel:
+            try:
+                self._caller(s.codel, s.name).call(inputs, output)
+            except Throw as t:
+                return self._qualify(s, t)
+            except Exception as e:  # a codel bug answers the client, the component goes on
+                return exception_reply("genomz::codel_error", codel=s.codel.name, what=f"{type(e).__name__}: {e}")
+        try:
+            return done_reply(Struct(s.outputs).validate(output, "output"))
+        except ValidationError as e:
+            return exception_reply("genomz::codel_error", codel=s.name, what=str(e))
+
+    def _start_activity(self, s: Activity, inputs: dict) -> dict:
+        with self._lock:
+            rq_id = next(self._ids_counter)
+            inst = ActivityInstance(rq_id, s, inputs, self._callers[s.name],
+                                    lambda t: self._qualify(s, t), self.clock.now_s())
+            inst.waiting_for = set(self._interrupt(s, wait=False))
+            self._instances[rq_id] = inst
+        self.tasks[s.task].submit(inst)
+        return {"status": "sent", "id": rq_id}
+
+    def _interrupt(self, s: Service, wait: bool) -> list[ActivityInstance]:
+        """Tell the activities ``s`` interrupts to stop; optionally wait until they ended."""
+        if not s.interrupts:
+            return []
+        victims = [a for t in self.tasks.values() for a in t.instances()
+                   if a.name in s.interrupts and not a.finished.is_set()]
+        for a in victims:
+            a.interrupt(by=s.name)
+        if wait:
+            for a in victims:
+                a.finished.wait(INTERRUPT_WAIT_S)
+        return victims
+
+    def _qualify(self, s: Service, t: Throw) -> dict:
+        """A codel's Throw as a reply: full name, detail checked against its declaration."""
+        c = self.component
+        full = t.name if "::" in t.name else f"{c.name}::{t.name}"
+        declared = {x if "::" in x else f"{c.name}::{x}" for x in s.throws}
+        if full not in declared:
+            return exception_reply("genomz::codel_error", codel=s.name,
+                                   what=f"threw undeclared exception {full}")
+        try:
+            detail = c.exception(full).detail.validate(t.detail, "detail")
+        except (KeyError, ValidationError) as e:
+            return exception_reply("genomz::codel_error", codel=s.name, what=f"exception {full}: {e}")
+        return exception_reply(full, **detail)
+
+    # -- standard services ------------------------------------------------------------------
+    def _kill(self) -> dict:
+        threading.Thread(target=self._shutdown_soon, name="kill", daemon=True).start()
+        return done_reply({})
+
+    def _shutdown_soon(self) -> None:
+        time.sleep(0.05)  # let the reply to kill leave first
+        self.shutdown()
+
+    def _abort(self, id: int) -> dict:
+        with self._lock:
+            inst = self._instances.get(id)
+        if inst is None:
+            return exception_reply("genomz::unknown_activity", id=id)
+        inst.interrupt(by="abort_activity")
+        inst.finished.wait(INTERRUPT_WAIT_S)
+        return done_reply({})
+
+    def _connect_port(self, local: str, remote: str) -> dict:
+        port = self.ports.get(local)
+        if not isinstance(port, InPort):
+            return exception_reply("genomz::bad_input", field="local", reason=f"{local!r} is not an in port")
+        if "/" not in remote.strip("/"):
+            return exception_reply("genomz::bad_input", field="remote", reason="expected COMPONENT/PORT")
+        port.connect(remote)
+        return done_reply({})
+
+    # -- results ---------------------------------------------------------------------------
+    def _answer_result(self, query: zenoh.Query, rq_id_text: str) -> bool:
+        """Reply with an activity's status; True when the query is held for later."""
+        try:
+            rq_id = int(rq_id_text)
+        except ValueError:
+            self._reply(query, exception_reply("genomz::bad_input", field="id", reason="not an integer"))
+            return False
+        try:
+            wait_s = float(query.parameters.get("wait") or 0.0)
+        except ValueError:
+            wait_s = 0.0
+        with self._lock:
+            inst = self._instances.get(rq_id)
+            if inst is not None and not inst.finished.is_set() and wait_s > 0:
+                self._waiters.setdefault(rq_id, []).append((query, time.monotonic() + wait_s))
+                return True
+        self._reply(query, self._status(rq_id))
+        return False
+
+    def _status(self, rq_id: int) -> dict:
+        with self._lock:
+            inst = self._instances.get(rq_id)
+        if inst is None:
+            return exception_reply("genomz::unknown_activity", id=rq_id)
+        return inst.status_reply(self.clock.now_s())
+
+    def _on_finished(self, inst: ActivityInstance) -> None:
+        with self._lock:
+            self._finished_at[inst.id] = time.monotonic()
+            waiters = self._waiters.pop(inst.id, [])
+        reply = inst.status_reply(self.clock.now_s())
+        for query, _ in waiters:
+            self._reply(query, reply)
+
+    def _release_all_waiters(self) -> None:
+        with self._lock:
+            waiters, self._waiters = self._waiters, {}
+        for rq_id, queries in waiters.items():
+            reply = self._status(rq_id)
+            for query, _ in queries:
+                self._reply(query, reply)
+
+    def _housekeeping(self) -> None:
+        while not self.stopped.wait(HOUSEKEEPING_PERIOD_S):
+            try:
+                self._expire_waiters()
+                self._prune_results()
+                self._publish_state()
+            except Exception as e:  # housekeeping must outlive a transient transport error
+                if not self.stopped.is_set():
+                    self._log(f"housekeeping: {type(e).__name__}: {e}")
+
+    def _expire_waiters(self) -> None:
+        now = time.monotonic()
+        expired = []
+        with self._lock:
+            for rq_id, queries in list(self._waiters.items()):
+                keep = [(q, t) for q, t in queries if t > now]
+                expired += [(rq_id, q) for q, t in queries if t <= now]
+                if keep:
+                    self._waiters[rq_id] = keep
+                else:
+                    del self._waiters[rq_id]
+        for rq_id, q in expired:
+            self._reply(q, self._status(rq_id))
+
+    def _prune_results(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            done = sorted(self._finished_at.items(), key=lambda kv: kv[1])
+            excess = max(0, len(done) - MAX_RESULTS)
+            for i, (rq_id, t) in enumerate(done):
+                if i < excess or now - t > RESULT_RETENTION_S:
+                    self._instances.pop(rq_id, None)
+                    self._finished_at.pop(rq_id, None)
+
+    def _publish_state(self) -> None:
+        with self._lock:
+            active = [a for a in self._instances.values() if not a.finished.is_set()]
+        state = {
+            "digest": self.interface["digest"],
+            "tasks": [t.stats() for t in self.tasks.values()],
+            "activities": [{"id": a.id, "service": a.name, "state": a.state, "status": a.status}
+                           for a in active],
+        }
+        port = self.ports[STATE_PORT.name]
+        assert isinstance(port, OutPort)
+        port.write(state)
+
+    def _on_interface(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(query.key_expr, json.dumps(self.interface).encode())
+        finally:
+            query.drop()
+
+    def _caller(self, codel, label: str) -> CodelCaller | None:
+        if codel is None:
+            return None
+        return CodelCaller(codel, self.ids, self.ports, self.clock, f"{self.component.name}: {label}")

@@ -1,0 +1,195 @@
+"""Exec tasks: one thread each, running its activities on the clock the runtime hands it.
+
+Periodic tasks wake at absolute deadlines ``t0 + k * period_s``. Overrun policy: a cycle that
+ends past its next deadline counts one overrun, and every deadline already missed is skipped
+(counted in ``skipped``): the task resumes on the period grid, never with a burst of catch-up
+cycles. A task without a period runs a cycle whenever a request arrives, and again right away
+while an activity is running (``pause::`` then means "wait for the next event").
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Callable
+
+from genomz.model import Task
+from genomz.runtime.activity import ActivityInstance, exception_reply
+from genomz.runtime.clock import Clock
+from genomz.runtime.codels import CodelCaller
+
+__all__ = ["ExecTask", "LatenessHistogram"]
+
+
+class LatenessHistogram:
+    """Start lateness of cycles (seconds), in 10 µs bins up to 20 ms: O(1) per cycle."""
+
+    BIN_S = 1e-5
+    BINS = 2000
+
+    def __init__(self) -> None:
+        self.counts = [0] * (self.BINS + 1)
+        self.n = 0
+        self.max_s = 0.0
+
+    def add(self, lateness_s: float) -> None:
+        lateness_s = max(lateness_s, 0.0)
+        self.counts[min(int(lateness_s / self.BIN_S), self.BINS)] += 1
+        self.n += 1
+        self.max_s = max(self.max_s, lateness_s)
+
+    def quantile(self, q: float) -> float:
+        """Upper edge of the bin holding quantile ``q`` (0 when empty)."""
+        if not self.n:
+            return 0.0
+        target, acc = q * self.n, 0
+        for i, c in enumerate(self.counts):
+            acc += c
+            if acc >= target:
+                return min((i + 1) * self.BIN_S, self.max_s)
+        return self.max_s
+
+
+class ExecTask:
+    def __init__(self, decl: Task, clock: Clock, start: CodelCaller | None,
+                 stop: CodelCaller | None, on_finished: Callable[[ActivityInstance], None],
+                 on_error: Callable[[str], None]):
+        self.decl = decl
+        self.name = decl.name
+        self.clock = clock
+        self._start_codel = start
+        self._stop_codel = stop
+        self._on_finished = on_finished
+        self._on_error = on_error
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._pending: list[ActivityInstance] = []
+        self.running: list[ActivityInstance] = []
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"task-{decl.name}", daemon=True)
+        self.cycles = 0
+        self.last_s = self.max_s = self.total_s = 0.0
+        self.overruns = 0
+        self.skipped = 0
+        self.lateness = LatenessHistogram()
+
+    # -- control-context side --------------------------------------------------------------
+    def submit(self, instance: ActivityInstance) -> None:
+        with self._lock:
+            self._pending.append(instance)
+        self._wake.set()
+
+    def instances(self) -> list[ActivityInstance]:
+        with self._lock:
+            return self._pending + self.running
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def request_stop(self) -> None:
+        """Make the task leave its loop (it then ends its activities and runs its stop codel)."""
+        self._stopping.set()
+        self._wake.set()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        self.request_stop()
+        self._thread.join(timeout_s)
+
+    # -- the task thread -------------------------------------------------------------------
+    def _run(self) -> None:
+        if self._start_codel and not self._call_permanent(self._start_codel):
+            return
+        if self.decl.period_s is None:
+            self._run_on_events()
+        else:
+            self._run_periodic(self.decl.period_s)
+        self._end_all("kill")
+        if self._stop_codel:
+            self._call_permanent(self._stop_codel)
+
+    def _run_periodic(self, period_s: float) -> None:
+        deadline = self.clock.now_s()
+        while not self._stopping.is_set():
+            if not self.clock.wait_until(deadline):
+                return
+            started = self.clock.now_s()
+            self.lateness.add(started - deadline)
+            self._cycle(started)
+            self.clock.cycle_done(self.name, deadline)
+            deadline += period_s
+            now = self.clock.now_s()
+            if now > deadline:
+                self.overruns += 1
+                missed = math.ceil((now - deadline) / period_s)
+                self.skipped += missed
+                deadline += missed * period_s
+
+    def _run_on_events(self) -> None:
+        while not self._stopping.is_set():
+            if not self.running:
+                self._wake.wait()
+            self._wake.clear()
+            if self._stopping.is_set():
+                return
+            self._cycle(self.clock.now_s())
+
+    def _cycle(self, now_s: float) -> None:
+        t0 = self.clock.now_s()
+        self._admit_ready()
+        for inst in list(self.running):
+            if inst.step(now_s):
+                self.running.remove(inst)
+                self._on_finished(inst)
+        self._admit_ready()  # one that waited for the activities just ended runs from next cycle
+        dt = self.clock.now_s() - t0
+        self.cycles += 1
+        self.last_s, self.max_s, self.total_s = dt, max(self.max_s, dt), self.total_s + dt
+
+    def _admit_ready(self) -> None:
+        with self._lock:
+            ready = [a for a in self._pending if a.ready() or a.interrupted_by]
+            self._pending = [a for a in self._pending if a not in ready]
+        for a in ready:
+            if a.interrupted_by:
+                a.end_unstarted(exception_reply("genomz::interrupted", by=a.interrupted_by))
+                self._on_finished(a)
+            else:
+                self.running.append(a)
+
+    def _end_all(self, by: str) -> None:
+        """At shutdown: interrupt what runs, give stop codels a few cycles, end the rest."""
+        with self._lock:
+            pending, self._pending = self._pending, []
+        for a in pending:
+            a.end_unstarted(exception_reply("genomz::interrupted", by=by))
+            self._on_finished(a)
+        for a in self.running:
+            a.interrupt(by)
+        for _ in range(100):
+            if not self.running:
+                return
+            self._cycle(self.clock.now_s())
+        for a in self.running:
+            a.end_unstarted(exception_reply("genomz::interrupted", by=by))
+            self._on_finished(a)
+        self.running.clear()
+
+    def _call_permanent(self, caller: CodelCaller) -> bool:
+        try:
+            caller.call()
+            return True
+        except Exception as e:  # a failing permanent codel is reported, not silently lost
+            self._on_error(f"{caller.label}: {type(e).__name__}: {e}")
+            return False
+
+    def stats(self) -> dict:
+        with self._lock:
+            running = [a.name for a in self.running]
+        return {
+            "name": self.name, "period_s": self.decl.period_s, "cycles": self.cycles,
+            "last_s": self.last_s, "max_s": self.max_s,
+            "mean_s": self.total_s / self.cycles if self.cycles else 0.0,
+            "overruns": self.overruns, "skipped": self.skipped,
+            "lateness_p50_s": self.lateness.quantile(0.5), "lateness_p99_s": self.lateness.quantile(0.99),
+            "lateness_max_s": self.lateness.max_s, "running": running,
+        }
