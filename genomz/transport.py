@@ -7,6 +7,10 @@ Keys, with ``ns`` the deployment namespace:
 ``<ns>/<comp>/rq/<service>``        requests (query) and their first reply
 ``<ns>/<comp>/rq/@result/<id>``     an activity's status or final reply (query; ``wait=S``
                                     holds the query until the activity ends or S seconds pass)
+``<ns>/<comp>/trace/<service>``     what the control context received and answered, for
+                                    recorders: ``[t, seq, {"event": "request", "input": ...}]``
+                                    and ``[t, seq, {"event": "reply", "id": N, "reply": ...}]``
+                                    (published only while someone subscribes)
 ``<ns>/<comp>/@interface``          the declaration as JSON, with its digest
 ``<ns>/@alive/<comp>``              liveliness token of a hosted component
 ``<ns>/@clock``                     the simulated clock (lockstep)
@@ -39,7 +43,7 @@ from genomz.types import decode, encode
 
 __all__ = [
     "ZenohSettings", "open_session", "port_key", "request_key", "result_key", "interface_key",
-    "alive_key", "alive_prefix", "clock_key", "pack_sample", "unpack_sample",
+    "alive_key", "alive_prefix", "clock_key", "trace_key", "pack_sample", "unpack_sample",
     "RELIABLE", "default_ns",
 ]
 
@@ -62,6 +66,10 @@ def request_key(ns: str, comp: str, service: str) -> str:
 
 def result_key(ns: str, comp: str, rq_id: int | str) -> str:
     return f"{ns}/{comp}/rq/@result/{rq_id}"
+
+
+def trace_key(ns: str, comp: str, service: str) -> str:
+    return f"{ns}/{comp}/trace/{service}"
 
 
 def interface_key(ns: str, comp: str) -> str:

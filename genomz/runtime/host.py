@@ -26,7 +26,8 @@ from genomz.runtime.codels import CodelCaller, IdsStore
 from genomz.runtime.ports import InPort, OutPort
 from genomz.runtime.task import ExecTask
 from genomz.transport import (
-    RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session, request_key,
+    RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session, pack_sample,
+    request_key, trace_key,
 )
 from genomz.types import Struct, ValidationError, decode, encode
 
@@ -99,6 +100,10 @@ class ComponentHost:
                                                                 self._on_query)
         self._iface_queryable = self.session.declare_queryable(interface_key(self.ns, c.name),
                                                                self._on_interface)
+        self._tracers = {s.name: self.session.declare_publisher(trace_key(self.ns, c.name, s.name),
+                                                                congestion_control=RELIABLE)
+                         for s in c.services}
+        self._trace_seq = dict.fromkeys(self._tracers, 0)
         for t in self.tasks.values():
             t.start()
         self._housekeeper = threading.Thread(target=self._housekeeping, name="housekeeping", daemon=True)
@@ -130,6 +135,8 @@ class ComponentHost:
             self.clock.stop()
             for t in self.tasks.values():
                 t.stop()
+            for pub in self._tracers.values():
+                pub.undeclare()
             self._release_all_waiters()
             for p in self.ports.values():
                 p.close()
@@ -150,11 +157,36 @@ class ComponentHost:
             if name.startswith("@result/"):
                 self._answer_result(query, name[len("@result/"):])  # replies now, or holds it
                 return
-            reply = self.handle(name, query.payload.to_bytes() if query.payload is not None else b"")
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            reply = self.handle(name, payload)
+            self._trace(name, payload, reply)
         except Exception as e:  # never let a request kill the control context
             reply = exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}")
             self._log(f"request {name}: {type(e).__name__}: {e}")
         self._reply(query, reply)
+
+    def _trace(self, service: str, payload: bytes, reply: dict) -> None:
+        """Tell recorders, if any listen, what was asked and answered."""
+        pub = self._tracers.get(service)
+        if pub is None or not pub.matching_status:
+            return  # unknown service, or nobody records
+        now = self.clock.now_s()
+        try:
+            message = decode(payload) if payload else {}
+        except ValueError:
+            message = {"raw": payload}
+        self._trace_seq[service] += 1
+        pub.put(pack_sample(now, self._trace_seq[service], {"event": "request", "input": message.get("input", message)
+                                                   if isinstance(message, dict) else message}))
+        self._trace_reply(service, reply.get("id"), reply)
+
+    def _trace_reply(self, service: str, rq_id: int | None, reply: dict) -> None:
+        pub = self._tracers.get(service)
+        if pub is None or not pub.matching_status:
+            return
+        self._trace_seq[service] += 1
+        pub.put(pack_sample(self.clock.now_s(), self._trace_seq[service],
+                            {"event": "reply", "id": rq_id, "reply": reply}))
 
     def _reply(self, query: zenoh.Query, reply: dict) -> None:
         try:
@@ -313,6 +345,7 @@ class ComponentHost:
             self._finished_at[inst.id] = time.monotonic()
             waiters = self._waiters.pop(inst.id, [])
         reply = inst.status_reply(self.clock.now_s())
+        self._trace_reply(inst.name, inst.id, reply)
         for query, _ in waiters:
             self._reply(query, reply)
 
