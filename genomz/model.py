@@ -168,8 +168,8 @@ def _fields(spec: Mapping[str, Any] | None) -> dict[str, Field]:
 class Attribute(_Service):
     """Get or set ids fields directly. ``sets`` are input names equal to ids fields;
     ``gets`` the ids fields returned. ``validate`` runs before anything is written: when it
-    throws, the ids is left unchanged. Defaults of the inputs come from the ids declaration,
-    their docs from ``inputs_doc`` or else the ids declaration."""
+    throws, the ids is left unchanged. Inputs take their types from the ids declaration and
+    their docs from ``inputs_doc``, else from the ids declaration."""
 
     sets: tuple[str, ...] = ()
     gets: tuple[str, ...] = ()
@@ -312,10 +312,11 @@ class Component:
         raise KeyError(name)
 
     def inputs_of(self, s: Service) -> Struct:
-        """The input struct of a service; an attribute's inputs are typed by its ids fields."""
+        """The input struct of a service; an attribute's inputs are typed by its ids fields
+        and always required (setting a field to its initial value must be said)."""
         if isinstance(s, Attribute):
-            return Struct({n: Field(self.ids.fields[n].type, self.ids.fields[n].default,
-                                    s.inputs_doc.get(n, self.ids.fields[n].doc)) for n in s.sets})
+            return Struct({n: Field(self.ids.fields[n].type, doc=s.inputs_doc.get(n, self.ids.fields[n].doc))
+                           for n in s.sets})
         return Struct(s.inputs) if isinstance(s, (Function, Activity)) else Struct()
 
     def outputs_of(self, s: Service) -> Struct:

@@ -73,7 +73,9 @@ class Float(Type):
     allow_nan: bool = False
 
     def validate(self, value: Any, path: str = "") -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or type(value).__name__ == "bool_":
+            raise ValidationError(path, f"expected a number, got {_kind(value)}")
+        if not isinstance(value, (int, float)):
             if hasattr(value, "__float__") and not isinstance(value, (str, bytes)):
                 value = float(value)  # numpy scalars
             else:

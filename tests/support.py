@@ -1,0 +1,64 @@
+"""Helpers shared by the tests: host components in their own processes, and clean up."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+import genomz
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBE = str(ROOT / "tests" / "fixtures" / "components" / "probe.py")
+DEMO = "components/demo.py"
+
+
+def unique_ns(prefix: str) -> str:
+    """A namespace no other test (or concurrent test run) uses."""
+    return f"{prefix}_{os.getpid()}_{uuid.uuid4().hex[:6]}"
+
+
+def start_host(spec: str, ns: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "genomz.cli", "run", spec, "--ns", ns],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def stop_host(proc: subprocess.Popen, client: genomz.Client | None, name: str) -> None:
+    """Ask the component to exit (kill service); then SIGINT, SIGKILL if it still lingers."""
+    if proc.poll() is None and client is not None:
+        try:
+            client.component(name, timeout=0.5).kill()
+            proc.wait(5)
+        except (genomz.NoAnswer, genomz.RemoteError, subprocess.TimeoutExpired):
+            pass
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        if proc.poll() is None:
+            proc.send_signal(sig)
+            try:
+                proc.wait(5)
+            except subprocess.TimeoutExpired:
+                pass
+
+
+@contextmanager
+def hosted(spec: str, name: str, ns: str) -> Iterator[tuple[genomz.Client, genomz.ComponentProxy, subprocess.Popen]]:
+    """Host ``spec`` in its own process and yield a connected client and proxy."""
+    proc = start_host(spec, ns)
+    client = genomz.connect(ns=ns)
+    try:
+        try:
+            proxy = client.component(name, timeout=15)
+        except genomz.NoAnswer:
+            stop_host(proc, None, name)
+            raise AssertionError(f"{spec} did not come up: {proc.stdout.read() if proc.stdout else ''}")
+        yield client, proxy, proc
+    finally:
+        stop_host(proc, client, name)
+        client.close()
+        if proc.stdout:
+            proc.stdout.close()
