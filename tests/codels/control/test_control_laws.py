@@ -120,25 +120,31 @@ def test_raising_the_impact_potential_lowers_the_predicted_impulse(robot, writin
     assert impulses[-1] < 0.98 * impulses[0]
 
 
-@pytest.mark.parametrize("ke, ke_est, kpf", [(1e4, 2e4, 10.0), (3e3, 3e3, 5.0), (1e4, 1e4, 20.0)])
+@pytest.mark.parametrize(
+    "ke, ke_est, kpf, board_yaw",
+    [(1e4, 2e4, 10.0, 0.0), (3e3, 3e3, 5.0, 0.4), (1e4, 1e4, 20.0, -0.3)],
+)
 def test_hybrid_control_regulates_the_contact_force_and_tracks_the_tangential_speed(
-    robot, writing_q, ke, ke_est, kpf
+    robot, writing_q, ke, ke_est, kpf, board_yaw
 ):
     """Against a spring board f = ke * penetration, [12]-[17] drive f to f* with the time constant
-    ke_est / (kpf ke), while the pen slides along the board at the desired speed."""
+    ke_est / (kpf ke), while the pen slides along the board at the desired speed.
+
+    The board faces the robot, turned by ``board_yaw`` about the vertical (the writing base
+    heading is 0.4 rad, so only 0.4 puts the pen square to it)."""
     f_desired = np.array([5.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     controller = OperationalController(robot, Gains(kpf=np.full(6, kpf), ke_est=np.full(6, ke_est)))
-    rotation = contact_frame(BOARD_NORMAL)
-    start = pen_pose(robot, writing_q)
-    board_x = start[0, 3]  # the pen touches the board at t = 0
-    velocity = np.array([0.0, 0.04, 0.02, 0.0, 0.0, 0.0])
-    line = board_line(np.array([board_x, 0.0]), BOARD_NORMAL[:2])
+    normal = -np.array([np.cos(board_yaw), np.sin(board_yaw), 0.0])
+    rotation = contact_frame(normal)
+    start = pen_pose(robot, writing_q)  # the pen touches the board at t = 0
+    velocity = np.concatenate((rotation @ [0.0, 0.04, 0.02], np.zeros(3)))  # along the board
+    line = board_line(start[:2, 3], normal[:2])
     time_constant = ke_est / (kpf * ke)
     forces = []
 
     def step(kin, t):
         force = np.zeros(6)
-        force[0] = ke * max(kin.xi[0, 3] - board_x, 0.0)
+        force[0] = ke * max((kin.xi[:3, 3] - start[:3, 3]) @ -normal, 0.0)
         forces.append(force[0])
         target = offset_pose(start, velocity[:3] * t, np.zeros(3))
         return controller.hybrid_step(
@@ -151,15 +157,16 @@ def test_hybrid_control_regulates_the_contact_force_and_tracks_the_tangential_sp
     times = dt * np.arange(len(forces))
     force_error = f_desired[0] - np.array(forces)
     np.testing.assert_allclose(force_error, f_desired[0] * np.exp(-times / time_constant), atol=0.02 * f_desired[0])
-    settled = times > 3 * time_constant
-    fitted = -1.0 / np.polyfit(times[~settled][1:], np.log(force_error[~settled][1:]), 1)[0]
+    fitting = (times > 0) & (times < 3 * time_constant)
+    fitted = -1.0 / np.polyfit(times[fitting], np.log(force_error[fitting]), 1)[0]
     assert fitted == pytest.approx(time_constant, rel=0.02)
     assert abs(force_error[-1]) < 0.01 * f_desired[0]
-    pen = np.array([kin.xi[:3, 3] for kin in visited])
-    tangential_speed = np.diff(pen[:, 1:], axis=0) / dt
-    np.testing.assert_allclose(tangential_speed, np.broadcast_to(velocity[1:3], tangential_speed.shape), atol=1e-4)
-    np.testing.assert_allclose(pen[:, 1:] - start[1:3, 3], np.outer(times, velocity[1:3]), atol=1e-4)
-    assert max(np.linalg.norm(situation_error(start, kin.xi)[3:]) for kin in visited) < 1e-4  # pen kept square
+    in_plane = np.array([kin.xi[:3, 3] - start[:3, 3] for kin in visited]) @ rotation[:, 1:]
+    tangential_speed = np.diff(in_plane, axis=0) / dt
+    expected_speed = rotation[:, 1:].T @ velocity[:3]
+    np.testing.assert_allclose(tangential_speed, np.broadcast_to(expected_speed, tangential_speed.shape), atol=1e-4)
+    np.testing.assert_allclose(in_plane, np.outer(times, expected_speed), atol=1e-4)
+    assert max(np.linalg.norm(situation_error(start, kin.xi)[3:]) for kin in visited) < 1e-4  # orientation held
 
 
 def test_hybrid_control_with_all_speed_directions_is_the_kinematic_law(robot, writing_q):

@@ -11,6 +11,7 @@ from codels.control import (
     arm_angles,
     base_pose,
     configuration,
+    frame_pose,
     integrate,
     pen_pose,
     wheel_rates,
@@ -116,3 +117,11 @@ def test_nominal_writing_pose_points_the_pen_forward_beyond_the_platform(robot, 
     reach = (xi[:3, 3] - [0.5, 0.2, 0.0]) @ heading
     assert reach > half_length + 0.1
     assert 0.8 < xi[2, 3] < 1.6
+
+
+def test_sensor_frame_is_behind_the_pen_tip_along_the_pen(robot, urdf, random_qs):
+    pen_offset = float(urdf.find("joint[@name='pen_tip_joint']/origin").get("xyz").split()[2])
+    for q in random_qs:
+        sensor, pen = frame_pose(robot, q, robot.sensor_frame), pen_pose(robot, q)
+        np.testing.assert_allclose(sensor[:3, :3], pen[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(sensor[:3, 3] + pen_offset * pen[:3, 2], pen[:3, 3], atol=1e-12)
