@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/control_step.py [--samples 5000]
 
 Each row times one call, sample by sample (time.perf_counter_ns, garbage collector left on, as
-in the supervisor's task; rows interleaved by chunks of 50 calls), over configurations scattered around the writing pose: the pen
-kinematics (FK, J, Jbar), the inverse [7] with its projector (the 6x6 damped solve used by the
+in the supervisor's task; rows interleaved by chunks of 50 calls), over configurations
+scattered around the writing pose: the pen kinematics (FK, J, Jbar), the inverse [7] with its projector (the 6x6 damped solve used by the
 laws, and the np.linalg.pinv route for comparison), each redundancy term [11] (gradient + z),
 the hybrid law [12]-[17] alone, and the full steps (kinematics + inverse + redundancy + law)
 of [9] and of [12]-[17], with and without the impact potential. Prints one table and, last,
@@ -59,7 +59,9 @@ class PinvController(OperationalController):
         return Jbar_inverse, null_space_projector(kin.Jbar, Jbar_inverse)
 
 
-def time_rows(rows: dict[str, Callable[[int], object]], samples: int, chunk: int = 50) -> dict[str, np.ndarray]:
+def time_rows(
+    rows: dict[str, Callable[[int], object]], samples: int, chunk: int = 50
+) -> dict[str, np.ndarray]:
     """Durations (us) of ``samples`` calls ``fn(i)`` of each row, after a warm-up.
 
     Rows take turns by chunks of calls, so that a change of machine load weighs on all alike.
@@ -85,7 +87,8 @@ def main() -> None:
     robot = load_h2bis()
     rng = np.random.default_rng(0)
     writing_q = configuration(0.3, -0.2, 0.4, NOMINAL_WRITING_Q_ARM)
-    qs = [pin.integrate(robot.model, writing_q, rng.normal(scale=0.05, size=robot.model.nv)) for _ in range(64)]
+    steps = rng.normal(scale=0.05, size=(64, robot.model.nv))
+    qs = [pin.integrate(robot.model, writing_q, step) for step in steps]
     kins = [kinematics(robot, q) for q in qs]
     controller, pinv_controller = OperationalController(robot), PinvController(robot)
     for kin in kins:  # both routes compute the same inverse
@@ -114,7 +117,9 @@ def main() -> None:
     rows: dict[str, Callable[[int], object]] = {
         "kinematics (FK, J, Jbar)": lambda i: kinematics(robot, qs[i % n]),
         "inverse [7] + projector, 6x6 solve": lambda i: controller.inverse_and_projector(kins[i % n]),
-        "inverse [7] + projector, np.linalg.pinv": lambda i: pinv_controller.inverse_and_projector(kins[i % n]),
+        "inverse [7] + projector, np.linalg.pinv": (
+            lambda i: pinv_controller.inverse_and_projector(kins[i % n])
+        ),
         **{
             f"redundancy [11]: {name}": (
                 lambda i, p=p: redundancy_term(robot.T_pinv, -p(kins[i % n]).gradient, controller.W_grad)
@@ -149,6 +154,7 @@ def main() -> None:
         goal_text, ratio_text = (f"{goal:.0f}", f"{median / goal:.2f}") if goal else ("", "")
         print(f"{name:<{width}}  {median:9.1f}  {p99:8.1f}  {goal_text:>7}  {ratio_text:>11}")
     manip, impact = stats["hybrid step + manipulability"], stats["hybrid step + impact"]
+    manip_goal, impact_goal = GOALS_US["hybrid step + manipulability"], GOALS_US["hybrid step + impact"]
     print(
         json.dumps(
             {
@@ -157,8 +163,8 @@ def main() -> None:
                 "hybrid_manipulability_p99_us": round(manip[1], 1),
                 "hybrid_impact_median_us": round(impact[0], 1),
                 "hybrid_impact_p99_us": round(impact[1], 1),
-                "ratio_hybrid_manipulability_to_goal": round(manip[0] / GOALS_US["hybrid step + manipulability"], 2),
-                "ratio_hybrid_impact_to_goal": round(impact[0] / GOALS_US["hybrid step + impact"], 2),
+                "ratio_hybrid_manipulability_to_goal": round(manip[0] / manip_goal, 2),
+                "ratio_hybrid_impact_to_goal": round(impact[0] / impact_goal, 2),
                 "inverse_pinv_over_solve": round(
                     stats["inverse [7] + projector, np.linalg.pinv"][0]
                     / stats["inverse [7] + projector, 6x6 solve"][0],

@@ -82,29 +82,35 @@ def jacobian_derivative(kin: Kinematics) -> np.ndarray:
     J = kin.J
     nv = J.shape[1]
     V, W = J[:3], J[3:]  # 3 x nv
-    skew_W, skew_V = _skew(np.hstack((W, V)).T).reshape(2, nv, 3, 3)
-    carried = _carried_mask(nv)[:, None, :]  # [k, ., i]
+    skew_W, skew_V = _skew(W.T), _skew(V.T)
+    carried, not_carried = _carried_masks(nv)
     dJ = np.empty((nv, 6, nv))
-    dJ[:, :3] = carried * (skew_W @ V) - (1.0 - carried) * (skew_V @ W)
+    dJ[:, :3] = carried * (skew_W @ V) - not_carried * (skew_V @ W)
     dJ[:, 3:] = carried * (skew_W @ W)
     return dJ
 
 
-# [a]x = [[0, -a_z, a_y], [a_z, 0, -a_x], [-a_y, a_x, 0]], row-major slots 1, 2, 3, 5, 6, 7
-_SKEW_SLOTS = [1, 2, 3, 5, 6, 7]
-_SKEW_COMPONENTS = [2, 1, 2, 0, 1, 0]
-_SKEW_SIGNS = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+def _skew_basis() -> np.ndarray:
+    """``G`` (3x9) such that ``a @ G`` is the row-major flattening of ``[a]x``."""
+    G = np.zeros((3, 9))
+    # [a]x = [[0, -a_z, a_y], [a_z, 0, -a_x], [-a_y, a_x, 0]]
+    for component, slot, sign in ((2, 1, -1), (1, 2, 1), (2, 3, 1), (0, 5, -1), (1, 6, -1), (0, 7, 1)):
+        G[component, slot] = sign
+    return G
+
+
+_SKEW_BASIS = _skew_basis()
 
 
 def _skew(vectors: np.ndarray) -> np.ndarray:
     """Cross-product matrices ``[a]x`` (n, 3, 3) of the rows of ``vectors`` (n, 3)."""
-    flat = np.zeros((vectors.shape[0], 9))
-    flat[:, _SKEW_SLOTS] = vectors[:, _SKEW_COMPONENTS] * _SKEW_SIGNS
-    return flat.reshape(-1, 3, 3)
+    return (vectors @ _SKEW_BASIS).reshape(-1, 3, 3)
 
 
 @functools.cache
-def _carried_mask(nv: int, n_base: int = 3) -> np.ndarray:
-    """``mask[k, i]`` = 1 when tangent direction ``k`` moves column ``i`` (serial chain on a base)."""
+def _carried_masks(nv: int, n_base: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """``mask[k, 0, i]`` = 1 when tangent direction ``k`` carries column ``i`` (tangent indices
+    in chain order: a serial arm on a base with ``n_base`` directions), and its complement."""
     k, i = np.meshgrid(np.arange(nv), np.arange(nv), indexing="ij")
-    return ((k <= i) | ((k < n_base) & (i < n_base))).astype(float)
+    carried = ((k <= i) | ((k < n_base) & (i < n_base))).astype(float)[:, None, :]
+    return carried, 1.0 - carried

@@ -110,7 +110,7 @@ def hybrid_control(
     selects in the contact frame; ``xi_dot_s`` (6,) from [16] in world axes, ``xi_dot_f`` (6,)
     from [17] in contact axes; ``z`` (8,) from [11].
     """
-    R = np.zeros((6, 6))
-    R[:3, :3] = R[3:, 3:] = contact_rotation
-    xi_dot_contact = S @ (R.T @ xi_dot_s) + (np.eye(6) - S) @ xi_dot_f
-    return Jbar_inverse @ (R @ xi_dot_contact) + projector @ z
+    speed_contact = (xi_dot_s.reshape(2, 3) @ contact_rotation).ravel()  # R^T xi_dot_s
+    selected = xi_dot_f + S @ (speed_contact - xi_dot_f)  # S R^T xi_dot_s + (I - S) xi_dot_f
+    xi_dot = (selected.reshape(2, 3) @ contact_rotation.T).ravel()  # back to world axes
+    return Jbar_inverse @ xi_dot + projector @ z

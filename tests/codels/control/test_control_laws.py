@@ -50,7 +50,10 @@ def test_kinematic_control_error_decays_at_the_rates_W_reg_sets(robot, writing_q
     controller = OperationalController(robot, Gains(W_reg=np.diag(rates)))
     target = offset_pose(pen_pose(robot, writing_q), [0.02, -0.03, 0.01], [0.03, -0.05, 0.04])
     dt, duration = 1e-3, 1.0
-    visited = run(robot, writing_q, lambda kin, t: controller.kinematic_step(kin, target, np.zeros(6)), duration, dt)
+    def step(kin, t):
+        return controller.kinematic_step(kin, target, np.zeros(6))
+
+    visited = run(robot, writing_q, step, duration, dt)
     errors = np.array([situation_error(target, kin.xi) for kin in visited])
     times = dt * np.arange(len(errors))
     magnitudes = np.column_stack((np.abs(errors[:, :3]), np.linalg.norm(errors[:, 3:], axis=1)))
@@ -70,7 +73,10 @@ def test_kinematic_control_tracks_a_moving_target_with_its_feedforward(robot, wr
     def target(t):
         return offset_pose(start, velocity[:3] * t, velocity[3:] * t)
 
-    visited = run(robot, writing_q, lambda kin, t: controller.kinematic_step(kin, target(t), velocity), 1.0, 1e-3)
+    def step(kin, t):
+        return controller.kinematic_step(kin, target(t), velocity)
+
+    visited = run(robot, writing_q, step, 1.0, 1e-3)
     worst = max(np.linalg.norm(situation_error(target(k * 1e-3), kin.xi)) for k, kin in enumerate(visited))
     assert worst < 1e-4
 
@@ -156,7 +162,8 @@ def test_hybrid_control_regulates_the_contact_force_and_tracks_the_tangential_sp
     visited = run(robot, writing_q, step, 6 * time_constant, dt)
     times = dt * np.arange(len(forces))
     force_error = f_desired[0] - np.array(forces)
-    np.testing.assert_allclose(force_error, f_desired[0] * np.exp(-times / time_constant), atol=0.02 * f_desired[0])
+    first_order = f_desired[0] * np.exp(-times / time_constant)
+    np.testing.assert_allclose(force_error, first_order, atol=0.02 * f_desired[0])
     fitting = (times > 0) & (times < 3 * time_constant)
     fitted = -1.0 / np.polyfit(times[fitting], np.log(force_error[fitting]), 1)[0]
     assert fitted == pytest.approx(time_constant, rel=0.02)
@@ -164,9 +171,10 @@ def test_hybrid_control_regulates_the_contact_force_and_tracks_the_tangential_sp
     in_plane = np.array([kin.xi[:3, 3] - start[:3, 3] for kin in visited]) @ rotation[:, 1:]
     tangential_speed = np.diff(in_plane, axis=0) / dt
     expected_speed = rotation[:, 1:].T @ velocity[:3]
-    np.testing.assert_allclose(tangential_speed, np.broadcast_to(expected_speed, tangential_speed.shape), atol=1e-4)
+    np.testing.assert_allclose(tangential_speed - expected_speed, 0.0, atol=1e-4)
     np.testing.assert_allclose(in_plane, np.outer(times, expected_speed), atol=1e-4)
-    assert max(np.linalg.norm(situation_error(start, kin.xi)[3:]) for kin in visited) < 1e-4  # orientation held
+    turn = [np.linalg.norm(situation_error(start, kin.xi)[3:]) for kin in visited]
+    assert max(turn) < 1e-4  # orientation held
 
 
 def test_hybrid_control_with_all_speed_directions_is_the_kinematic_law(robot, writing_q):
@@ -177,7 +185,8 @@ def test_hybrid_control_with_all_speed_directions_is_the_kinematic_law(robot, wr
     xi_dot, z, xi_dot_f = rng.normal(size=6), rng.normal(size=8), rng.normal(size=6)
     rotation = contact_frame(np.array([-0.8, 0.6, 0.0]))
     expected = kinematic_control(inverse, projector, xi_dot, np.zeros(6), np.eye(6), z)
-    np.testing.assert_allclose(hybrid_control(inverse, projector, rotation, np.eye(6), xi_dot, xi_dot_f, z), expected)
+    u = hybrid_control(inverse, projector, rotation, np.eye(6), xi_dot, xi_dot_f, z)
+    np.testing.assert_allclose(u, expected)
 
 
 def test_hybrid_control_moves_only_the_pen_normal_for_a_force_error(robot, writing_q):

@@ -16,20 +16,12 @@ from codels.control import (
     pen_pose,
     wheel_rates,
 )
-from codels.control.model import ARM_JOINTS, WHEEL_JOINTS, default_urdf_path
+from codels.control.model import WHEEL_JOINTS, default_urdf_path
 
 
 @pytest.fixture(scope="module")
 def urdf():
     return ET.parse(default_urdf_path()).getroot()
-
-
-@pytest.fixture(scope="module")
-def wheeled(robot):
-    """The full Pinocchio model, wheels included, with the same world frame as ``robot``."""
-    model = pin.buildModelFromXML(default_urdf_path().read_text(), pin.JointModelPlanar())
-    model.jointPlacements[1] = robot.model.jointPlacements[1]
-    return model, model.createData()
 
 
 def test_every_link_has_inertia_and_collision_geometry(urdf):
@@ -55,7 +47,7 @@ def test_named_frames_and_joint_types(urdf):
 
 
 def test_locked_model_keeps_the_mass_and_drops_the_wheel_joints(robot, wheeled):
-    full, _ = wheeled
+    full = wheeled.model
     assert (robot.model.nq, robot.model.nv, robot.nu) == (10, 9, 8)
     assert "wheel_right_joint" not in robot.model.names
     assert sum(i.mass for i in robot.model.inertias) == pytest.approx(sum(i.mass for i in full.inertias))
@@ -69,20 +61,10 @@ def test_T_turns_platform_speeds_into_the_body_twist(robot):
 
 def test_T_rolls_the_wheels_without_slipping(robot, wheeled, random_qs):
     """For v = T u the wheels' ground-contact points have zero velocity, in the full model."""
-    full, data = wheeled
+    full, data = wheeled.model, wheeled.data
     rng = np.random.default_rng(0)
     for q in random_qs:
-        u = rng.normal(size=robot.nu)
-        q_full, v_full = pin.neutral(full), np.zeros(full.nv)
-        q_full[:4] = q[:4]
-        v_full[:3] = (robot.T @ u)[:3]
-        for i, name in enumerate(ARM_JOINTS):
-            joint = full.joints[full.getJointId(name)]
-            q_full[joint.idx_q] = q[4 + i]
-            v_full[joint.idx_v] = u[2 + i]
-        for name, rate in zip(WHEEL_JOINTS, u[:2]):
-            v_full[full.joints[full.getJointId(name)].idx_v] = rate
-        pin.forwardKinematics(full, data, q_full, v_full)
+        pin.forwardKinematics(full, data, *wheeled.state(q, rng.normal(size=robot.nu)))
         for name in WHEEL_JOINTS:
             frame = full.getFrameId(name.replace("joint", "link"))
             twist = pin.getFrameVelocity(full, data, frame, pin.LOCAL_WORLD_ALIGNED)

@@ -16,7 +16,6 @@ from codels.control import (
     reduced_inertia,
     wheel_rates,
 )
-from codels.control.model import ARM_JOINTS, WHEEL_JOINTS, default_urdf_path
 
 BOARD_NORMAL = np.array([-1.0, 0.0, 0.0])  # a board ahead of the robot, facing it
 SLANTED_NORMAL = np.array([-0.9, 0.3, 0.3]) / np.linalg.norm([-0.9, 0.3, 0.3])
@@ -47,21 +46,12 @@ def test_manipulability_is_the_volume_of_the_velocity_ellipsoid(robot, random_qs
         assert manipulability(robot, kinematics(robot, q)).value == pytest.approx(volume, rel=1e-9)
 
 
-def test_reduced_inertia_gives_the_kinetic_energy_of_the_wheeled_model(robot, random_qs):
+def test_reduced_inertia_gives_the_kinetic_energy_of_the_wheeled_model(robot, wheeled, random_qs):
     """u^T A u / 2 equals the kinetic energy of the full model, spinning wheels included."""
-    full = pin.buildModelFromXML(default_urdf_path().read_text(), pin.JointModelPlanar())
-    data = full.createData()
     rng = np.random.default_rng(3)
     for q in random_qs:
         u = rng.normal(size=robot.nu)
-        q_full, v_full = pin.neutral(full), np.zeros(full.nv)
-        q_full[:4], v_full[:3] = q[:4], (robot.T @ u)[:3]
-        for i, name in enumerate(ARM_JOINTS):
-            joint = full.joints[full.getJointId(name)]
-            q_full[joint.idx_q], v_full[joint.idx_v] = q[4 + i], u[2 + i]
-        for i, name in enumerate(WHEEL_JOINTS):
-            v_full[full.joints[full.getJointId(name)].idx_v] = u[i]
-        energy = pin.computeKineticEnergy(full, data, q_full, v_full)
+        energy = pin.computeKineticEnergy(wheeled.model, wheeled.data, *wheeled.state(q, u))
         assert 0.5 * u @ reduced_inertia(robot, q) @ u == pytest.approx(energy, rel=1e-10)
 
 
@@ -69,7 +59,8 @@ def test_impact_potential_is_the_normal_block_of_the_inverse_pseudo_inertia(robo
     for q in random_qs:
         kin = kinematics(robot, q)
         C = inverse_pseudo_inertia(robot, kin)[:3, :3]
-        assert impact_potential(robot, kin, SLANTED_NORMAL).value == pytest.approx(SLANTED_NORMAL @ C @ SLANTED_NORMAL)
+        value = impact_potential(robot, kin, SLANTED_NORMAL).value
+        assert value == pytest.approx(SLANTED_NORMAL @ C @ SLANTED_NORMAL)
 
 
 def test_predicted_impulse_matches_an_elastic_spring_impact(robot, writing_q):
