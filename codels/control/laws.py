@@ -23,8 +23,8 @@ def kinematic_control(
     """[9]: ``u = Jbar# (xi_dot* + W_reg e) + (I - Jbar# Jbar) z``.
 
     ``xi_dot_desired`` (6,) world axes, ``error`` = ``xi* - xi`` (6,), ``W_reg`` 6x6 positive
-    definite, ``projector`` = ``I - Jbar# Jbar`` (8x8), ``z`` (8,). With ``xi_dot* = 0`` the
-    error obeys ``de/dt = -W_reg e``.
+    definite, ``projector`` = ``I - Jbar# Jbar`` (8x8), ``z`` (8,). Undamped (``Jbar Jbar# = I``),
+    the error then obeys ``de/dt = -W_reg e`` while ``xi*`` moves at ``xi_dot*``.
     """
     return Jbar_inverse @ (xi_dot_desired + W_reg @ error) + projector @ z
 
