@@ -158,7 +158,9 @@ class ComponentProxy:
         when it has none); an activity returns a :class:`Request`, already waited for unless
         ``wait=False``. Positional arguments follow the declaration order of the inputs."""
         decl = self.services.get(service)
-        names = list(decl["inputs"]["properties"]) if decl else []
+        if decl is None:
+            raise RemoteError("genomz::unknown_service", {"service": service, "known": list(self.services)})
+        names = list(decl["inputs"]["properties"])
         if len(args) > len(names):
             raise TypeError(f"{self.name}.{service} takes {len(names)} inputs, got {len(args)}")
         for n, v in zip(names, args):

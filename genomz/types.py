@@ -44,6 +44,16 @@ def _join(path: str, name: str) -> str:
     return f"{path}.{name}" if path else name
 
 
+def _nested(base: str, e: ValidationError) -> ValidationError:
+    """``e`` raised by a member validated with an empty path, re-rooted at ``base``.
+
+    Containers validate their members with an empty path and build the full path only when
+    something is refused: formatting a path per element would cost more than the check."""
+    child = e.path
+    path = base + child if child.startswith("[") else (_join(base, child) if child else base)
+    return ValidationError(path, e.reason)
+
+
 class Type:
     """Base of all interface types."""
 
@@ -229,17 +239,28 @@ class Array(Type):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "item", as_type(self.item))
+        object.__setattr__(self, "_plain_floats", self.item == Float())
 
     def validate(self, value: Any, path: str = "") -> list:
-        if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-            value = value.tolist()  # numpy arrays
-        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
-            raise ValidationError(path, f"expected an array, got {_kind(value)}")
+        if type(value) not in (list, tuple):
+            if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+                value = value.tolist()  # numpy arrays
+            if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+                raise ValidationError(path, f"expected an array, got {_kind(value)}")
         if self.size is not None and len(value) != self.size:
             raise ValidationError(path, f"expected {self.size} elements, got {len(value)}")
         if self.max_size is not None and len(value) > self.max_size:
             raise ValidationError(path, f"expected at most {self.max_size} elements, got {len(value)}")
-        return [self.item.validate(v, f"{path}[{i}]") for i, v in enumerate(value)]
+        if self._plain_floats and all(type(v) is float for v in value) and math.isfinite(sum(value)):
+            return list(value)  # fast path: finite floats (a non-finite sum falls through to the checks)
+        out = []
+        validate = self.item.validate
+        for i, v in enumerate(value):
+            try:
+                out.append(validate(v))
+            except ValidationError as e:
+                raise _nested(f"{path}[{i}]", e) from None
+        return out
 
     def default(self) -> list:
         return [self.item.default() for _ in range(self.size or 0)]
@@ -290,7 +311,7 @@ class Struct(Type):
         object.__setattr__(self, "fields", {n: _as_field(f) for n, f in merged.items()})
 
     def validate(self, value: Any, path: str = "") -> dict:
-        if not isinstance(value, Mapping):
+        if type(value) is not dict and not isinstance(value, Mapping):
             raise ValidationError(path, f"expected a struct {{{', '.join(self.fields)}}}, got {_kind(value)}")
         extra = [k for k in value if k not in self.fields]
         if extra:
@@ -298,7 +319,10 @@ class Struct(Type):
         out = {}
         for name, f in self.fields.items():
             if name in value:
-                out[name] = f.type.validate(value[name], _join(path, name))
+                try:
+                    out[name] = f.type.validate(value[name])
+                except ValidationError as e:
+                    raise _nested(_join(path, name), e) from None
             elif f.required:
                 raise ValidationError(_join(path, name), f"missing (expected {f.type.describe()})")
             else:

@@ -1,6 +1,6 @@
 """Hosting one component: the control context, its exec tasks, ports and standard services.
 
-The control context answers requests on ``<ns>/<comp>/rq/*`` (DESIGN §2): it decodes and
+The control context answers requests on ``<ns>/<comp>/rq/<service>`` (DESIGN §2): it decodes and
 validates the input, runs attributes and functions at once, and hands activities to their task
 with a fresh id ("sent"). Final replies are kept by id for :attr:`RESULT_RETENTION_S` so that
 any client, including one that was not there when the request was made, can fetch them.
@@ -13,12 +13,13 @@ import json
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import zenoh
 
 from genomz.model import (
-    STATE_PORT, Activity, Attribute, Component, Function, Service, Throw,
+    STATE_PORT, Activity, Attribute, Codel, Component, Function, Service, Throw,
 )
 from genomz.runtime.activity import ActivityInstance, done_reply, exception_reply
 from genomz.runtime.clock import Clock, RealtimeClock
@@ -90,19 +91,24 @@ class ComponentHost:
                                        self._caller(t.stop, f"task {t.name} stop"),
                                        self._on_finished, self._log)
                       for t in c.tasks}
-        self._callers = {s.name: {st: self._caller(cd, f"{s.name}")
-                                  for cd in s.codels() for st in cd.states}
-                         for s in c.services if isinstance(s, Activity)}
+        self._plans = {s.name: _plan(c, s, self._caller) for s in c.services}
         self._rq_prefix = request_key(self.ns, c.name, "")
-        self._queryable = self.session.declare_queryable(self._rq_prefix + "*", self._on_query)
-        # '@result' is a verbatim chunk: '**' does not match it, so it has its own queryable
+        # one queryable per service: zenoh routes exact keys faster than a wildcard, and the
+        # callback needs no key parsing (a client learns unknown services from the interface)
+        self._queryables = [self.session.declare_queryable(self._rq_prefix + name, self._on_request(name))
+                            for name in self._plans]
         self._result_queryable = self.session.declare_queryable(self._rq_prefix + "@result/*",
-                                                                self._on_query)
+                                                                self._on_result_query)
         self._iface_queryable = self.session.declare_queryable(interface_key(self.ns, c.name),
                                                                self._on_interface)
         self._tracers = {s.name: self.session.declare_publisher(trace_key(self.ns, c.name, s.name),
                                                                 congestion_control=RELIABLE)
                          for s in c.services}
+        self._traced: set[str] = set()
+        """Services whose trace someone subscribes to, kept by matching listeners (asking the
+        publisher on every request would cost a round through zenoh each time)."""
+        self._trace_listeners = [pub.declare_matching_listener(self._on_matching(name))
+                                 for name, pub in self._tracers.items()]
         self._trace_seq = dict.fromkeys(self._tracers, 0)
         for t in self.tasks.values():
             t.start()
@@ -127,7 +133,8 @@ class ComponentHost:
             if self.stopped.is_set() or not self._started:
                 return
             self._token.undeclare()
-            self._queryable.undeclare()
+            for q in self._queryables:
+                q.undeclare()
             self._result_queryable.undeclare()
             self._iface_queryable.undeclare()
             for t in self.tasks.values():
@@ -135,6 +142,8 @@ class ComponentHost:
             self.clock.stop()
             for t in self.tasks.values():
                 t.stop()
+            for listener in self._trace_listeners:
+                listener.undeclare()
             for pub in self._tracers.values():
                 pub.undeclare()
             self._release_all_waiters()
@@ -151,25 +160,30 @@ class ComponentHost:
         self.shutdown()
 
     # -- requests ------------------------------------------------------------------------
-    def _on_query(self, query: zenoh.Query) -> None:
-        name = str(query.key_expr)[len(self._rq_prefix):]
+    def _on_request(self, name: str) -> Callable[[zenoh.Query], None]:
+        def on_request(query: zenoh.Query) -> None:
+            try:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                reply = self.handle(name, payload)
+                if name in self._traced:
+                    self._trace(name, payload, reply)
+            except Exception as e:  # never let a request kill the control context
+                reply = exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}")
+                self._log(f"request {name}: {type(e).__name__}: {e}")
+            self._reply(query, reply)
+        return on_request
+
+    def _on_result_query(self, query: zenoh.Query) -> None:
+        rq_id = str(query.key_expr).rsplit("/", 1)[1]
         try:
-            if name.startswith("@result/"):
-                self._answer_result(query, name[len("@result/"):])  # replies now, or holds it
-                return
-            payload = query.payload.to_bytes() if query.payload is not None else b""
-            reply = self.handle(name, payload)
-            self._trace(name, payload, reply)
-        except Exception as e:  # never let a request kill the control context
-            reply = exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}")
-            self._log(f"request {name}: {type(e).__name__}: {e}")
-        self._reply(query, reply)
+            self._answer_result(query, rq_id)  # replies now, or holds the query until the end
+        except Exception as e:
+            self._log(f"result query {rq_id}: {type(e).__name__}: {e}")
+            self._reply(query, exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}"))
 
     def _trace(self, service: str, payload: bytes, reply: dict) -> None:
         """Tell recorders, if any listen, what was asked and answered."""
-        pub = self._tracers.get(service)
-        if pub is None or not pub.matching_status:
-            return  # unknown service, or nobody records
+        pub = self._tracers[service]
         now = self.clock.now_s()
         try:
             message = decode(payload) if payload else {}
@@ -180,9 +194,14 @@ class ComponentHost:
                                                    if isinstance(message, dict) else message}))
         self._trace_reply(service, reply.get("id"), reply)
 
+    def _on_matching(self, service: str) -> Callable[[zenoh.MatchingStatus], None]:
+        def update(status: zenoh.MatchingStatus) -> None:
+            (self._traced.add if status.matching else self._traced.discard)(service)
+        return update
+
     def _trace_reply(self, service: str, rq_id: int | None, reply: dict) -> None:
         pub = self._tracers.get(service)
-        if pub is None or not pub.matching_status:
+        if pub is None or service not in self._traced:
             return
         self._trace_seq[service] += 1
         pub.put(pack_sample(self.clock.now_s(), self._trace_seq[service],
@@ -190,18 +209,16 @@ class ComponentHost:
 
     def _reply(self, query: zenoh.Query, reply: dict) -> None:
         try:
-            query.reply(query.key_expr, encode(reply), congestion_control=RELIABLE)
+            query.reply(query.key_expr, encode(reply))  # replies are reliable by default
         finally:
             query.drop()
 
     def handle(self, service_name: str, payload: bytes) -> dict:
         """Carry out one request; the first (or only) reply."""
-        c = self.component
-        try:
-            s = c.service(service_name)
-        except KeyError:
+        plan = self._plans.get(service_name)
+        if plan is None:
             return exception_reply("genomz::unknown_service", service=service_name,
-                                   known=[x.name for x in c.services])
+                                   known=list(self._plans))
         try:
             message = decode(payload) if payload else {}
         except ValueError as e:
@@ -210,19 +227,21 @@ class ComponentHost:
             return exception_reply("genomz::bad_input", field="",
                                    reason="a request is a map {input: {...}}")
         try:
-            inputs = c.inputs_of(s).validate(message.get("input", {}), "")
+            inputs = plan.inputs.validate(message.get("input", {}), "")
         except ValidationError as e:
             return exception_reply("genomz::bad_input", field=e.path, reason=e.reason)
-        if isinstance(s, Attribute):
-            return self._run_attribute(s, inputs)
-        if isinstance(s, Activity):
-            return self._start_activity(s, inputs)
-        return self._run_function(s, inputs)
+        if isinstance(plan.service, Attribute):
+            return self._run_attribute(plan, inputs)
+        if isinstance(plan.service, Activity):
+            return self._start_activity(plan, inputs)
+        return self._run_function(plan, inputs)
 
-    def _run_attribute(self, s: Attribute, inputs: dict) -> dict:
-        if s.validate:
+    def _run_attribute(self, plan: "_Plan", inputs: dict) -> dict:
+        s = plan.service
+        assert isinstance(s, Attribute)
+        if plan.caller:
             try:
-                self._caller(s.validate, s.name).call(inputs)
+                plan.caller.call(inputs)
             except Throw as t:
                 return self._qualify(s, t)
         self._interrupt(s, wait=True)
@@ -230,29 +249,33 @@ class ComponentHost:
             self.ids.values.update(inputs)
             return done_reply({n: self.ids.values[n] for n in s.gets})
 
-    def _run_function(self, s: Function, inputs: dict) -> dict:
+    def _run_function(self, plan: "_Plan", inputs: dict) -> dict:
+        s = plan.service
+        assert isinstance(s, Function)
         standard = {"kill": self._kill, "abort_activity": self._abort,
                     "connect_port": self._connect_port}
         if s.name in standard and s.codel is None:
             return standard[s.name](**inputs)
         self._interrupt(s, wait=True)
         output = {n: f.initial() for n, f in s.outputs.items()}
-        if s.codel:
+        if plan.caller:
             try:
-                self._caller(s.codel, s.name).call(inputs, output)
+                plan.caller.call(inputs, output)
             except Throw as t:
                 return self._qualify(s, t)
             except Exception as e:  # a codel bug answers the client, the component goes on
                 return exception_reply("genomz::codel_error", codel=s.codel.name, what=f"{type(e).__name__}: {e}")
         try:
-            return done_reply(Struct(s.outputs).validate(output, "output"))
+            return done_reply(plan.outputs.validate(output, "output"))
         except ValidationError as e:
             return exception_reply("genomz::codel_error", codel=s.name, what=str(e))
 
-    def _start_activity(self, s: Activity, inputs: dict) -> dict:
+    def _start_activity(self, plan: "_Plan", inputs: dict) -> dict:
+        s = plan.service
+        assert isinstance(s, Activity)
         with self._lock:
             rq_id = next(self._ids_counter)
-            inst = ActivityInstance(rq_id, s, inputs, self._callers[s.name],
+            inst = ActivityInstance(rq_id, s, inputs, plan.states,
                                     lambda t: self._qualify(s, t), self.clock.now_s())
             inst.waiting_for = set(self._interrupt(s, wait=False))
             self._instances[rq_id] = inst
@@ -410,7 +433,26 @@ class ComponentHost:
         finally:
             query.drop()
 
-    def _caller(self, codel, label: str) -> CodelCaller | None:
+    def _caller(self, codel: Codel | None, label: str) -> CodelCaller | None:
         if codel is None:
             return None
         return CodelCaller(codel, self.ids, self.ports, self.clock, f"{self.component.name}: {label}")
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What the control context needs to serve one service, prepared once at start."""
+
+    service: Service
+    inputs: Struct
+    outputs: Struct
+    caller: CodelCaller | None
+    """The function's codel, or the attribute's validate codel."""
+    states: Mapping[str, CodelCaller]
+    """An activity's codels by state."""
+
+
+def _plan(c: Component, s: Service, caller: Callable[[Codel | None, str], CodelCaller | None]) -> _Plan:
+    one = s.codel if isinstance(s, Function) else s.validate if isinstance(s, Attribute) else None
+    states = {st: caller(cd, s.name) for cd in s.codels() for st in cd.states} if isinstance(s, Activity) else {}
+    return _Plan(s, c.inputs_of(s), c.outputs_of(s), caller(one, s.name), states)

@@ -1,0 +1,111 @@
+"""``genomz info``: what a recording holds, from its messages (so also when it was not closed)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field
+
+from genomz.record.layout import META_INTERFACE, GapCounter, sample_stamp
+from genomz.record.reader import RecordingReader
+
+__all__ = ["ChannelSummary", "RecordingSummary", "summarize", "format_summary"]
+
+_LONG_VALUE_CHARS = 72
+
+
+@dataclass
+class ChannelSummary:
+    topic: str
+    kind: str
+    schema: str
+    count: int = 0
+    bytes: int = 0
+    first_ns: int = 0
+    last_ns: int = 0
+    gaps: int = 0
+
+    @property
+    def rate_hz(self) -> float:
+        span_s = (self.last_ns - self.first_ns) / 1e9
+        return (self.count - 1) / span_s if self.count > 1 and span_s > 0 else 0.0
+
+
+@dataclass
+class RecordingSummary:
+    path: str
+    closed: bool
+    chunks: int
+    channels: list[ChannelSummary] = field(default_factory=list)
+    metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
+
+    @property
+    def messages(self) -> int:
+        return sum(c.count for c in self.channels)
+
+    @property
+    def start_ns(self) -> int:
+        return min((c.first_ns for c in self.channels if c.count), default=0)
+
+    @property
+    def end_ns(self) -> int:
+        return max((c.last_ns for c in self.channels if c.count), default=0)
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) / 1e9
+
+    def to_json(self) -> dict:
+        return {"path": self.path, "closed": self.closed, "chunks": self.chunks,
+                "messages": self.messages, "duration_s": self.duration_s,
+                "start_ns": self.start_ns, "end_ns": self.end_ns,
+                "channels": [asdict(c) | {"rate_hz": c.rate_hz} for c in self.channels],
+                "metadata": [{"name": n, "data": d} for n, d in self.metadata]}
+
+
+def summarize(path: str | os.PathLike[str]) -> RecordingSummary:
+    reader = RecordingReader(path)
+    channels: dict[int, ChannelSummary] = {}
+    gaps: dict[int, GapCounter] = {}
+    for m in reader.messages():
+        cid = m.channel.id
+        if cid not in channels:
+            channels[cid] = ChannelSummary(m.topic, m.info.kind.value,
+                                           m.schema.name if m.schema else "", first_ns=m.message.log_time)
+            gaps[cid] = GapCounter()
+        c = channels[cid]
+        c.count += 1
+        c.bytes += len(m.message.data)
+        c.last_ns = m.message.log_time
+        stamp = sample_stamp(m.message.data)
+        if stamp is not None:
+            gaps[cid].observe(stamp[1])
+    for cid, c in channels.items():
+        c.gaps = gaps[cid].missing
+    return RecordingSummary(reader.path, reader.closed, reader.chunks,
+                            sorted(channels.values(), key=lambda c: c.topic),
+                            [(m.name, dict(m.metadata)) for m in reader.metadata])
+
+
+def format_summary(s: RecordingSummary) -> str:
+    state = "closed properly" if s.closed else \
+        f"NOT closed properly (the recorder died?): what its {s.chunks} complete chunks hold"
+    lines = [f"file:      {s.path}", f"state:     {state}",
+             f"duration:  {s.duration_s:.3f} s", f"messages:  {s.messages}", "channels:"]
+    width = max((len(c.topic) for c in s.channels), default=5)
+    lines.append(f"  {'topic':<{width}}  {'count':>8}  {'rate Hz':>8}  {'gaps':>6}  schema")
+    for c in s.channels:
+        lines.append(f"  {c.topic:<{width}}  {c.count:>8}  {c.rate_hz:>8.1f}  {c.gaps:>6}  {c.schema}")
+    lines.append("metadata:")
+    for name, data in s.metadata:
+        if name == META_INTERFACE:
+            lines.append(f"  {name}: {data.get('ns', '')}/{data.get('component', '')} "
+                         f"digest {data.get('digest', '')}")
+        else:
+            lines.append(f"  {name}:")
+            lines += [f"    {k}: {_shorten(v)}" for k, v in data.items()]
+    return "\n".join(lines)
+
+
+def _shorten(text: str) -> str:
+    one_line = " ".join(text.split())
+    return one_line if len(one_line) <= _LONG_VALUE_CHARS else one_line[:_LONG_VALUE_CHARS - 1] + "…"

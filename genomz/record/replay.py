@@ -1,0 +1,288 @@
+"""``genomz replay``: republish a recording with its original timing.
+
+The schedule is absolute: message ``i`` goes out at ``t_start + (log_i - log_0) / rate`` on the
+monotonic clock, ``log_0`` the first message of the recording (after ``start_offset_s``), so
+errors never accumulate. The sender sleeps until just before each deadline, then spins. A
+reader thread decodes the file ahead of the sender, so chunk decompression does not delay a
+deadline. Port data (and undeclared keys) are republished byte for byte; the clock only with
+``clock``; recorded requests (trace channels) only with ``requests``, and then re-issued as real
+requests through the client, in order, on their own thread.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import os
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Iterator, Sequence
+
+import zenoh
+
+from genomz.client import Client, ComponentProxy, NoAnswer, RemoteError
+from genomz.record.layout import KeyInfo, KeyKind, remap_ns
+from genomz.record.reader import RecordedMessage, RecordingReader, recorded_ns, time_range_ns
+from genomz.transport import RELIABLE, ZenohSettings
+from genomz.types import decode
+
+__all__ = ["ReplayOptions", "ReplayStats", "replay"]
+
+SPIN_S = 0.001
+"""The sender sleeps until this long before a deadline, then spins."""
+LEAD_S = 0.05
+"""Delay between the start of the replay and its first message."""
+READ_AHEAD = 10_000
+"""Messages the reader thread may decode ahead of the sender."""
+PROGRESS_PERIOD_S = 0.25
+COMPONENT_TIMEOUT_S = 5.0
+
+
+@dataclass
+class ReplayOptions:
+    rate: float = 1.0
+    loop: bool = False
+    topics: Sequence[str] = ()
+    """Globs on keys, with or without the namespace (``demo/port/*``); empty: everything."""
+    start_offset_s: float = 0.0
+    clock: bool = False
+    requests: bool = False
+    ns: str | None = None
+    """Namespace to replay into (default: the recorded one)."""
+    progress: bool = False
+
+
+@dataclass
+class ReplayStats:
+    published: int = 0
+    requests: int = 0
+    request_errors: int = 0
+    loops: int = 0
+    lateness_s: list[float] = field(default_factory=list)
+    """Per message sent, how late it went out against its deadline."""
+
+    def lateness_quantile_s(self, q: float) -> float:
+        if not self.lateness_s:
+            return 0.0
+        ordered = sorted(self.lateness_s)
+        return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
+@dataclass(frozen=True)
+class _Item:
+    offset_ns: int
+    """Time after the replay's start (at rate 1) when this goes out."""
+    key: str
+    data: bytes
+    info: KeyInfo
+    loop: int
+
+
+_END = object()
+
+
+def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(), *,
+           settings: ZenohSettings | None = None, stop: threading.Event | None = None) -> ReplayStats:
+    """Replay ``path`` until its end (forever with ``loop``) or until ``stop`` is set."""
+    if options.rate <= 0:
+        raise ValueError("rate must be > 0")
+    stop = stop or threading.Event()
+    items: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
+    feeder = threading.Thread(target=_feed, args=(os.fspath(path), options, items, stop),
+                              name="replay-reader", daemon=True)
+    stats = ReplayStats()
+    client = Client(options.ns or recorded_ns(path) or None, settings)
+    requester = _Requester(client, stats)
+    progress = _Progress(path, options) if options.progress else None
+    publishers: dict[str, zenoh.Publisher] = {}
+    feeder.start()
+    try:
+        _send_all(items, options.rate, stop, client.session, publishers, requester, stats, progress)
+    finally:
+        stop.set()
+        _drain(items)
+        feeder.join()
+        requester.close()
+        for p in publishers.values():
+            p.undeclare()
+        client.close()
+        if progress:
+            progress.finish()
+    return stats
+
+
+def _send_all(items: queue.Queue, rate: float, stop: threading.Event, session: zenoh.Session,
+              publishers: dict[str, zenoh.Publisher], requester: "_Requester", stats: ReplayStats,
+              progress: "_Progress | None") -> None:
+    start_s = time.perf_counter() + LEAD_S
+    while not stop.is_set():
+        item = items.get()
+        if item is _END:
+            return
+        deadline_s = start_s + item.offset_ns / 1e9 / rate
+        if not _wait_until(deadline_s, stop):
+            return
+        if item.info.kind is KeyKind.TRACE:
+            requester.submit(item)
+        else:
+            pub = publishers.get(item.key) or publishers.setdefault(
+                item.key, session.declare_publisher(item.key, congestion_control=RELIABLE, express=True))
+            pub.put(item.data)
+            stats.published += 1
+        stats.lateness_s.append(time.perf_counter() - deadline_s)
+        stats.loops = item.loop + 1
+        if progress:
+            progress.show(time.perf_counter() - start_s, stats)
+
+
+def _wait_until(deadline_s: float, stop: threading.Event) -> bool:
+    """Sleep, then spin, until ``deadline_s`` (perf_counter); False if stopped meanwhile."""
+    remaining_s = deadline_s - time.perf_counter()
+    if remaining_s > SPIN_S and stop.wait(remaining_s - SPIN_S):
+        return False
+    while time.perf_counter() < deadline_s:
+        pass
+    return True
+
+
+def _drain(items: queue.Queue) -> None:
+    try:
+        while True:
+            items.get_nowait()
+    except queue.Empty:
+        return
+
+
+# -- reading ahead ---------------------------------------------------------------------------
+def _feed(path: str, options: ReplayOptions, items: queue.Queue, stop: threading.Event) -> None:
+    """Put the items of every loop on ``items``, then ``_END``."""
+    try:
+        base_ns, loop = 0, 0
+        while not stop.is_set():
+            span_ns, sent = 0, 0
+            for item in _loop_items(path, options, base_ns, loop):
+                if not _put(items, item, stop):
+                    return
+                span_ns, sent = item.offset_ns - base_ns, sent + 1
+            if not options.loop or sent == 0:
+                break
+            base_ns += span_ns + (span_ns // max(1, sent - 1))  # one mean interval between loops
+            loop += 1
+    finally:
+        _put(items, _END, stop)
+
+
+def _put(items: queue.Queue, item: object, stop: threading.Event) -> bool:
+    while not stop.is_set():
+        try:
+            items.put(item, timeout=0.1)
+            return True
+        except queue.Full:
+            continue
+    return False
+
+
+def _loop_items(path: str, options: ReplayOptions, base_ns: int, loop: int) -> Iterator[_Item]:
+    from_ns = recorded_ns(path)
+    start_ns: int | None = None
+    for m in RecordingReader(path).messages():
+        if start_ns is None:
+            start_ns = m.message.log_time + round(options.start_offset_s * 1e9)
+        if m.message.log_time < start_ns or not _wanted(m, from_ns, options):
+            continue
+        if m.info.kind is KeyKind.TRACE and not _is_request(m.message.data):
+            continue
+        key = remap_ns(m.topic, from_ns, options.ns) if options.ns else m.topic
+        yield _Item(base_ns + m.message.log_time - start_ns, key, m.message.data, m.info, loop)
+
+
+def _wanted(m: RecordedMessage, from_ns: str, options: ReplayOptions) -> bool:
+    if m.info.kind is KeyKind.CLOCK and not options.clock:
+        return False
+    if m.info.kind is KeyKind.TRACE and not options.requests:
+        return False
+    if not options.topics:
+        return True
+    short = remap_ns(m.topic, from_ns, "").removeprefix("/")
+    return any(fnmatch.fnmatchcase(m.topic, g) or fnmatch.fnmatchcase(short, g) for g in options.topics)
+
+
+def _is_request(data: bytes) -> bool:
+    try:
+        _, _, event = decode(data)
+    except (ValueError, TypeError):
+        return False
+    return isinstance(event, dict) and event.get("event") == "request"
+
+
+# -- re-issued requests ----------------------------------------------------------------------
+class _Requester:
+    """Re-issues recorded requests in order on its own thread, so a slow reply does not hold up
+    the data. Activities are started, not waited for."""
+
+    def __init__(self, client: Client, stats: ReplayStats):
+        self._client = client
+        self._stats = stats
+        self._proxies: dict[str, ComponentProxy] = {}
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+
+    def submit(self, item: _Item) -> None:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="replay-requests", daemon=True)
+            self._thread.start()
+        self._queue.put(item)
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self._queue.put(_END)
+            self._thread.join()
+
+    def _run(self) -> None:
+        for item in iter(self._queue.get, _END):
+            self._issue(item)
+
+    def _issue(self, item: _Item) -> None:
+        _, _, event = decode(item.data)
+        service, inputs = item.info.name, event.get("input") or {}
+        try:
+            self._proxy(item.info.component).call(service, wait=False, **inputs)
+            self._stats.requests += 1
+        except (RemoteError, NoAnswer, TypeError) as e:
+            self._stats.request_errors += 1
+            print(f"genomz replay: {item.info.component}.{service}: {type(e).__name__}: {e}",
+                  file=sys.stderr, flush=True)
+
+    def _proxy(self, component: str) -> ComponentProxy:
+        if component not in self._proxies:
+            self._proxies[component] = self._client.component(component, timeout=COMPONENT_TIMEOUT_S)
+        return self._proxies[component]
+
+
+# -- progress bar ----------------------------------------------------------------------------
+class _Progress:
+    WIDTH = 30
+
+    def __init__(self, path: str | os.PathLike[str], options: ReplayOptions):
+        span = time_range_ns(path)
+        recorded_s = (span[1] - span[0]) / 1e9 if span else 0.0
+        self._total_s = max(0.0, recorded_s - options.start_offset_s) / options.rate
+        self._loop = options.loop
+        self._shown_at_s = 0.0
+
+    def show(self, elapsed_s: float, stats: ReplayStats) -> None:
+        if elapsed_s - self._shown_at_s < PROGRESS_PERIOD_S:
+            return
+        self._shown_at_s = elapsed_s
+        in_loop_s = elapsed_s % self._total_s if self._loop and self._total_s else elapsed_s
+        done = min(1.0, in_loop_s / self._total_s) if self._total_s else 1.0
+        bar = "#" * int(done * self.WIDTH)
+        loop = f"  loop {stats.loops}" if self._loop else ""
+        sys.stderr.write(f"\r[{bar:<{self.WIDTH}}] {in_loop_s:6.1f}/{self._total_s:.1f} s  "
+                         f"{stats.published} msgs{loop}")
+        sys.stderr.flush()
+
+    def finish(self) -> None:
+        sys.stderr.write("\n")

@@ -1,0 +1,170 @@
+"""The recording verbs of the ``genomz`` command: record, info, replay, export, plot."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import signal
+import sys
+import threading
+
+from genomz.transport import default_ns
+
+__all__ = ["add_verbs"]
+
+NS_HELP = "namespace (default $GENOMZ_NS or h2bis)"
+
+
+def add_verbs(subparsers: argparse._SubParsersAction) -> None:
+    """Define record, info, replay, export and plot on the ``genomz`` command's subparsers."""
+    _add_record(subparsers)
+    _add_info(subparsers)
+    _add_replay(subparsers)
+    _add_export(subparsers)
+    _add_plot(subparsers)
+
+
+def _add_record(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("record", help="record a session into an MCAP file (until Ctrl-C)")
+    p.add_argument("-o", "--output", required=True, help="the MCAP file to write")
+    p.add_argument("--ns", default=default_ns(), help=NS_HELP)
+    p.add_argument("key_exprs", nargs="*", metavar="KEYEXPR",
+                   help="zenoh key expressions (default: <ns>/** and <ns>/@clock)")
+    p.set_defaults(func=_record)
+
+
+def _add_info(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("info", help="what a recording holds: duration, channels, rates, gaps, metadata")
+    p.add_argument("file")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--ns", default=default_ns(), help="unused: a recording names its keys in full")
+    p.set_defaults(func=_info)
+
+
+def _add_replay(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="republish a recording with its original timing")
+    p.add_argument("file")
+    p.add_argument("--ns", default=default_ns(),
+                   help="namespace to replay into, whatever the recorded one (default $GENOMZ_NS or h2bis)")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    p.add_argument("--topics", nargs="+", default=[], metavar="GLOB",
+                   help="only keys matching one of these globs, with or without the namespace")
+    p.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                   help="skip the first S seconds of the recording")
+    p.add_argument("--clock", action="store_true", help="also publish the recorded <ns>/@clock")
+    p.add_argument("--requests", action="store_true",
+                   help="re-issue the recorded requests (trace channels) as real requests")
+    p.set_defaults(func=_replay)
+
+
+def _add_export(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="convert a recording to JSON messages (for Foxglove)")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", required=True, help="the MCAP file to write")
+    p.add_argument("--ns", default=default_ns(), help="unused: a recording names its keys in full")
+    p.set_defaults(func=_export)
+
+
+def _add_plot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plot", help="time plots of recorded port fields")
+    p.add_argument("file")
+    p.add_argument("--fields", nargs="+", required=True, metavar="COMP/PORT.path",
+                   help="fields to plot, such as demo/Mobile.position")
+    p.add_argument("-o", "--output", required=True, help="the image to write (PNG, SVG, PDF)")
+    p.add_argument("--ns", default=None, help="namespace of the fields (default: the recorded one)")
+    p.set_defaults(func=_plot)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from genomz.record.writer import Recorder
+
+    stop = _stop_on_signals()
+    recorder = Recorder(args.output, ns=args.ns, key_exprs=args.key_exprs,
+                        command=shlex.join(["genomz", *sys.argv[1:]])).start()
+    print(f"recording {' '.join(recorder.key_exprs)} into {args.output} (Ctrl-C to stop)",
+          file=sys.stderr, flush=True)
+    while not stop.wait(0.2):
+        pass
+    stats = recorder.stop()
+    gaps = sum(stats.gaps.values())
+    print(f"recorded {stats.total} messages on {len(stats.messages)} channels, {gaps} missing "
+          f"(sequence gaps), into {args.output}", file=sys.stderr, flush=True)
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from genomz.record.info import format_summary, summarize
+
+    summary = _or_usage_error("info", lambda: summarize(args.file))
+    if summary is None:
+        return 2
+    print(json.dumps(summary.to_json(), indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from genomz.record.reader import recorded_ns
+    from genomz.record.replay import ReplayOptions, replay
+
+    if args.rate <= 0:
+        print("genomz replay: --rate must be > 0", file=sys.stderr)
+        return 2
+    source_ns = _or_usage_error("replay", lambda: recorded_ns(args.file))
+    if source_ns is None:
+        return 2
+    options = ReplayOptions(rate=args.rate, loop=args.loop, topics=args.topics,
+                            start_offset_s=args.start_offset, clock=args.clock,
+                            requests=args.requests, ns=args.ns, progress=sys.stderr.isatty())
+    print(f"replaying {args.file} ({source_ns or '?'} -> {args.ns}) at rate {args.rate:g}",
+          file=sys.stderr, flush=True)
+    stats = replay(args.file, options, stop=_stop_on_signals())
+    print(f"replayed {stats.published} messages, {stats.requests} requests "
+          f"({stats.request_errors} failed); lateness p99 {stats.lateness_quantile_s(0.99) * 1e3:.2f} ms",
+          file=sys.stderr, flush=True)
+    return 1 if stats.request_errors else 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from genomz.record.export import export_json
+
+    stats = _or_usage_error("export", lambda: export_json(args.file, args.output))
+    if stats is None:
+        return 2
+    note = "" if stats.source_closed else " (source not closed properly: its complete chunks)"
+    print(f"exported {stats.messages} messages ({stats.skipped} skipped) into {args.output}{note}",
+          file=sys.stderr)
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from genomz.record.plot import PlotError, plot_fields
+
+    try:
+        points = plot_fields(args.file, args.fields, args.output, ns=args.ns)
+    except (PlotError, OSError) as e:
+        print(f"genomz plot: {e}", file=sys.stderr)
+        return 2
+    print(f"plotted {', '.join(f'{f} ({n} points)' for f, n in points.items())} into {args.output}",
+          file=sys.stderr)
+    return 0
+
+
+def _or_usage_error(verb: str, action):
+    """``action()``, or None after saying why the file could not be read."""
+    from mcap.exceptions import McapError
+
+    try:
+        return action()
+    except (OSError, McapError) as e:
+        print(f"genomz {verb}: {e}", file=sys.stderr)
+        return None
+
+
+def _stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM (instead of KeyboardInterrupt at a random place)."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
