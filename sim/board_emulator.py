@@ -26,6 +26,7 @@ import math
 import socket
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -40,6 +41,7 @@ WHEEL_COUNT = 2
 JOINT_COUNT = 6
 POLL_INTERVAL_S = 0.01
 DATAGRAM_BUFFER_BYTES = 2048
+LOG_LENGTH = 100_000  # requests and faults remembered (a long-running emulator stays bounded)
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,7 @@ class _FaultInjector:
     def __init__(self, config: FaultConfig) -> None:
         self.config = config
         self._rng = np.random.default_rng(config.seed)
-        self.log: list[tuple[int, str]] = []  # (ack of the reply, fault) for every fault injected
+        self.log: deque[tuple[int, str]] = deque(maxlen=LOG_LENGTH)  # (ack of the reply, fault)
 
     def deliveries(self, data: bytes, ack: int, now_s: float) -> list[tuple[float, bytes]]:
         """The (send time, datagram) pairs that stand for one reply."""
@@ -159,7 +161,7 @@ class BoardEmulator:
     ) -> None:
         self.model = model or KinematicBoardModel()
         self._faults = _FaultInjector(faults)
-        self.requests: list[Frame] = []  # every valid request received, answered or not (silent)
+        self.requests: deque[Frame] = deque(maxlen=LOG_LENGTH)  # valid requests received, answered or not
         self.lock = threading.Lock()  # held while handling a request; take it to read the model
         self._silent = threading.Event()
         self._stopping = threading.Event()
@@ -176,7 +178,7 @@ class BoardEmulator:
         return self._sock.getsockname()
 
     @property
-    def fault_log(self) -> list[tuple[int, str]]:
+    def fault_log(self) -> deque[tuple[int, str]]:
         """(seq of the request answered, "lost" | "corrupted" | "delayed" | "duplicated") per fault."""
         return self._faults.log
 

@@ -267,6 +267,8 @@ class Twin:
         ground = client.createMultiBody(0.0, client.createCollisionShape(pybullet.GEOM_PLANE))
         client.changeDynamics(ground, -1, lateralFriction=1.0)
         self._robot = self._load_robot(base_pose)
+        self._reaction_to_sensor_load = self._sensor_load_transform(self._robot.body,
+                                                                    self._robot.ft_joint)
         self._board_body = create_board(client, self.board)
         self.set_configuration(base_pose, arm_q_rad)
         self._command(self._robot.wheels, (0.0, 0.0))
@@ -301,7 +303,6 @@ class Twin:
             client.changeDynamics(body, caster, lateralFriction=0.0)
         client.changeDynamics(body, robot.pen_tip, lateralFriction=1.0)
         client.enableJointForceTorqueSensor(body, robot.ft_joint, True)
-        self._reaction_to_sensor_load = self._sensor_load_transform(body, robot.ft_joint)
         return robot
 
     def _sensor_load_transform(self, body: int, ft_link: int) -> np.ndarray:
