@@ -21,8 +21,9 @@ class Clock(Protocol):
         """Current time in seconds on this clock's time line."""
         ...
 
-    def wait_until(self, t_s: float) -> bool:
-        """Block until ``now_s() >= t_s``; False when the clock was stopped meanwhile."""
+    def wait_until(self, task: str, t_s: float) -> bool:
+        """Block task ``task`` until ``now_s() >= t_s`` (and, in lockstep, until it is its
+        turn); False when the clock was stopped meanwhile."""
         ...
 
     def cycle_done(self, task: str, t_s: float) -> None:
@@ -51,7 +52,7 @@ class RealtimeClock:
     def now_s(self) -> float:
         return time.monotonic() - self._t0
 
-    def wait_until(self, t_s: float) -> bool:
+    def wait_until(self, task: str, t_s: float) -> bool:
         while True:
             remaining = t_s - self.now_s()
             if remaining <= 0:

@@ -24,6 +24,7 @@ from genomz.model import (
 from genomz.runtime.activity import ActivityInstance, done_reply, exception_reply
 from genomz.runtime.clock import Clock, RealtimeClock
 from genomz.runtime.codels import CodelCaller, IdsStore
+from genomz.runtime.lockstep import LockstepClock
 from genomz.runtime.ports import InPort, OutPort
 from genomz.runtime.task import ExecTask
 from genomz.transport import (
@@ -46,19 +47,19 @@ class ComponentHost:
     """A component brought to life on a zenoh session.
 
     ``params`` sets initial ids values; ``connections`` maps in ports to ``COMP/PORT`` sources
-    (default: the port's declared ``source``). The clock is the runtime's: realtime unless the
-    deployment hands another one.
+    (default: the port's declared ``source``). ``clock`` is ``"realtime"`` (the default),
+    ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`), or a clock.
     """
 
     def __init__(self, component: Component, ns: str | None = None,
                  params: Mapping[str, Any] | None = None,
                  connections: Mapping[str, str] | None = None,
-                 settings: ZenohSettings | None = None, clock: Clock | None = None,
+                 settings: ZenohSettings | None = None, clock: Clock | str | None = None,
                  session: zenoh.Session | None = None,
                  log: Callable[[str], None] | None = None):
         self.component = component.check()
         self.ns = ns or default_ns()
-        self.clock: Clock = clock or RealtimeClock()
+        self._clock_choice = clock
         self._settings = settings
         self._given_session = session
         self._params = dict(params or {})
@@ -78,11 +79,15 @@ class ComponentHost:
     def start(self) -> "ComponentHost":
         c = self.component
         self.session = self._given_session or open_session(self._settings)
+        self.clock = self._make_clock()
+        lockstep = isinstance(self.clock, LockstepClock)
         self.ids = IdsStore(c, self._params)
         self.ports: dict[str, OutPort | InPort] = {}
         for p in c.ports:
-            self.ports[p.name] = (OutPort(p, self.session, self.ns, c.name, self.clock.now_s)
-                                  if p.direction == "out" else InPort(p, self.session, self.ns))
+            self.ports[p.name] = (
+                OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=not lockstep)
+                if p.direction == "out"
+                else InPort(p, self.session, self.ns, self.clock.port_changed if lockstep else None))
         for p in c.ports:
             source = self._connections.get(p.name, p.source)
             if p.direction == "in" and source:
@@ -92,6 +97,9 @@ class ComponentHost:
                                        self._on_finished, self._log)
                       for t in c.tasks}
         self._plans = {s.name: _plan(c, s, self._caller) for s in c.services}
+        if lockstep:
+            self.clock.attach([t.name for t in c.tasks if t.period_s is not None], self.ports,
+                              self._out_seqs)
         self._rq_prefix = request_key(self.ns, c.name, "")
         # one queryable per service: zenoh routes exact keys faster than a wildcard, and the
         # callback needs no key parsing (a client learns unknown services from the interface)
@@ -118,6 +126,22 @@ class ComponentHost:
         self._token = self.session.liveliness().declare_token(alive_key(self.ns, c.name))
         self._started = True
         return self
+
+    def _make_clock(self) -> Clock:
+        choice = self._clock_choice
+        if choice is None or choice == "realtime":
+            return RealtimeClock()
+        if choice == "lockstep":
+            return LockstepClock(self.session, self.ns, self.component.name)
+        if isinstance(choice, str):
+            raise ValueError(f"unknown clock {choice!r} (realtime or lockstep)")
+        return choice
+
+    def _out_seqs(self) -> dict[str, int]:
+        """Out-port sequence numbers, for lockstep reports (the state port is wall-clock
+        diagnostics and takes no part)."""
+        return {n: p.seq for n, p in self.ports.items()
+                if isinstance(p, OutPort) and n != STATE_PORT.name}
 
     def wait(self, timeout_s: float | None = None) -> bool:
         """Block until the component stopped (``kill`` or :meth:`shutdown`); Ctrl-C still works."""

@@ -9,6 +9,7 @@ was ever written: that state is distinct from every value.
 from __future__ import annotations
 
 import threading
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -31,7 +32,7 @@ class Sample:
 
 class OutPort:
     def __init__(self, decl: Port, session: zenoh.Session, ns: str, comp: str,
-                 now_s: Callable[[], float]):
+                 now_s: Callable[[], float], may_drop: bool = True):
         self.decl = decl
         self.key = port_key(ns, comp, decl.name)
         self._now_s = now_s
@@ -40,7 +41,7 @@ class OutPort:
         self._last: bytes | None = None
         self._last_sample: Sample | None = None
         self._publisher = session.declare_publisher(
-            self.key, congestion_control=LOSSY if decl.lossy else RELIABLE)
+            self.key, congestion_control=LOSSY if decl.lossy and may_drop else RELIABLE)
         self._queryable = session.declare_queryable(self.key, self._answer_last)
 
     def write(self, value: Any) -> int:
@@ -74,17 +75,27 @@ class OutPort:
 
 
 class InPort:
-    """The reading side: the latest sample of the out port it is connected to."""
+    """The reading side: the latest sample of the out port it is connected to.
 
-    def __init__(self, decl: Port, session: zenoh.Session, ns: str):
+    Under lockstep the clock *pins* the port at the start of each tick to the sequence number
+    its writer reached at the end of the previous tick: ``read()`` then returns that sample,
+    even when newer ones have already arrived (see :mod:`genomz.runtime.lockstep`).
+    """
+
+    HISTORY = 256
+    """Samples kept for pinned reads: more than a writer can publish ahead in one tick."""
+
+    def __init__(self, decl: Port, session: zenoh.Session, ns: str,
+                 on_change: Callable[[], None] | None = None):
         self.decl = decl
         self._session = session
         self._ns = ns
         self._lock = threading.Lock()
-        self._latest: Sample | None = None
+        self._history: deque[Sample] = deque(maxlen=self.HISTORY)
+        self._pinned: int | None = None
         self._subscriber: zenoh.Subscriber | None = None
+        self._on_change = on_change
         self.remote: str | None = None
-        self.changed = threading.Condition(self._lock)
 
     def connect(self, remote: str) -> None:
         """Read ``COMPONENT/PORT`` from now on (``COMPONENT`` alone: its port of our name)."""
@@ -93,7 +104,7 @@ class InPort:
         key = port_key(self._ns, comp, port)
         self.disconnect()
         with self._lock:
-            self._latest = None
+            self._history.clear()
             self.remote = f"{comp}/{port}"
         self._subscriber = self._session.declare_subscriber(key, self._on_sample)
         for reply in self._session.get(key, timeout=1.0):
@@ -106,8 +117,22 @@ class InPort:
             self._subscriber = None
 
     def read(self) -> Sample | None:
+        """The latest sample (at most the pinned one under lockstep), or None."""
         with self._lock:
-            return self._latest
+            if self._pinned is None:
+                return self._history[-1] if self._history else None
+            for sample in reversed(self._history):
+                if sample.seq <= self._pinned:
+                    return sample
+            return None
+
+    def seq_received(self) -> int:
+        with self._lock:
+            return self._history[-1].seq if self._history else 0
+
+    def pin(self, seq: int) -> None:
+        with self._lock:
+            self._pinned = seq
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         self._store(sample.payload.to_bytes())
@@ -118,10 +143,11 @@ class InPort:
         except (ValueError, TypeError):
             return  # not a sample: ignore rather than hand garbage to a codel
         with self._lock:
-            if only_if_empty and self._latest is not None:
-                return
-            self._latest = Sample(value, t, seq)
-            self.changed.notify_all()
+            if only_if_empty and self._history:
+                return  # the initial query's answer came after a newer published sample
+            self._history.append(Sample(value, t, seq))
+        if self._on_change:
+            self._on_change()
 
     def close(self) -> None:
         self.disconnect()

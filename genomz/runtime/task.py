@@ -110,7 +110,7 @@ class ExecTask:
     def _run_periodic(self, period_s: float) -> None:
         deadline = self.clock.now_s()
         while not self._stopping.is_set():
-            if not self.clock.wait_until(deadline):
+            if not self.clock.wait_until(self.name, deadline):
                 return
             started = self.clock.now_s()
             self.lateness.add(started - deadline)

@@ -1,0 +1,309 @@
+"""Lockstep: a whole deployment stepped tick by tick, deterministic across processes (DESIGN §4).
+
+The master publishes tick ``k`` on ``<ns>/@clock`` as a sample ``[t_s, k, {"tick": k, "t_s":
+t_s, "seqs": {"comp/port": seq}}]``, where ``seqs`` are the out-port sequence numbers every
+participant reached at the end of tick ``k - 1``. Each participant:
+
+1. waits until each of its in ports has received what its writer reached (``seqs``), and pins
+   the port there: during tick ``k`` a reader sees the value as of the end of tick ``k - 1``,
+   never a newer one, whatever the processes' speeds;
+2. runs the periodic tasks due at ``t_s``, one at a time in declaration order (so that tasks
+   sharing ids fields interleave the same way every run);
+3. reports ``{"tick": k, "seqs": {port: seq}}`` on ``<ns>/@clock/done/<comp>``.
+
+The master publishes tick ``k + 1`` once every participant reported tick ``k``. Runs with the
+same inputs then give the same port data, bit for bit, as fast as the CPUs allow. Within a
+tick, time does not advance: codels see ``now_s() == t_s``.
+
+The master re-sends the current tick when a participant stays silent for a while (a subscriber
+declared late may have missed it); participants ignore ticks they have already run.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Callable, Mapping
+
+import zenoh
+
+from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample, unpack_sample
+from genomz.types import decode, encode
+
+__all__ = ["LockstepClock", "ClockMaster", "done_key"]
+
+EPS_S = 1e-9
+"""Deadlines are sums of periods: compare with this slack."""
+
+
+def done_key(ns: str, comp: str = "*") -> str:
+    return f"{clock_key(ns)}/done/{comp}"
+
+
+class PinnedPorts:
+    """The in ports of one component as lockstep sees them: targets to reach, then pins."""
+
+    def __init__(self, ports: Mapping[str, object]):
+        self.ports = {n: p for n, p in ports.items() if hasattr(p, "pin")}
+
+    def targets(self, seqs: Mapping[str, int]) -> dict[str, int]:
+        """For each connected in port, the sequence number its writer reached."""
+        out = {}
+        for name, port in self.ports.items():
+            remote = getattr(port, "remote", None)
+            if remote is not None and remote in seqs:
+                out[name] = seqs[remote]
+        return out
+
+    def caught_up(self, targets: Mapping[str, int]) -> bool:
+        return all(self.ports[n].seq_received() >= seq for n, seq in targets.items())
+
+    def pin(self, targets: Mapping[str, int]) -> None:
+        for name, port in self.ports.items():
+            port.pin(targets.get(name, 0))
+
+
+class LockstepClock:
+    """A participant's clock: time advances only with the master's ticks."""
+
+    def __init__(self, session: zenoh.Session, ns: str, comp: str):
+        self._session = session
+        self._comp = comp
+        self._cond = threading.Condition()
+        self._tick = -1
+        self._t_s = 0.0
+        self._pending: tuple[int, float, dict] | None = None
+        self._order: list[str] = []
+        self._waiting: dict[str, float] = {}
+        self._running: str | None = None
+        self._reported = True
+        self._stopped = False
+        self._ports = PinnedPorts({})
+        self._out_seqs: Callable[[], dict[str, int]] = dict
+        self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE)
+        self._sub = session.declare_subscriber(clock_key(ns), self._on_tick)
+
+    def attach(self, periodic_tasks: list[str], ports: Mapping[str, object],
+               out_seqs: Callable[[], dict[str, int]]) -> None:
+        """Called by the host before its tasks start: who takes turns, which ports to pin."""
+        with self._cond:
+            self._order = list(periodic_tasks)
+            self._ports = PinnedPorts(ports)
+            self._out_seqs = out_seqs
+
+    def now_s(self) -> float:
+        return self._t_s
+
+    @property
+    def tick(self) -> int:
+        return self._tick
+
+    def wait_until(self, task: str, t_s: float) -> bool:
+        with self._cond:
+            self._waiting[task] = t_s
+            self._report_if_done()
+            while not self._stopped:
+                self._advance_if_ready()
+                if self._running is None and self._turn() == task:
+                    del self._waiting[task]
+                    self._running = task
+                    return True
+                self._cond.wait(0.5)
+            return False
+
+    def cycle_done(self, task: str, t_s: float) -> None:
+        with self._cond:
+            self._running = None
+            self._cond.notify_all()
+
+    def port_changed(self) -> None:
+        """An in port received a sample: it may be what a pending tick waits for."""
+        with self._cond:
+            self._cond.notify_all()
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stopped = True
+            self._cond.notify_all()
+        self._sub.undeclare()
+        self._done_pub.undeclare()
+
+    # -- inside the condition -------------------------------------------------------------
+    def _turn(self) -> str | None:
+        """The first task, in declaration order, due at the current tick and not yet run."""
+        if self._tick < 0:
+            return None
+        for name in self._order:
+            if name in self._waiting and self._waiting[name] <= self._t_s + EPS_S:
+                return name
+        return None
+
+    def _report_if_done(self) -> None:
+        """Every task waits for a later tick: this tick is done, tell the master."""
+        if self._reported or self._running is not None or self._tick < 0:
+            return
+        if set(self._waiting) >= set(self._order) and self._turn() is None:
+            self._reported = True
+            self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
+
+    def _advance_if_ready(self) -> None:
+        if self._pending is None or not self._reported:
+            return
+        tick, t_s, seqs = self._pending
+        targets = self._ports.targets(seqs)
+        if not self._ports.caught_up(targets):
+            return
+        self._ports.pin(targets)
+        self._pending = None
+        self._tick, self._t_s, self._reported = tick, t_s, False
+        self._report_if_done()  # nothing due at this tick: report at once
+
+    def _on_tick(self, sample: zenoh.Sample) -> None:
+        try:
+            _, _, body = unpack_sample(sample.payload.to_bytes())
+            tick, t_s, seqs = int(body["tick"]), float(body["t_s"]), dict(body.get("seqs") or {})
+        except (ValueError, KeyError, TypeError):
+            return
+        with self._cond:
+            if tick <= self._tick:
+                if tick == self._tick and self._reported:  # the master missed our report: resend
+                    self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
+                return
+            self._pending = (tick, t_s, seqs)
+            self._cond.notify_all()
+
+
+class ClockMaster:
+    """Publishes ticks at ``rate_hz`` of simulated time once all participants reported.
+
+    ``participants`` are component names; ticking starts when all are alive. ``pace``
+    bounds the speed: None runs as fast as the CPUs allow, 1.0 at real time.
+    """
+
+    RESEND_AFTER_S = 0.5
+
+    def __init__(self, session: zenoh.Session, ns: str, participants: list[str], rate_hz: float,
+                 pace: float | None = None, log: Callable[[str], None] | None = None):
+        if rate_hz <= 0:
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        self._session = session
+        self._ns = ns
+        self.participants = sorted(participants)
+        self.period_s = 1.0 / rate_hz
+        self._pace = pace
+        self._log = log or (lambda msg: None)
+        self._cond = threading.Condition()
+        self._reports: dict[int, dict[str, dict]] = {}
+        self._seqs: dict[str, int] = {}
+        self.tick = 0
+        self._stop = threading.Event()
+        self._running = threading.Event()
+        self._budget: int | None = None
+        self.history: deque[float] = deque(maxlen=1000)
+        """Wall-clock durations of the last ticks, seconds."""
+        self._pub = session.declare_publisher(clock_key(ns), congestion_control=RELIABLE)
+        self._sub = session.declare_subscriber(done_key(ns), self._on_done)
+        self._thread = threading.Thread(target=self._run, name="clock-master", daemon=True)
+
+    def start(self, ticks: int | None = None) -> "ClockMaster":
+        """Start ticking (``ticks``: stop after that many; None: until :meth:`stop`)."""
+        self._budget = ticks
+        self._running.set()
+        self._thread.start()
+        return self
+
+    def pause(self) -> None:
+        self._running.clear()
+
+    def resume(self, ticks: int | None = None) -> None:
+        """Go on (for ``ticks`` more ticks only, when given)."""
+        with self._cond:
+            self._budget = None if ticks is None else self.tick + ticks
+        self._running.set()
+
+    def wait_tick(self, tick: int, timeout_s: float | None = None) -> bool:
+        """Block until tick ``tick`` was reported by everyone."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self.tick > tick or self._stop.is_set(), timeout_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._running.set()
+        with self._cond:
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(5)
+        self._sub.undeclare()
+        self._pub.undeclare()
+
+    @property
+    def t_s(self) -> float:
+        return self.tick * self.period_s
+
+    def _wait_participants(self) -> bool:
+        alive: set[str] = set()
+        while not self._stop.is_set():
+            for name in self.participants:
+                if name not in alive:
+                    if any(r.ok is not None for r in self._session.liveliness().get(alive_key(self._ns, name), timeout=0.5)):
+                        alive.add(name)
+            if alive >= set(self.participants):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def _run(self) -> None:
+        if not self._wait_participants():
+            return
+        t0 = time.monotonic()
+        while not self._stop.is_set():
+            self._running.wait()
+            if self._stop.is_set() or (self._budget is not None and self.tick >= self._budget):
+                if self._budget is not None and self.tick >= self._budget:
+                    self._running.clear()
+                continue
+            started = time.monotonic()
+            if not self._publish_and_collect(self.tick):
+                return
+            self.history.append(time.monotonic() - started)
+            with self._cond:
+                self.tick += 1
+                self._cond.notify_all()
+            if self._pace:
+                ahead = t0 + self.t_s / self._pace - time.monotonic()
+                if ahead > 0:
+                    time.sleep(ahead)
+
+    def _publish_and_collect(self, tick: int) -> bool:
+        body = {"tick": tick, "t_s": tick * self.period_s, "seqs": dict(self._seqs)}
+        data = pack_sample(body["t_s"], tick, body)
+        self._pub.put(data)
+        waited = 0.0
+        with self._cond:
+            while not self._stop.is_set():
+                got = self._reports.get(tick, {})
+                if set(got) >= set(self.participants):
+                    for comp, seqs in self._reports.pop(tick).items():
+                        self._seqs.update({f"{comp}/{p}": s for p, s in seqs.items()})
+                    return True
+                if self._cond.wait(self.RESEND_AFTER_S):
+                    continue
+                waited += self.RESEND_AFTER_S
+                missing = sorted(set(self.participants) - set(got))
+                if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
+                    self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
+                self._pub.put(data)
+        return False
+
+    def _on_done(self, sample: zenoh.Sample) -> None:
+        comp = str(sample.key_expr).rsplit("/", 1)[1]
+        try:
+            body = decode(sample.payload.to_bytes())
+            tick, seqs = int(body["tick"]), dict(body["seqs"])
+        except (ValueError, KeyError, TypeError):
+            return
+        with self._cond:
+            if tick >= self.tick:
+                self._reports.setdefault(tick, {})[comp] = seqs
+                self._cond.notify_all()
