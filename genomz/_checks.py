@@ -31,6 +31,13 @@ def check_component(c: Component) -> None:
         for codel in (t.start, t.stop):
             if codel:
                 _check_codel(c, codel, f"task {t.name}", inputs=(), outputs=(), locals_=())
+    for name, d in c.drivers.items():
+        _check_identifier(name, f"{c.name}: driver name {name!r}")
+        if not d.kinds:
+            raise DeclarationError(f"{c.name}: driver {name} offers no kinds")
+        if d.default is not None and d.default not in d.kinds:
+            raise DeclarationError(f"{c.name}: driver {name}: default {d.default!r} is not one of "
+                                   f"{', '.join(sorted(d.kinds))}")
     services = {s.name for s in c.services}
     exceptions = {e.name for e in c.exceptions}
     for s in c.services:
@@ -121,7 +128,7 @@ def _check_codel(c: Component, codel: Codel, where: str, inputs: Iterable[str],
                  outputs: Iterable[str], locals_: Iterable[str]) -> None:
     known = {
         "ids": set(c.ids.fields), "input": set(inputs), "output": set(outputs),
-        "port": {p.name for p in c.ports}, "local": set(locals_),
+        "port": {p.name for p in c.ports}, "local": set(locals_), "driver": set(c.drivers),
     }
     label = f"{c.name}: {where}: codel {codel.name}"
     for name in codel.names():
@@ -134,8 +141,8 @@ def _check_codel(c: Component, codel: Codel, where: str, inputs: Iterable[str],
                                    f"(known {ns}: {', '.join(sorted(known[ns])) or 'none'})")
     for name in codel.writes:
         ns, _, member = name.partition(".")
-        if ns == "input":
-            raise DeclarationError(f"{label}: inputs are read-only, cannot write {name!r}")
+        if ns in ("input", "driver"):
+            raise DeclarationError(f"{label}: {ns} is read-only, cannot write {name!r} (declare it in reads)")
         if ns == "port" and c.port(member).direction == "in":
             raise DeclarationError(f"{label}: cannot write in port {member!r}")
     _check_signature(label, codel)

@@ -29,14 +29,14 @@ from genomz.types import Array, Field, Float, Int, Optional, Str, Struct, Type, 
 
 __all__ = [
     "Component", "Port", "Task", "Codel", "Attribute", "Function", "Activity", "ExceptionDecl",
-    "Throw", "DeclarationError", "Field", "ETHER", "START", "STOP", "NAMESPACES",
+    "Throw", "DeclarationError", "Field", "Driver", "ETHER", "START", "STOP", "NAMESPACES",
 ]
 
 ETHER = "ether"
 START = "start"
 STOP = "stop"
 PAUSE = "pause::"
-NAMESPACES = ("ids", "input", "output", "port", "local")
+NAMESPACES = ("ids", "input", "output", "port", "local", "driver")
 """The namespaces a codel parameter may name; ``clock`` needs no declaration."""
 
 
@@ -94,6 +94,21 @@ class Port:
     @classmethod
     def in_(cls, name: str, type: Any, doc: str = "", source: str | None = None) -> "Port":
         return cls(name, as_type(type), "in", doc, source)
+
+
+@dataclass(frozen=True)
+class Driver:
+    """A hardware access point of a component, used by codels through ``protocol``.
+
+    ``kinds`` maps the names a deployment may choose (``"twin"``, ``"bridge"``) to factories
+    ``factory(context) -> driver`` (context: :class:`genomz.runtime.drivers.DriverContext`).
+    Codels name it like any other parameter: ``reads=["driver.platform"]``.
+    """
+
+    protocol: type
+    kinds: Mapping[str, Callable[..., Any]]
+    default: str | None = None
+    doc: str = ""
 
 
 @dataclass(frozen=True)
@@ -270,12 +285,13 @@ class Component:
     tasks: tuple[Task, ...] = ()
     services: tuple[Service, ...] = ()
     exceptions: tuple[ExceptionDecl, ...] = ()
+    drivers: Mapping[str, Driver] = field(default_factory=dict)
     version: str = "0.1.0"
 
     def __init__(self, name: str, doc: str = "", ids: Mapping[str, Any] | Struct | None = None,
                  ports: Iterable[Port] = (), tasks: Iterable[Task] = (),
                  services: Iterable[Service] = (), exceptions: Iterable[ExceptionDecl] = (),
-                 version: str = "0.1.0"):
+                 drivers: Mapping[str, Driver] | None = None, version: str = "0.1.0"):
         object.__setattr__(self, "name", name)
         object.__setattr__(self, "doc", doc)
         object.__setattr__(self, "ids", ids if isinstance(ids, Struct) else Struct(ids or {}))
@@ -283,6 +299,7 @@ class Component:
         object.__setattr__(self, "tasks", tuple(tasks))
         object.__setattr__(self, "services", tuple(services) + _standard_services())
         object.__setattr__(self, "exceptions", tuple(exceptions))
+        object.__setattr__(self, "drivers", dict(drivers or {}))
         object.__setattr__(self, "version", version)
 
     # -- look-ups -------------------------------------------------------------------------
@@ -343,6 +360,8 @@ class Component:
             "services": [self._service_json(s) for s in self.services],
             "exceptions": [{"name": f"{self.name}::{e.name}", "doc": e.doc, "detail": e.detail.schema()}
                            for e in self.exceptions],
+            "drivers": {n: {"kinds": sorted(d.kinds), "default": d.default, "doc": d.doc,
+                            "protocol": d.protocol.__name__} for n, d in self.drivers.items()},
         }
         body["digest"] = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
         return body

@@ -30,8 +30,10 @@ from genomz.types import decode
 
 __all__ = ["ReplayOptions", "ReplayStats", "replay"]
 
-SPIN_S = 0.001
-"""The sender sleeps until this long before a deadline, then spins."""
+SPIN_MIN_S, SPIN_MAX_S = 0.001, 0.005
+"""Bounds of how long before a deadline the sender stops sleeping and spins (see _Waiter)."""
+SPIN_DECAY = 0.98
+"""Per wait, how much of the spin margin a sleep that woke on time lets go."""
 LEAD_S = 0.05
 """Delay between the start of the replay and its first message."""
 READ_AHEAD = 10_000
@@ -74,10 +76,11 @@ class ReplayStats:
 class _Item:
     offset_ns: int
     """Time after the replay's start (at rate 1) when this goes out."""
-    key: str
     data: bytes
     info: KeyInfo
     loop: int
+    publisher: zenoh.Publisher | None
+    """Declared by the reader thread, ahead of time; None for a request."""
 
 
 _END = object()
@@ -89,47 +92,39 @@ def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(
     if options.rate <= 0:
         raise ValueError("rate must be > 0")
     stop = stop or threading.Event()
-    items: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
-    feeder = threading.Thread(target=_feed, args=(os.fspath(path), options, items, stop),
-                              name="replay-reader", daemon=True)
     stats = ReplayStats()
     client = Client(options.ns or recorded_ns(path) or None, settings)
+    feeder = _Feeder(os.fspath(path), options, client.session, stop)
     requester = _Requester(client, stats)
     progress = _Progress(path, options) if options.progress else None
-    publishers: dict[str, zenoh.Publisher] = {}
     feeder.start()
     try:
-        _send_all(items, options.rate, stop, client.session, publishers, requester, stats, progress)
+        _send_all(feeder.items, options.rate, stop, requester, stats, progress)
     finally:
         stop.set()
-        _drain(items)
-        feeder.join()
+        feeder.close()
         requester.close()
-        for p in publishers.values():
-            p.undeclare()
         client.close()
         if progress:
             progress.finish()
     return stats
 
 
-def _send_all(items: queue.Queue, rate: float, stop: threading.Event, session: zenoh.Session,
-              publishers: dict[str, zenoh.Publisher], requester: "_Requester", stats: ReplayStats,
-              progress: "_Progress | None") -> None:
+def _send_all(items: queue.Queue, rate: float, stop: threading.Event, requester: "_Requester",
+              stats: ReplayStats, progress: "_Progress | None") -> None:
+    waiter = _Waiter(stop)
     start_s = time.perf_counter() + LEAD_S
-    while not stop.is_set():
-        item = items.get()
-        if item is _END:
+    while True:
+        item = _next_item(items, stop)
+        if item is None:
             return
         deadline_s = start_s + item.offset_ns / 1e9 / rate
-        if not _wait_until(deadline_s, stop):
+        if not waiter.wait_until(deadline_s):
             return
-        if item.info.kind is KeyKind.TRACE:
+        if item.publisher is None:
             requester.submit(item)
         else:
-            pub = publishers.get(item.key) or publishers.setdefault(
-                item.key, session.declare_publisher(item.key, congestion_control=RELIABLE, express=True))
-            pub.put(item.data)
+            item.publisher.put(item.data)
             stats.published += 1
         stats.lateness_s.append(time.perf_counter() - deadline_s)
         stats.loops = item.loop + 1
@@ -137,65 +132,115 @@ def _send_all(items: queue.Queue, rate: float, stop: threading.Event, session: z
             progress.show(time.perf_counter() - start_s, stats)
 
 
-def _wait_until(deadline_s: float, stop: threading.Event) -> bool:
-    """Sleep, then spin, until ``deadline_s`` (perf_counter); False if stopped meanwhile."""
-    remaining_s = deadline_s - time.perf_counter()
-    if remaining_s > SPIN_S and stop.wait(remaining_s - SPIN_S):
-        return False
-    while time.perf_counter() < deadline_s:
-        pass
-    return True
+def _next_item(items: queue.Queue, stop: threading.Event) -> "_Item | None":
+    """The next item, or None at the end or once stopped."""
+    while not stop.is_set():
+        try:
+            item = items.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        return None if item is _END else item
+    return None
 
 
-def _drain(items: queue.Queue) -> None:
-    try:
-        while True:
-            items.get_nowait()
-    except queue.Empty:
-        return
+class _Waiter:
+    """Waits until a deadline: sleeps, then spins for a margin that follows how late sleeps
+    wake up (on a busy or virtual machine, now and then by 2 ms or more): it jumps to the worst
+    recent oversleep and decays slowly, within [SPIN_MIN_S, SPIN_MAX_S]."""
+
+    def __init__(self, stop: threading.Event):
+        self._stop = stop
+        self.margin_s = SPIN_MIN_S
+
+    def wait_until(self, deadline_s: float) -> bool:
+        """False if stopped meanwhile."""
+        sleep_s = deadline_s - time.perf_counter() - self.margin_s
+        if sleep_s > 0:
+            woke_at_s = time.perf_counter() + sleep_s
+            if self._stop.wait(sleep_s):
+                return False
+            self._follow(time.perf_counter() - woke_at_s)
+        while time.perf_counter() < deadline_s:
+            pass
+        return True
+
+    def _follow(self, oversleep_s: float) -> None:
+        wanted_s = 2 * oversleep_s
+        self.margin_s = min(SPIN_MAX_S, max(SPIN_MIN_S, wanted_s, self.margin_s * SPIN_DECAY))
 
 
 # -- reading ahead ---------------------------------------------------------------------------
-def _feed(path: str, options: ReplayOptions, items: queue.Queue, stop: threading.Event) -> None:
-    """Put the items of every loop on ``items``, then ``_END``."""
-    try:
-        base_ns, loop = 0, 0
-        while not stop.is_set():
-            span_ns, sent = 0, 0
-            for item in _loop_items(path, options, base_ns, loop):
-                if not _put(items, item, stop):
-                    return
-                span_ns, sent = item.offset_ns - base_ns, sent + 1
-            if not options.loop or sent == 0:
-                break
-            base_ns += span_ns + (span_ns // max(1, sent - 1))  # one mean interval between loops
-            loop += 1
-    finally:
-        _put(items, _END, stop)
+class _Feeder:
+    """The reader thread: puts the items of every loop on :attr:`items`, then ``_END``, and
+    declares each key's publisher before its first item (a declaration takes time)."""
 
+    def __init__(self, path: str, options: ReplayOptions, session: zenoh.Session, stop: threading.Event):
+        self.path = path
+        self.options = options
+        self.items: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
+        self._session = session
+        self._stop = stop
+        self._from_ns = recorded_ns(path)
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._thread = threading.Thread(target=self._run, name="replay-reader", daemon=True)
 
-def _put(items: queue.Queue, item: object, stop: threading.Event) -> bool:
-    while not stop.is_set():
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        """Once ``stop`` is set: let the thread end, and undeclare the publishers."""
         try:
-            items.put(item, timeout=0.1)
-            return True
-        except queue.Full:
-            continue
-    return False
+            while True:
+                self.items.get_nowait()
+        except queue.Empty:
+            pass
+        self._thread.join()
+        for p in self._publishers.values():
+            p.undeclare()
 
+    def _run(self) -> None:
+        try:
+            base_ns, loop = 0, 0
+            while not self._stop.is_set():
+                span_ns, sent = 0, 0
+                for item in self._loop_items(base_ns, loop):
+                    if not self._put(item):
+                        return
+                    span_ns, sent = item.offset_ns - base_ns, sent + 1
+                if not self.options.loop or sent == 0:
+                    break
+                base_ns += span_ns + (span_ns // max(1, sent - 1))  # a mean interval between loops
+                loop += 1
+        finally:
+            self._put(_END)
 
-def _loop_items(path: str, options: ReplayOptions, base_ns: int, loop: int) -> Iterator[_Item]:
-    from_ns = recorded_ns(path)
-    start_ns: int | None = None
-    for m in RecordingReader(path).messages():
-        if start_ns is None:
-            start_ns = m.message.log_time + round(options.start_offset_s * 1e9)
-        if m.message.log_time < start_ns or not _wanted(m, from_ns, options):
-            continue
-        if m.info.kind is KeyKind.TRACE and not _is_request(m.message.data):
-            continue
-        key = remap_ns(m.topic, from_ns, options.ns) if options.ns else m.topic
-        yield _Item(base_ns + m.message.log_time - start_ns, key, m.message.data, m.info, loop)
+    def _put(self, item: object) -> bool:
+        while not self._stop.is_set():
+            try:
+                self.items.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _loop_items(self, base_ns: int, loop: int) -> Iterator[_Item]:
+        start_ns: int | None = None
+        for m in RecordingReader(self.path).messages():
+            if start_ns is None:
+                start_ns = m.message.log_time + round(self.options.start_offset_s * 1e9)
+            if m.message.log_time < start_ns or not _wanted(m, self._from_ns, self.options):
+                continue
+            if m.info.kind is KeyKind.TRACE and not _is_request(m.message.data):
+                continue
+            publisher = None if m.info.kind is KeyKind.TRACE else self._publisher(m.topic)
+            yield _Item(base_ns + m.message.log_time - start_ns, m.message.data, m.info, loop, publisher)
+
+    def _publisher(self, topic: str) -> zenoh.Publisher:
+        key = remap_ns(topic, self._from_ns, self.options.ns) if self.options.ns else topic
+        if key not in self._publishers:
+            self._publishers[key] = self._session.declare_publisher(
+                key, congestion_control=RELIABLE, express=True)
+        return self._publishers[key]
 
 
 def _wanted(m: RecordedMessage, from_ns: str, options: ReplayOptions) -> bool:

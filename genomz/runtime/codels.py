@@ -90,13 +90,14 @@ class CodelCaller:
     """A codel bound to its component's ids and ports; ``call`` runs it once."""
 
     def __init__(self, codel: Codel, ids: IdsStore, ports: Mapping[str, OutPort | InPort],
-                 clock: Any, label: str):
+                 clock: Any, label: str, drivers: Mapping[str, Any] | None = None):
         self.codel = codel
         self.label = f"{label}: codel {codel.name}"
         self._ids = ids
         self._clock = clock
         self._lock_fields = codel.ids_fields()
-        self._reads = {ns: _split(codel.reads, ns) for ns in ("ids", "input", "output", "local", "port")}
+        self._reads = {ns: _split(codel.reads, ns) for ns in ("ids", "input", "output", "local", "port", "driver")}
+        self._drivers = drivers if drivers is not None else {}
         self._writes = {ns: _split(codel.writes, ns) for ns in ("ids", "output", "local", "port")}
         self._namespaces = codel.namespaces()
         self._wants_clock = "clock" in codel_parameters(codel.fn)
@@ -116,6 +117,8 @@ class CodelCaller:
                                 self._writes["local"], f"{self.label} local")
         if "port" in self._namespaces:
             kw["port"] = _View(self._ports, frozenset(self._ports), frozenset(), f"{self.label} port")
+        if "driver" in self._namespaces:
+            kw["driver"] = _View(self._drivers, self._reads["driver"], frozenset(), f"{self.label} driver")
         if self._wants_clock:
             kw["clock"] = self._clock
         if "ids" not in self._namespaces:

@@ -24,6 +24,7 @@ from genomz.model import (
 from genomz.runtime.activity import ActivityInstance, done_reply, exception_reply
 from genomz.runtime.clock import Clock, RealtimeClock
 from genomz.runtime.codels import CodelCaller, IdsStore
+from genomz.runtime.drivers import build_drivers, close_drivers, driver_choices
 from genomz.runtime.lockstep import LockstepClock
 from genomz.runtime.ports import InPort, OutPort
 from genomz.runtime.task import ExecTask
@@ -56,7 +57,8 @@ class ComponentHost:
                  connections: Mapping[str, str] | None = None,
                  settings: ZenohSettings | None = None, clock: Clock | str | None = None,
                  session: zenoh.Session | None = None,
-                 log: Callable[[str], None] | None = None):
+                 log: Callable[[str], None] | None = None,
+                 drivers: Mapping[str, Any] | None = None):
         self.component = component.check()
         self.ns = ns or default_ns()
         self._clock_choice = clock
@@ -64,6 +66,8 @@ class ComponentHost:
         self._given_session = session
         self._params = dict(params or {})
         self._connections = dict(connections or {})
+        self._driver_config = dict(drivers or {})
+        driver_choices(component, self._driver_config)  # refuse a bad choice before anything starts
         self._log = log or (lambda msg: print(f"[{component.name}] {msg}", file=sys.stderr, flush=True))
         self.interface = component.interface()
         self.stopped = threading.Event()
@@ -92,6 +96,7 @@ class ComponentHost:
             source = self._connections.get(p.name, p.source)
             if p.direction == "in" and source:
                 self.ports[p.name].connect(source)
+        self.drivers = build_drivers(c, self._driver_config, self.ports, self.clock, self._log)
         self.tasks = {t.name: ExecTask(t, self.clock, self._caller(t.start, f"task {t.name} start"),
                                        self._caller(t.stop, f"task {t.name} stop"),
                                        self._on_finished, self._log)
@@ -166,6 +171,7 @@ class ComponentHost:
             self.clock.stop()
             for t in self.tasks.values():
                 t.stop()
+            close_drivers(self.drivers)
             for listener in self._trace_listeners:
                 listener.undeclare()
             for pub in self._tracers.values():
@@ -460,7 +466,8 @@ class ComponentHost:
     def _caller(self, codel: Codel | None, label: str) -> CodelCaller | None:
         if codel is None:
             return None
-        return CodelCaller(codel, self.ids, self.ports, self.clock, f"{self.component.name}: {label}")
+        return CodelCaller(codel, self.ids, self.ports, self.clock, f"{self.component.name}: {label}",
+                           self.drivers)
 
 
 @dataclass(frozen=True)

@@ -80,7 +80,7 @@ def test_function_signature_must_match_the_declared_namespaces():
 def test_writes_to_inputs_or_in_ports_are_refused():
     def w(input) -> str:
         return "ether"
-    assert "inputs are read-only" in refused(comp(activity(Codel(w, writes=["input.v"]), inputs={"v": float})))
+    assert "input is read-only" in refused(comp(activity(Codel(w, writes=["input.v"]), inputs={"v": float})))
 
     def p(port) -> str:
         return "ether"

@@ -1,0 +1,94 @@
+"""One deployment process: host several components on one zenoh session.
+
+    python -m genomz.runtime.process PLAN.json
+
+The launcher (:mod:`genomz.deploy`) writes the plan: the namespace, the clock, the zenoh
+settings and, per component, its spec, parameters, in-port connections and drivers. The
+process runs until SIGINT/SIGTERM or until every component it hosts was killed.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from genomz.runtime.host import ComponentHost
+from genomz.runtime.loader import load_component
+from genomz.transport import ZenohSettings, open_session
+
+__all__ = ["ProcessPlan", "ComponentPlan", "run_plan"]
+
+
+@dataclass
+class ComponentPlan:
+    spec: str
+    base: str = "."
+    params: dict[str, Any] = field(default_factory=dict)
+    connections: dict[str, str] = field(default_factory=dict)
+    drivers: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class ProcessPlan:
+    name: str
+    ns: str
+    clock: str = "realtime"
+    zenoh: dict[str, Any] = field(default_factory=dict)
+    components: list[ComponentPlan] = field(default_factory=list)
+
+    @classmethod
+    def from_json(cls, text: str) -> "ProcessPlan":
+        raw = json.loads(text)
+        raw["components"] = [ComponentPlan(**c) for c in raw.get("components", [])]
+        return cls(**raw)
+
+    def to_json(self) -> str:
+        from dataclasses import asdict
+
+        return json.dumps(asdict(self), indent=1)
+
+
+def _log(process: str, comp: str):
+    return lambda msg: print(f"[{process}/{comp}] {msg}", file=sys.stderr, flush=True)
+
+
+def run_plan(plan: ProcessPlan) -> int:
+    session = open_session(ZenohSettings(**plan.zenoh) if plan.zenoh else None)
+    hosts: list[ComponentHost] = []
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        for c in plan.components:
+            comp = load_component(c.spec, Path(c.base))
+            host = ComponentHost(comp, ns=plan.ns, params=c.params, connections=c.connections,
+                                 drivers=c.drivers, clock=plan.clock, session=session,
+                                 log=_log(plan.name, comp.name))
+            hosts.append(host.start())
+            print(f"[{plan.name}] {comp.name} up ({plan.clock})", file=sys.stderr, flush=True)
+        while not stop.wait(0.2):
+            if all(h.stopped.is_set() for h in hosts):
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for h in reversed(hosts):
+            h.shutdown()
+        session.close()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m genomz.runtime.process PLAN.json", file=sys.stderr)
+        return 2
+    return run_plan(ProcessPlan.from_json(Path(args[0]).read_text()))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Lockstep across processes: deterministic to the bit, and readers pinned to the tick."""
+
+import subprocess
+import sys
+import threading
+
+import pytest
+
+import genomz
+from genomz.runtime.lockstep import ClockMaster
+from genomz.runtime.process import ComponentPlan, ProcessPlan
+from tests.support import ROOT, unique_ns
+
+SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
+SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
+TICKS = 120  # at 200 Hz: 0.6 s of simulated time
+
+
+def start_process(tmp_path, ns: str, name: str, spec: str) -> subprocess.Popen:
+    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec)])
+    path = tmp_path / f"{name}.json"
+    path.write_text(plan.to_json())
+    return subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)], cwd=ROOT)
+
+
+def run_chain(tmp_path, ns: str) -> tuple[list[bytes], list[bytes], list[int]]:
+    """Run source and sink in two lockstep processes for TICKS ticks; their raw port samples."""
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    got: dict[str, list[bytes]] = {"source": [], "sink": []}
+    lock = threading.Lock()
+
+    def collect(sample):
+        with lock:
+            got[str(sample.key_expr).split("/")[1]].append(sample.payload.to_bytes())
+
+    with genomz.connect(ns=ns) as g:
+        try:
+            source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
+            subs = [g.session.declare_subscriber(f"{ns}/source/port/X", collect),
+                    g.session.declare_subscriber(f"{ns}/sink/port/Y", collect)]
+            rq_source = source.Run(n=TICKS // 2, wait=False)
+            rq_sink = sink.Run(n=TICKS, wait=False)
+            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start(ticks=TICKS)
+            assert master.wait_tick(TICKS - 1, timeout_s=60)
+            rq_source.wait(timeout=10)
+            seen = rq_sink.wait(timeout=10)["seen"]
+            master.stop()
+            for s in subs:
+                s.undeclare()
+            source.kill()
+            sink.kill()
+        finally:
+            for p in procs:
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+    return got["source"], got["sink"], seen
+
+
+def test_two_lockstep_runs_give_the_same_port_data_bit_for_bit(tmp_path):
+    first = run_chain(tmp_path, unique_ns("lockstep_a"))
+    second = run_chain(tmp_path, unique_ns("lockstep_b"))
+    assert len(first[0]) == TICKS // 2 and len(first[1]) == TICKS
+    assert first == second
+
+
+def test_a_reader_sees_the_value_of_the_previous_tick(tmp_path):
+    _, _, seen = run_chain(tmp_path, unique_ns("lockstep_pin"))
+    # sink runs every tick (5 ms), source every other tick (10 ms) from tick 0: at tick k the
+    # sink sees what the source had written by the end of tick k-1, i.e. ceil(k/2) samples
+    assert seen == [(k + 1) // 2 for k in range(TICKS)]
