@@ -73,9 +73,7 @@ class Console:
     out: TextIO = field(default_factory=lambda: sys.stdout)
     err: TextIO = field(default_factory=lambda: sys.stderr)
     in_shell: bool = False
-    ns: str | None = None
-    """The namespace of commands that give no ``--ns`` (None: ``$GENOMZ_NS`` or ``h2bis``)."""
-    _clients: dict = field(default_factory=dict)
+    _clients: dict[str, Client] = field(default_factory=dict)
 
     @property
     def live(self) -> bool:
@@ -86,12 +84,11 @@ class Console:
         """How to type ``text`` here: ``genomz abort demo 3``, or ``abort demo 3`` in the shell."""
         return text if self.in_shell else f"genomz {text}"
 
-    def client(self, ns: str | None) -> Client:
-        """The client of namespace ``ns`` (the console's own when None), opened once."""
-        name = ns or self.ns or default_ns()
-        if name not in self._clients:
-            self._clients[name] = connect(name)
-        return self._clients[name]
+    def client(self, ns: str) -> Client:
+        """The client of namespace ``ns``, opened once."""
+        if ns not in self._clients:
+            self._clients[ns] = connect(ns)
+        return self._clients[ns]
 
     def print(self, text: str = "") -> None:
         print(text, file=self.out, flush=True)
@@ -770,7 +767,8 @@ def _add_module_verbs(sub: Any) -> None:
 
 
 def _add_ns_everywhere(sub: Any) -> None:
-    """``--ns`` after the verb too; a verb module's own ``--ns`` is left as it is."""
+    """``--ns`` after the verb too, where it overrides the one before the verb (or its default);
+    a verb module's own ``--ns`` is left as it is."""
     for verb_parser in sub.choices.values():
         try:
             verb_parser.add_argument("--ns", default=argparse.SUPPRESS,
@@ -781,7 +779,7 @@ def _add_ns_everywhere(sub: Any) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="genomz", description="GenoM-style components over Zenoh.")
-    p.add_argument("--ns", default=None, help="namespace (default $GENOMZ_NS or h2bis)")
+    p.add_argument("--ns", default=default_ns(), help="namespace (default $GENOMZ_NS or h2bis)")
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
     _add_own_verbs(sub)
     _add_module_verbs(sub)

@@ -174,7 +174,8 @@ class Shell:
     def __init__(self, ns: str | None = None):
         self.ns = ns or default_ns()
         self.parser = build_parser()
-        self.console = Console(in_shell=True, ns=self.ns)
+        self.parser.set_defaults(ns=self.ns)  # a line without --ns works in the shell's namespace
+        self.console = Console(in_shell=True)
         self._verbs = set(verb_options(self.parser))
 
     def run_line(self, line: str) -> int:
@@ -196,7 +197,7 @@ class Shell:
         return dispatch(args, self.console)
 
     def loop(self) -> int:
-        cache = InterfaceCache(self.console.client(None))
+        cache = InterfaceCache(self.console.client(self.ns))
         session: PromptSession[str] = PromptSession(
             history=FileHistory(str(history_path())), complete_while_typing=False,
             completer=ThreadedCompleter(LiveCompleter(cache, verb_options(self.parser))))

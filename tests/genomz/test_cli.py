@@ -287,6 +287,14 @@ def test_values_print_readably():
     assert cli.parse_value("123", {"type": "string"}) == "123"
 
 
+def test_types_read_from_json_schema_as_the_runtime_names_them():
+    from genomz.types import Array, Bool, Enum, Float, Int, Optional, Str, Struct
+
+    for t in (Float(), Int(), Bool(), Str(), Enum("up", "down"), Array(Float(), size=6), Array(Int()),
+              Optional(Float()), Struct(x=Float(), q=Array(Float(), size=2), mode=Enum("a", "b"))):
+        assert cli.describe_schema(t.schema()) == t.describe()
+
+
 def test_input_errors_from_the_component_map_to_exit_2_and_throws_to_1():
     assert cli.exit_code_for("genomz::bad_input") == cli.exit_code_for("genomz::unknown_service") == 2
     assert cli.exit_code_for("demo::out_of_range") == cli.exit_code_for("genomz::interrupted") == 1
