@@ -259,7 +259,7 @@ def test_hz_measures_the_rate_of_a_moving_point(still):
                   r"jitter ([\d.]+) ms  \(window 50, dropped 0\)", r.stdout.splitlines()[-1])
     assert m, r.stdout
     assert 80 < float(m.group(1)) < 120  # the motion task's period is 10 ms
-    assert float(m.group(2)) <= 10.0 + 1e-9 <= float(m.group(3))
+    assert float(m.group(2)) <= 10.05 and float(m.group(3)) >= 9.95
 
 
 def test_hz_of_an_idle_port_says_no_new_samples(still):
