@@ -1,0 +1,53 @@
+"""Deployments: ``genomz check FILE`` validates, ``genomz launch FILE`` runs (docs/deployment.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from genomz.deploy.model import Deployment, DeploymentError, load
+
+__all__ = ["Deployment", "DeploymentError", "load", "add_verbs"]
+
+
+def _check(args: argparse.Namespace) -> int:
+    try:
+        d = load(args.file, args.set)
+    except DeploymentError as e:
+        print(f"genomz check: {e}", file=sys.stderr)
+        return 2
+    procs = ", ".join(f"{p.name}[{' '.join(p.components)}]" for p in d.start_order())
+    clock = f"lockstep {d.rate_hz:g} Hz" if d.clock == "lockstep" else "realtime"
+    print(f"{args.file}: ok — namespace {d.namespace}, clock {clock}, processes {procs}"
+          + (f", mission {d.mission.call}" if d.mission else ""))
+    return 0
+
+
+def _launch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from genomz.deploy.launch import Launcher
+
+    try:
+        d = load(args.file, args.set)
+    except DeploymentError as e:
+        print(f"genomz launch: {e}", file=sys.stderr)
+        return 2
+    return Launcher(d, Path(args.run_dir) if args.run_dir else None,
+                    alive_timeout_s=args.alive_timeout).run()
+
+
+def add_verbs(subparsers: argparse._SubParsersAction) -> None:
+    check = subparsers.add_parser("check", help="validate a deployment file")
+    check.add_argument("file")
+    check.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a key (value read as JSON when it parses)")
+    check.set_defaults(func=_check)
+    launch = subparsers.add_parser("launch", help="start a deployment, run its mission, stop it")
+    launch.add_argument("file")
+    launch.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a key (value read as JSON when it parses)")
+    launch.add_argument("--run-dir", help="folder for logs and results (default runs/<time>-<name>)")
+    launch.add_argument("--alive-timeout", type=float, default=30.0,
+                        help="seconds each process has to bring its components up")
+    launch.set_defaults(func=_launch)

@@ -1,0 +1,329 @@
+"""``genomz launch``: bring a deployment up, supervise it, run its mission, bring it down.
+
+Processes start in ``after`` order, each once those it comes after are alive; a timeout names
+who did not come up, with its last log lines. Each process logs to ``<run>/<process>.log``.
+A process that exits is restarted per its policy, with backoff, at most ``max_restarts``
+times. On Ctrl-C, SIGTERM or the mission's end: the clock master stops, every component gets
+``kill``, stragglers get SIGTERM after a grace period and SIGKILL after another; children
+also die with the launcher (PR_SET_PDEATHSIG), so no process is ever left behind.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import zenoh
+
+import genomz
+from genomz.client import Client, NoAnswer, RemoteError
+from genomz.deploy.model import Deployment, ProcessSpec
+from genomz.deploy.network import free_port, member_settings, router_settings
+from genomz.runtime.lockstep import ClockMaster
+from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.transport import ZenohSettings, open_session
+
+__all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LAUNCH_FAILED"]
+
+EXIT_OK = 0
+EXIT_MISSION_FAILED = 1
+EXIT_LAUNCH_FAILED = 3
+EXIT_INTERRUPTED = 130
+ALIVE_TIMEOUT_S = 30.0
+GRACE_S = 3.0
+BACKOFF_S = (0.5, 1.0, 2.0, 4.0)
+
+
+class LaunchError(RuntimeError):
+    pass
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: receive SIGTERM when the launcher dies (Linux)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+@dataclass
+class Running:
+    spec: ProcessSpec
+    plan_file: Path
+    log_file: Path
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+    status: str = "starting"
+    stopping: bool = False
+    log: TextIO | None = None
+    history: list[str] = field(default_factory=list)
+
+
+class Launcher:
+    def __init__(self, d: Deployment, run_dir: Path | None = None, out: TextIO = sys.stdout,
+                 alive_timeout_s: float = ALIVE_TIMEOUT_S):
+        self.d = d
+        self.out = out
+        self.alive_timeout_s = alive_timeout_s
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.run_dir = run_dir or Path("runs") / f"{stamp}-{d.file.stem}"
+        self.running: dict[str, Running] = {}
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self.router: zenoh.Session | None = None
+        self.client: Client | None = None
+        self.master: ClockMaster | None = None
+        self.recorder: Any = None
+        self.mission_outcome: dict | None = None
+
+    # -- the whole run ------------------------------------------------------------------
+    def run(self) -> int:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "deployment.toml").write_text(self.d.text)
+        code = EXIT_OK
+        previous = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
+        try:
+            self._start_network()
+            self._start_processes()
+            self._print_table()
+            self._start_recorder()
+            watcher = threading.Thread(target=self._supervise, name="supervisor", daemon=True)
+            watcher.start()
+            code = self._run_mission() if self.d.mission else self._wait_for_stop()
+        except LaunchError as e:
+            self._say(f"launch failed: {e}")
+            code = EXIT_LAUNCH_FAILED
+        except KeyboardInterrupt:
+            self._say("interrupted: stopping")
+            code = EXIT_INTERRUPTED
+        finally:
+            self._shutdown()
+            signal.signal(signal.SIGTERM, previous)
+        self._write_summary(code)
+        return code
+
+    def _say(self, text: str) -> None:
+        print(text, file=self.out, flush=True)
+
+    # -- network -------------------------------------------------------------------------
+    def _start_network(self) -> None:
+        z = self.d.zenoh
+        self.router_port = None
+        if z.router:
+            self.router_port = free_port()
+            self.router = open_session(router_settings(self.d, self.router_port, self.run_dir))
+        password = z.users.get(z.component_user or "") if z.users else None
+        settings = member_settings(self.d, self.router_port, "127.0.0.1", z.component_user, password)
+        self.client = genomz.connect(self.d.namespace, settings)
+
+    def _settings_for(self, spec: ProcessSpec) -> ZenohSettings:
+        z = self.d.zenoh
+        password = z.users.get(z.component_user or "") if z.users else None
+        return member_settings(self.d, self.router_port, spec.host, z.component_user, password)
+
+    # -- processes -------------------------------------------------------------------------
+    def _start_processes(self) -> None:
+        for spec in self.d.start_order():
+            self.running[spec.name] = self._prepare(spec)
+            self._spawn(self.running[spec.name])
+            self._wait_alive(spec)
+
+    def _prepare(self, spec: ProcessSpec) -> Running:
+        plan = ProcessPlan(
+            name=spec.name, ns=self.d.namespace, clock=self.d.clock,
+            zenoh=dataclasses.asdict(self._settings_for(spec)),
+            components=[ComponentPlan(spec=c.spec, base=str(self.d.base.resolve()), params=c.params,
+                                      connections=c.connections, drivers=c.drivers)
+                        for c in (self.d.components[n] for n in spec.components)])
+        plan_file = self.run_dir / f"{spec.name}.plan.json"
+        plan_file.write_text(plan.to_json())
+        return Running(spec, plan_file, self.run_dir / f"{spec.name}.log")
+
+    def _spawn(self, r: Running) -> None:
+        r.log = open(r.log_file, "a", buffering=1)
+        r.proc = subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(r.plan_file)],
+                                  stdout=r.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                  preexec_fn=_die_with_parent)
+        r.status = "running"
+
+    def _wait_alive(self, spec: ProcessSpec) -> None:
+        assert self.client is not None
+        deadline = time.monotonic() + self.alive_timeout_s
+        missing = list(spec.components)
+        while missing:
+            r = self.running[spec.name]
+            if r.proc is not None and r.proc.poll() is not None:
+                raise LaunchError(f"process {spec.name} exited with {r.proc.returncode} before "
+                                  f"{', '.join(missing)} came up\n{self._tail(r)}")
+            if time.monotonic() > deadline:
+                raise LaunchError(f"{', '.join(missing)} (process {spec.name}) did not come up "
+                                  f"within {self.alive_timeout_s:.0f} s\n{self._tail(r)}")
+            alive = set(self.client.components(timeout_s=0.5))
+            missing = [c for c in missing if c not in alive]
+            if missing:
+                time.sleep(0.1)
+
+    def _tail(self, r: Running, lines: int = 10) -> str:
+        try:
+            text = r.log_file.read_text().splitlines()[-lines:]
+        except OSError:
+            return "  (no log)"
+        return "\n".join(f"  | {line}" for line in text) or "  (empty log)"
+
+    def _supervise(self) -> None:
+        """Restart processes that exit, per policy, with backoff."""
+        while not self._stop.wait(0.1):
+            for r in list(self.running.values()):
+                if r.stopping or r.proc is None or r.proc.poll() is None or r.status == "gone":
+                    continue
+                code = r.proc.returncode
+                wanted = r.spec.restart == "always" or (r.spec.restart == "on-failure" and code != 0)
+                if not wanted or r.restarts >= r.spec.max_restarts:
+                    r.status = f"exited {code}"
+                    r.history.append(f"exited {code}, not restarted")
+                    self._say(f"process {r.spec.name} exited with {code}; not restarted "
+                              f"({r.restarts}/{r.spec.max_restarts} restarts, policy {r.spec.restart})")
+                    r.status = "gone"
+                    continue
+                delay = BACKOFF_S[min(r.restarts, len(BACKOFF_S) - 1)]
+                self._say(f"process {r.spec.name} exited with {code}; restart {r.restarts + 1}/"
+                          f"{r.spec.max_restarts} in {delay:.1f} s")
+                if self._stop.wait(delay):
+                    return
+                r.restarts += 1
+                r.history.append(f"exited {code}, restarted")
+                self._spawn(r)
+
+    def _print_table(self) -> None:
+        rows = [("process", "pid", "host", "components", "restart")]
+        for r in self.running.values():
+            rows.append((r.spec.name, str(r.proc.pid if r.proc else "-"), r.spec.host,
+                         ", ".join(r.spec.components), f"{r.spec.restart} (max {r.spec.max_restarts})"))
+        widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+        clock = f"lockstep at {self.d.rate_hz:g} Hz" if self.d.clock == "lockstep" else "realtime"
+        self._say(f"deployment {self.d.file.name}: namespace {self.d.namespace}, clock {clock}, "
+                  f"{'router' if self.d.zenoh.router else 'peers on loopback'}; logs in {self.run_dir}")
+        for row in rows:
+            self._say("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)))
+
+    # -- recording, clock, mission --------------------------------------------------------
+    def _start_recorder(self) -> None:
+        rec = self.d.record
+        if rec is None or not rec.enabled:
+            return
+        from genomz.record import META_DEPLOYMENT, Recorder
+
+        assert self.client is not None
+        path = self.run_dir / rec.path
+        self.recorder = Recorder(path, self.d.namespace, rec.topics, session=self.client.session,
+                                 metadata={META_DEPLOYMENT: {"path": str(self.d.file), "text": self.d.text}})
+        self.recorder.start()
+        self._say(f"recording to {path}")
+
+    def _start_clock(self) -> None:
+        if self.d.clock != "lockstep":
+            return
+        assert self.client is not None and self.d.rate_hz
+        self.master = ClockMaster(self.client.session, self.d.namespace, list(self.d.components),
+                                  self.d.rate_hz, pace=self.d.pace, log=self._say).start()
+
+    def _run_mission(self) -> int:
+        m = self.d.mission
+        assert m is not None and self.client is not None
+        comp, _, service = m.call.partition(".")
+        proxy = self.client.component(comp, timeout=5)
+        self._say(f"mission: {m.call}({', '.join(f'{k}={v!r}' for k, v in m.args.items())})")
+        started = time.monotonic()
+        try:
+            reply = proxy.call(service, wait=False, **m.args)
+            self._start_clock()  # in lockstep, the mission is queued before tick 0: same run every time
+            outcome = reply.wait(timeout=m.timeout_s) if isinstance(reply, genomz.Request) else reply
+        except RemoteError as e:
+            self.mission_outcome = {"status": "error", "exception": e.name, "detail": e.detail}
+            self._say(f"mission failed after {time.monotonic() - started:.1f} s: {e}")
+            return EXIT_MISSION_FAILED
+        except (NoAnswer, TimeoutError) as e:
+            self.mission_outcome = {"status": "error", "exception": type(e).__name__, "detail": str(e)}
+            self._say(f"mission failed: {e}")
+            return EXIT_MISSION_FAILED
+        self.mission_outcome = {"status": "done", "output": outcome}
+        self._say(f"mission done in {time.monotonic() - started:.1f} s: {outcome}")
+        return EXIT_OK
+
+    def _wait_for_stop(self) -> int:
+        self._start_clock()
+        self._say("running; Ctrl-C stops")
+        while not self._stop.wait(0.2):
+            if self.running and all(r.status == "gone" for r in self.running.values()):
+                self._say("every process has exited")
+                return EXIT_LAUNCH_FAILED
+        return EXIT_OK
+
+    # -- shutdown --------------------------------------------------------------------------
+    def _shutdown(self) -> None:
+        self._stop.set()
+        if self.master is not None:
+            self.master.stop()
+        if self.recorder is not None:
+            self.recorder.stop()
+        for r in self.running.values():
+            r.stopping = True
+        self._kill_components()
+        self._terminate_stragglers()
+        if self.client is not None:
+            self.client.close()
+        if self.router is not None:
+            self.router.close()
+
+    def _kill_components(self) -> None:
+        if self.client is None:
+            return
+        alive = set(self.client.components(timeout_s=0.5))
+        for name in self.d.components:
+            if name in alive:
+                try:
+                    self.client.component(name, timeout=0.5).kill()
+                except (NoAnswer, RemoteError, ValueError):
+                    pass
+
+    def _terminate_stragglers(self) -> None:
+        procs = [r for r in self.running.values() if r.proc is not None]
+        for sig, grace in ((None, GRACE_S), (signal.SIGTERM, GRACE_S), (signal.SIGKILL, GRACE_S)):
+            live = [r for r in procs if r.proc.poll() is None]
+            if not live:
+                break
+            for r in live:
+                if sig is not None:
+                    r.proc.send_signal(sig)
+            end = time.monotonic() + grace
+            while time.monotonic() < end and any(r.proc.poll() is None for r in live):
+                time.sleep(0.05)
+        for r in procs:
+            r.proc.wait()
+            if r.log:
+                r.log.close()
+
+    def _write_summary(self, code: int) -> None:
+        summary = {
+            "deployment": str(self.d.file), "namespace": self.d.namespace, "exit_code": code,
+            "mission": self.mission_outcome,
+            "processes": {n: {"restarts": r.restarts, "history": r.history,
+                              "last_exit": r.proc.returncode if r.proc else None}
+                          for n, r in self.running.items()},
+            "ticks": self.master.tick if self.master else None,
+        }
+        path = self.run_dir / "launch.json"
+        path.write_text(json.dumps(summary, indent=1, default=str))
+        restarts = {n: r.restarts for n, r in self.running.items() if r.restarts}
+        if restarts:
+            self._say("restarts: " + ", ".join(f"{n} {k}" for n, k in restarts.items()))

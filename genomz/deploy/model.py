@@ -1,0 +1,457 @@
+"""Deployment files: parsed and validated into a plain model before anything starts.
+
+A deployment (TOML) says which components run, in which processes, on which clock, with which
+drivers and parameters, over which Zenoh set-up (see ``docs/deployment.md``). :func:`load`
+refuses a bad file with a :class:`DeploymentError` naming the file, the line and the key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from genomz.model import Component, DeclarationError
+from genomz.runtime.drivers import driver_choices
+from genomz.runtime.loader import load_component
+from genomz.types import ValidationError
+
+__all__ = [
+    "Deployment", "ProcessSpec", "ComponentSpec", "ZenohSpec", "MissionSpec", "RecordSpec",
+    "DeploymentError", "load", "apply_override", "RESTART_POLICIES",
+]
+
+RESTART_POLICIES = ("never", "on-failure", "always")
+ACL_RIGHTS = ("read", "call", "write")
+
+
+class DeploymentError(ValueError):
+    """A deployment file is refused: ``file:line: key: message``."""
+
+    def __init__(self, file: str, line: int | None, key: str, message: str):
+        self.file, self.line, self.key, self.message = file, line, key, message
+        where = f"{file}:{line}" if line else file
+        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+
+
+@dataclass
+class ComponentSpec:
+    name: str
+    spec: str
+    params: dict[str, Any] = field(default_factory=dict)
+    connections: dict[str, str] = field(default_factory=dict)
+    drivers: dict[str, Any] = field(default_factory=dict)
+    declaration: Component | None = None
+
+
+@dataclass
+class ProcessSpec:
+    name: str
+    components: list[str]
+    restart: str = "never"
+    max_restarts: int = 3
+    after: list[str] = field(default_factory=list)
+    host: str = "127.0.0.1"
+    """The address this process's zenoh session binds to (127.0.0.x stand in for hosts)."""
+
+
+@dataclass
+class ZenohSpec:
+    router: bool = False
+    listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:0"])
+    connect: list[str] = field(default_factory=list)
+    users: dict[str, str] = field(default_factory=dict)
+    """user -> password; with users, every session must authenticate to the router."""
+    acl: dict[str, list[str]] = field(default_factory=dict)
+    """user -> rights among read, call, write; components' own user has all."""
+    component_user: str | None = None
+    tls: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class MissionSpec:
+    call: str
+    args: dict[str, Any] = field(default_factory=dict)
+    timeout_s: float | None = None
+
+
+@dataclass
+class RecordSpec:
+    enabled: bool = True
+    path: str = "session.mcap"
+    topics: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Deployment:
+    file: Path
+    text: str
+    namespace: str
+    clock: str
+    rate_hz: float | None
+    pace: float | None
+    zenoh: ZenohSpec
+    processes: list[ProcessSpec]
+    components: dict[str, ComponentSpec]
+    mission: MissionSpec | None
+    record: RecordSpec | None
+
+    @property
+    def base(self) -> Path:
+        return self.file.parent
+
+    def process_of(self, component: str) -> ProcessSpec:
+        return next(p for p in self.processes if component in p.components)
+
+    def start_order(self) -> list[ProcessSpec]:
+        """Processes in an order that honours ``after`` (validated acyclic)."""
+        done: list[str] = []
+        pending = list(self.processes)
+        while pending:
+            ready = next(p for p in pending if set(p.after) <= set(done))
+            done.append(ready.name)
+            pending.remove(ready)
+        return [next(p for p in self.processes if p.name == n) for n in done]
+
+
+# -- where keys are in the file -----------------------------------------------------------
+
+_HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+_KEY = re.compile(r"^\s*([A-Za-z0-9_\-\"'.]+)\s*=")
+
+
+class _Locator:
+    """Finds the line of a key path in TOML text (tomllib gives values, not positions).
+
+    The line whose full key path equals the wanted one, else the one holding its longest
+    prefix (a key inside an inline table, a table whose key is missing)."""
+
+    def __init__(self, text: str):
+        self.lines = text.splitlines()
+
+    def line(self, path: list[str]) -> int | None:
+        table: list[str] = []
+        counts: dict[str, int] = {}
+        best, best_len = None, 0
+        for i, raw in enumerate(self.lines, 1):
+            header = _HEADER.match(raw)
+            key = None if header else _KEY.match(raw)
+            if header:
+                table = [p.strip().strip('"') for p in header.group(1).split(".")]
+                if raw.lstrip().startswith("[["):
+                    name = ".".join(table)
+                    counts[name] = counts.get(name, -1) + 1
+                    table = table + [str(counts[name])]
+                full = table
+            elif key:
+                full = table + [p.strip().strip('"') for p in key.group(1).split(".")]
+            else:
+                continue
+            n = _common_prefix(full, path)
+            if n == len(full) == len(path):
+                return i
+            if n == len(full) and n > best_len:
+                best, best_len = i, n
+        return best
+
+
+def _common_prefix(a: list[str], b: list[str]) -> int:
+    n = 0
+    while n < min(len(a), len(b)) and a[n] == b[n]:
+        n += 1
+    return n
+
+
+class _Reader:
+    """Typed access to the raw dict, every refusal located in the file."""
+
+    def __init__(self, file: Path, text: str):
+        self.file = file
+        self.where = _Locator(text)
+
+    def fail(self, path: list[Any], message: str) -> DeploymentError:
+        key = ".".join(str(p) for p in path)
+        return DeploymentError(str(self.file), self.where.line([str(p) for p in path]), key, message)
+
+    def known(self, table: Mapping[str, Any], path: list[Any], allowed: tuple[str, ...]) -> None:
+        for key in table:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(allowed)})"
+                raise self.fail(path + [key], f"unknown key{hint}")
+
+    def get(self, table: Mapping[str, Any], path: list[Any], key: str, kind: type | tuple[type, ...],
+            default: Any = ...) -> Any:
+        if key not in table:
+            if default is ...:
+                raise self.fail(path + [key], "missing")
+            return default
+        value = table[key]
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or (isinstance(value, bool) and kind in (int, float)):
+            names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+            raise self.fail(path + [key], f"expected {_toml_kind(names)}, got {value!r}")
+        return value
+
+
+def _toml_kind(python_names: str) -> str:
+    return (python_names.replace("str", "a string").replace("list", "an array")
+            .replace("dict", "a table").replace("bool", "true/false").replace("float", "a number")
+            .replace("int", "an integer"))
+
+
+# -- loading ------------------------------------------------------------------------------
+
+TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record")
+
+
+def load(path: str | Path, overrides: list[str] | None = None) -> Deployment:
+    """Parse, override (``key=value``) and validate a deployment file."""
+    file = Path(path)
+    try:
+        text = file.read_text()
+    except OSError as e:
+        raise DeploymentError(str(file), None, "", f"cannot read: {e.strerror}") from e
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        line = re.search(r"line (\d+)", str(e))
+        raise DeploymentError(str(file), int(line.group(1)) if line else None, "", f"not TOML: {e}") from e
+    r = _Reader(file, text)
+    for o in overrides or []:
+        apply_override(raw, o, r)
+    return _validate(raw, r, file, text)
+
+
+def apply_override(raw: dict, override: str, r: _Reader | None = None) -> None:
+    """``a.b.c=value``: set a key, the value read as JSON when it parses, else as a string.
+    ``process.NAME.key`` addresses a process by name."""
+    key, sep, text = override.partition("=")
+    if not sep or not key.strip():
+        raise DeploymentError("--set", None, override, "expected key=value")
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = text
+    parts = key.strip().split(".")
+    node: Any = raw
+    for i, part in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            match = [p for p in node if isinstance(p, dict) and p.get("name") == part]
+            if not match:
+                raise DeploymentError("--set", None, key, f"no {'.'.join(parts[:i])} named {part!r}")
+            node = match[0]
+            continue
+        node = node.setdefault(part, {})
+        if not isinstance(node, (dict, list)):
+            raise DeploymentError("--set", None, key, f"{'.'.join(parts[:i + 1])} is not a table")
+    node[parts[-1]] = value
+
+
+def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
+    r.known(raw, [], TOP)
+    ns = r.get(raw, [], "namespace", str, "h2bis")
+    if not re.fullmatch(r"[A-Za-z0-9_\-]+", ns):
+        raise r.fail(["namespace"], "expected letters, digits, - and _ only")
+    clock, rate, pace = _clock(raw, r)
+    components = _components(raw, r, file.parent)
+    processes = _processes(raw, r, components)
+    zenoh = _zenoh(raw, r)
+    mission = _mission(raw, r, components)
+    record = _record(raw, r)
+    return Deployment(file, text, ns, clock, rate, pace, zenoh, processes, components, mission, record)
+
+
+def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None]:
+    c = r.get(raw, [], "clock", dict, {"mode": "realtime"})
+    r.known(c, ["clock"], ("mode", "rate_hz", "pace"))
+    mode = r.get(c, ["clock"], "mode", str, "realtime")
+    if mode not in ("realtime", "lockstep"):
+        raise r.fail(["clock", "mode"], f"expected realtime or lockstep, got {mode!r}")
+    rate = r.get(c, ["clock"], "rate_hz", float, 200.0 if mode == "lockstep" else None)
+    if mode == "lockstep" and not (rate and 0 < rate <= 100_000):
+        raise r.fail(["clock", "rate_hz"], f"expected a rate in (0, 100000] Hz, got {rate}")
+    pace = r.get(c, ["clock"], "pace", float, None)
+    if pace is not None and pace <= 0:
+        raise r.fail(["clock", "pace"], f"expected a positive speed-up, got {pace}")
+    return mode, rate, pace
+
+
+def _components(raw: dict, r: _Reader, base: Path) -> dict[str, ComponentSpec]:
+    out = {}
+    for name, table in r.get(raw, [], "component", dict, {}).items():
+        path = ["component", name]
+        if not isinstance(table, dict):
+            raise r.fail(path, "expected a table")
+        r.known(table, path, ("spec", "params", "connections", "drivers"))
+        spec = r.get(table, path, "spec", str)
+        try:
+            decl = load_component(spec, base)
+        except DeclarationError as e:
+            raise r.fail(path + ["spec"], f"unknown spec: {e}") from e
+        except Exception as e:  # an import error in the user's module: say so, located
+            raise r.fail(path + ["spec"], f"cannot load {spec}: {type(e).__name__}: {e}") from e
+        if decl.name != name:
+            raise r.fail(path, f"the spec declares component {decl.name!r}, not {name!r}")
+        c = ComponentSpec(name, spec, r.get(table, path, "params", dict, {}),
+                          r.get(table, path, "connections", dict, {}), r.get(table, path, "drivers", dict, {}),
+                          decl)
+        _check_component(r, path, c, decl)
+        out[name] = c
+    if not out:
+        raise r.fail(["component"], "no component declared")
+    return out
+
+
+def _check_component(r: _Reader, path: list, c: ComponentSpec, decl: Component) -> None:
+    try:
+        decl.ids.validate(c.params, "")
+    except ValidationError as e:
+        raise r.fail(path + ["params"] + ([e.path] if e.path else []), e.reason) from e
+    for local, remote in c.connections.items():
+        port = next((p for p in decl.ports if p.name == local), None)
+        if port is None or port.direction != "in":
+            raise r.fail(path + ["connections", local], f"{c.name} has no in port {local!r}")
+        if not isinstance(remote, str) or not remote.strip("/"):
+            raise r.fail(path + ["connections", local], "expected COMPONENT or COMPONENT/PORT")
+    try:
+        driver_choices(decl, c.drivers)
+    except DeclarationError as e:
+        slot = next((s for s in c.drivers if s in str(e)), None)
+        raise r.fail(path + ["drivers"] + ([slot] if slot else []), str(e).split(": ", 1)[1]) from e
+
+
+def _processes(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> list[ProcessSpec]:
+    tables = r.get(raw, [], "process", list, [])
+    out: list[ProcessSpec] = []
+    placed: dict[str, str] = {}
+    for i, t in enumerate(tables):
+        path = ["process", i]
+        if not isinstance(t, dict):
+            raise r.fail(path, "expected a table")
+        r.known(t, path, ("name", "components", "restart", "max_restarts", "after", "host"))
+        name = r.get(t, path, "name", str)
+        if any(p.name == name for p in out):
+            raise r.fail(path + ["name"], f"duplicate process name {name!r}")
+        comps = r.get(t, path, "components", list)
+        for c in comps:
+            if c not in components:
+                hint = difflib.get_close_matches(str(c), components, n=1)
+                raise r.fail(path + ["components"], f"unknown component {c!r}"
+                             + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+            if c in placed:
+                raise r.fail(path + ["components"], f"component {c!r} is already in process {placed[c]!r}")
+            placed[c] = name
+        restart = r.get(t, path, "restart", str, "never")
+        if restart not in RESTART_POLICIES:
+            raise r.fail(path + ["restart"], f"expected one of {', '.join(RESTART_POLICIES)}, got {restart!r}")
+        max_restarts = r.get(t, path, "max_restarts", int, 3)
+        if max_restarts < 0:
+            raise r.fail(path + ["max_restarts"], "expected 0 or more")
+        host = r.get(t, path, "host", str, "127.0.0.1")
+        if not re.fullmatch(r"127\.\d{1,3}\.\d{1,3}\.\d{1,3}", host):
+            raise r.fail(path + ["host"], f"expected a loopback address 127.x.y.z, got {host!r}")
+        out.append(ProcessSpec(name, comps, restart, max_restarts, r.get(t, path, "after", list, []), host))
+    unplaced = [c for c in components if c not in placed]
+    if unplaced and tables:
+        raise r.fail(["component", unplaced[0]], "not in any process")
+    if unplaced:
+        out.append(ProcessSpec("main", unplaced))  # no [[process]]: one process hosts all
+    names = [p.name for p in out]
+    for i, p in enumerate(out):
+        for a in p.after:
+            if a not in names:
+                raise r.fail(["process", i, "after"], f"unknown process {a!r}")
+    _check_acyclic(r, out)
+    return out
+
+
+def _check_acyclic(r: _Reader, processes: list[ProcessSpec]) -> None:
+    after = {p.name: p.after for p in processes}
+    state: dict[str, int] = {}
+
+    def visit(n: str, trail: list[str]) -> None:
+        if state.get(n) == 1:
+            cycle = trail[trail.index(n):] + [n]
+            idx = next(i for i, p in enumerate(processes) if p.name == cycle[0])
+            raise r.fail(["process", idx, "after"], f"cycle in after: {' -> '.join(cycle)}")
+        if state.get(n) == 2:
+            return
+        state[n] = 1
+        for m in after[n]:
+            visit(m, trail + [n])
+        state[n] = 2
+
+    for p in processes:
+        visit(p.name, [])
+
+
+def _zenoh(raw: dict, r: _Reader) -> ZenohSpec:
+    z = r.get(raw, [], "zenoh", dict, {})
+    path = ["zenoh"]
+    r.known(z, path, ("router", "listen", "connect", "users", "acl", "component_user", "tls"))
+    spec = ZenohSpec(router=r.get(z, path, "router", bool, False),
+                     listen=r.get(z, path, "listen", list, ["tcp/127.0.0.1:0"]),
+                     connect=r.get(z, path, "connect", list, []),
+                     users=r.get(z, path, "users", dict, {}),
+                     acl=r.get(z, path, "acl", dict, {}),
+                     component_user=r.get(z, path, "component_user", str, None),
+                     tls=r.get(z, path, "tls", dict, {}))
+    for i, e in enumerate(spec.listen + spec.connect):
+        if not isinstance(e, str) or "/" not in e:
+            raise r.fail(path + ["listen" if i < len(spec.listen) else "connect"],
+                         f"expected endpoints like tcp/127.0.0.1:7447, got {e!r}")
+    if (spec.users or spec.acl) and not spec.router:
+        raise r.fail(path + ["users"], "authentication and access control need router = true")
+    if spec.users and spec.component_user not in spec.users:
+        raise r.fail(path + ["component_user"], "expected the user (one of users) the components connect as")
+    for user, rights in spec.acl.items():
+        if user not in spec.users:
+            raise r.fail(path + ["acl", user], "not one of users")
+        bad = [x for x in rights if x not in ACL_RIGHTS]
+        if bad:
+            raise r.fail(path + ["acl", user], f"unknown right {bad[0]!r} (rights: {', '.join(ACL_RIGHTS)})")
+    r.known(spec.tls, path + ["tls"], ("root_ca_certificate", "listen_certificate", "listen_private_key"))
+    return spec
+
+
+def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> MissionSpec | None:
+    m = r.get(raw, [], "mission", dict, None)
+    if m is None:
+        return None
+    path = ["mission"]
+    r.known(m, path, ("call", "args", "timeout_s"))
+    call = r.get(m, path, "call", str)
+    comp, _, service = call.partition(".")
+    if comp not in components:
+        raise r.fail(path + ["call"], f"unknown component {comp!r}")
+    decl = components[comp].declaration
+    assert decl is not None
+    try:
+        s = decl.service(service)
+    except KeyError:
+        hint = difflib.get_close_matches(service, [x.name for x in decl.services], n=1)
+        raise r.fail(path + ["call"], f"{comp} has no service {service!r}"
+                     + (f" (did you mean {hint[0]!r}?)" if hint else "")) from None
+    args = r.get(m, path, "args", dict, {})
+    try:
+        decl.inputs_of(s).validate(args, "")
+    except ValidationError as e:
+        raise r.fail(path + ["args"] + ([e.path] if e.path else []), e.reason) from e
+    timeout = r.get(m, path, "timeout_s", float, None)
+    return MissionSpec(call, args, timeout)
+
+
+def _record(raw: dict, r: _Reader) -> RecordSpec | None:
+    rec = r.get(raw, [], "record", dict, None)
+    if rec is None:
+        return None
+    path = ["record"]
+    r.known(rec, path, ("enabled", "path", "topics"))
+    return RecordSpec(r.get(rec, path, "enabled", bool, True), r.get(rec, path, "path", str, "session.mcap"),
+                      r.get(rec, path, "topics", list, []))

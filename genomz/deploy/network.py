@@ -1,0 +1,109 @@
+"""The zenoh set-up of a deployment: peers on loopback, or a router with users and an ACL.
+
+Without a router, every process is a peer on loopback (multicast scouting on ``lo`` only).
+With ``router = true`` the launcher runs an embedded router; processes connect to it as
+clients, each from its own address (``process.host``, 127.0.0.x standing in for hosts), with
+multicast off, so that all traffic crosses the router. With ``users`` the router demands a
+user name and password, and with ``acl`` it enforces rights per user (default: deny):
+
+- ``read``: subscribe to anything of the namespace, query ports, interfaces and liveliness;
+- ``call``: send requests (``<ns>/*/rq/**``) and receive their replies;
+- ``write``: publish on ports (``<ns>/*/port/**``), i.e. feed in ports by hand.
+
+The components' own user (``component_user``) may do everything. A denied message is dropped
+by the router: the client sees silence, and says "not running, or access denied".
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from pathlib import Path
+
+from genomz.deploy.model import Deployment
+from genomz.transport import ZenohSettings
+
+__all__ = ["free_port", "router_settings", "member_settings", "acl_config"]
+
+ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
+                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def _verbatim_keys(ns: str) -> list[str]:
+    """Keys with '@' chunks, which '**' does not match: they must be named."""
+    return [f"{ns}/@alive/**", f"{ns}/@clock", f"{ns}/@clock/**", f"{ns}/*/@interface",
+            f"{ns}/*/rq/@result/*"]
+
+
+def acl_config(d: Deployment) -> dict:
+    ns = d.namespace
+    everything = ["**"] + _verbatim_keys(ns)
+    rules = [
+        {"id": "all", "permission": "allow", "flows": ["ingress", "egress"], "messages": ALL_MESSAGES,
+         "key_exprs": everything},
+        {"id": "read-declare", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+         "key_exprs": [f"{ns}/**"] + _verbatim_keys(ns)},
+        {"id": "read-query", "permission": "allow", "flows": ["ingress"], "messages": ["query"],
+         "key_exprs": [f"{ns}/*/port/**", f"{ns}/*/@interface"]},
+        {"id": "read-receive", "permission": "allow", "flows": ["egress"],
+         "messages": ["put", "delete", "reply", "liveliness_token"],
+         "key_exprs": [f"{ns}/*/port/**", f"{ns}/*/trace/**", f"{ns}/*/@interface"] + _verbatim_keys(ns)[:3]},
+        {"id": "call", "permission": "allow", "flows": ["ingress", "egress"], "messages": ["query", "reply"],
+         "key_exprs": [f"{ns}/*/rq/*", f"{ns}/*/rq/@result/*"]},
+        {"id": "write", "permission": "allow", "flows": ["ingress"], "messages": ["put"],
+         "key_exprs": [f"{ns}/*/port/**"]},
+    ]
+    users = dict(d.zenoh.acl)
+    users[d.zenoh.component_user or ""] = ["all"]
+    subjects, policies = [], []
+    for user, rights in users.items():
+        if not user:
+            continue
+        subjects.append({"id": f"user-{user}", "usernames": [user]})
+        rule_ids = ["all"] if rights == ["all"] else [
+            rid for right in rights for rid in ({"read": ["read-declare", "read-query", "read-receive"],
+                                                 "call": ["call"], "write": ["write"]}[right])]
+        policies.append({"id": f"policy-{user}", "rules": rule_ids, "subjects": [f"user-{user}"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
+
+
+def router_settings(d: Deployment, port: int, run_dir: Path) -> ZenohSettings:
+    extra: dict[str, str] = {}
+    if d.zenoh.users:
+        users_file = run_dir / "zenoh-users.txt"
+        users_file.write_text("".join(f"{u}:{p}\n" for u, p in d.zenoh.users.items()))
+        users_file.chmod(0o600)
+        extra["transport/auth/usrpwd/dictionary_file"] = json.dumps(str(users_file))
+    if d.zenoh.acl:
+        extra["access_control"] = json.dumps(acl_config(d))
+    scheme = "tls" if d.zenoh.tls else "tcp"
+    if d.zenoh.tls:
+        for key in ("listen_certificate", "listen_private_key", "root_ca_certificate"):
+            if key in d.zenoh.tls:
+                extra[f"transport/link/tls/{key}"] = json.dumps(str(d.base / d.zenoh.tls[key]))
+    return ZenohSettings(mode="router", listen=[f"{scheme}/127.0.0.1:{port}"], multicast=False, extra=extra)
+
+
+def member_settings(d: Deployment, router_port: int | None, host: str, user: str | None = None,
+                    password: str | None = None) -> ZenohSettings:
+    """Settings of a process (or the launcher's client) of this deployment."""
+    if router_port is None:
+        listen = [f"tcp/{host}:0"] if host != "127.0.0.1" else list(d.zenoh.listen)
+        return ZenohSettings(listen=listen, connect=list(d.zenoh.connect))
+    scheme = "tls" if d.zenoh.tls else "tcp"
+    extra: dict[str, str] = {}
+    if user:
+        extra["transport/auth/usrpwd/user"] = json.dumps(user)
+        extra["transport/auth/usrpwd/password"] = json.dumps(password or "")
+    if d.zenoh.tls and "root_ca_certificate" in d.zenoh.tls:
+        extra["transport/link/tls/root_ca_certificate"] = json.dumps(str(d.base / d.zenoh.tls["root_ca_certificate"]))
+    return ZenohSettings(mode="client", listen=[], multicast=False, extra=extra,
+                         connect=[f"{scheme}/127.0.0.1:{router_port}#bind={host}:0"])

@@ -1,0 +1,99 @@
+"""genomz check: every refusal names the file, the line and the key; --set overrides."""
+
+import subprocess
+import sys
+
+import pytest
+
+from genomz.deploy.model import DeploymentError, load
+from tests.support import ROOT
+
+FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
+
+
+def line_of(fixture: str, text: str) -> int:
+    lines = (FIXTURES / fixture).read_text().splitlines()
+    return next(i for i, line in enumerate(lines, 1) if text in line)
+
+
+CASES = [
+    ("unknown_key.toml", "process.0.restrat", "restrat", "unknown key (did you mean 'restart'?)"),
+    ("unknown_component.toml", "process.0.components", "dmeo", "unknown component 'dmeo' (did you mean 'demo'?)"),
+    ("unknown_spec.toml", "component.demo.spec", "nowhere", "unknown spec"),
+    ("duplicate_process.toml", "process.1.name", None, "duplicate process name 'p'"),
+    ("duplicate_placement.toml", "process.1.components", None, "component 'demo' is already in process 'p'"),
+    ("bad_rate.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got 0.0"),
+    ("bad_period.toml", "component.bad_period.spec", "spec", "period_s must be > 0"),
+    ("unknown_driver.toml", "component.driven.drivers.motor", "drivers", "unknown driver 'warp' for motor (one of fake, noisy)"),
+    ("cycle.toml", "process.0.after", 'after = ["b"]', "cycle in after: a -> b -> a"),
+    ("unknown_after.toml", "process.0.after", "nobody", "unknown process 'nobody'"),
+    ("bad_param.toml", "component.demo.params.speed", "params", "expected a number"),
+    ("bad_mission.toml", "mission.call", "GotoPositon", "demo has no service 'GotoPositon' (did you mean 'GotoPosition'?)"),
+]
+
+
+@pytest.mark.parametrize("fixture,key,marker,message", CASES, ids=[c[0] for c in CASES])
+def test_each_refusal_names_file_line_and_key(fixture, key, marker, message):
+    with pytest.raises(DeploymentError) as e:
+        load(FIXTURES / fixture)
+    err = e.value
+    assert err.file.endswith(fixture) and err.key == key and message in err.message, str(err)
+    if marker is not None:
+        assert err.line == line_of(fixture, marker), str(err)
+    else:
+        assert err.line is not None
+
+
+def test_second_process_line_is_its_own():
+    with pytest.raises(DeploymentError) as e:
+        load(FIXTURES / "duplicate_process.toml")
+    assert e.value.line == 6  # the second [[process]]'s name, not the first's
+
+
+def test_not_toml_names_the_line():
+    with pytest.raises(DeploymentError) as e:
+        load(FIXTURES / "not_toml.toml")
+    assert e.value.line == 2 and "not TOML" in e.value.message
+
+
+def test_check_verb_exit_codes_and_message():
+    bad = subprocess.run([sys.executable, "-m", "genomz.cli", "check", str(FIXTURES / "unknown_key.toml")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2
+    assert f"unknown_key.toml:{line_of('unknown_key.toml', 'restrat')}: process.0.restrat: unknown key" in bad.stderr
+    good = subprocess.run([sys.executable, "-m", "genomz.cli", "check", "deploy/demo.toml"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert good.returncode == 0 and "ok" in good.stdout
+
+
+def test_set_overrides_any_key_with_json_values():
+    d = load(ROOT / "deploy" / "demo.toml", ["component.demo.params.speed=0.25", "namespace=other",
+                                            'clock={"mode": "lockstep", "rate_hz": 50}',
+                                            "process.motion.restart=always", "mission.args.position=-2"])
+    assert d.components["demo"].params == {"speed": 0.25}
+    assert d.namespace == "other" and d.clock == "lockstep" and d.rate_hz == 50.0
+    assert d.processes[0].restart == "always" and d.mission.args == {"position": -2}
+    with pytest.raises(DeploymentError, match="expected a number"):
+        load(ROOT / "deploy" / "demo.toml", ["component.demo.params.speed=fast"])
+    with pytest.raises(DeploymentError, match="no process named 'nope'"):
+        load(ROOT / "deploy" / "demo.toml", ["process.nope.restart=always"])
+
+
+def test_processes_start_in_after_order(tmp_path):
+    f = tmp_path / "d.toml"
+    f.write_text("""
+[[process]]
+name = "c"
+components = ["demo"]
+after = ["a", "b"]
+[[process]]
+name = "b"
+components = []
+after = ["a"]
+[[process]]
+name = "a"
+components = []
+[component.demo]
+spec = "components/demo.py"
+""")
+    assert [p.name for p in load(f).start_order()] == ["a", "b", "c"]
