@@ -723,6 +723,8 @@ def _add_own_verbs(sub: Any) -> None:
     doc.set_defaults(func=_doc)
 
     call = sub.add_parser("call", help="call a service: COMP.SERVICE [name=value | value ...]",
+                          usage="genomz call COMP.SERVICE [name=value | value ...] [--input JSON] [--json] "
+                                "[--no-wait] [--timeout S] [--ns NS]",
                           description="Arguments: name=value (JSON when it parses, else a string), "
                                       "or values in declaration order, or --input JSON.")
     call.add_argument("target", metavar="COMP.SERVICE")
