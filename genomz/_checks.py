@@ -28,7 +28,9 @@ def check_component(c: Component) -> None:
     for t in c.tasks:
         if t.period_s is not None and not t.period_s > 0:
             raise DeclarationError(f"{c.name}: task {t.name}: period_s must be > 0, got {t.period_s}")
-        for codel in (t.start, t.stop):
+        if t.cycle is not None and t.period_s is None:
+            raise DeclarationError(f"{c.name}: task {t.name}: a cycle codel needs a period")
+        for codel in (t.start, t.stop, t.cycle):
             if codel:
                 _check_codel(c, codel, f"task {t.name}", inputs=(), outputs=(), locals_=())
     for name, d in c.drivers.items():

@@ -153,13 +153,16 @@ class Codel:
 @dataclass(frozen=True)
 class Task:
     """An execution task: a thread that runs its activities every ``period_s`` (``None``: as
-    requests come), with optional permanent ``start``/``stop`` codels run at launch and exit."""
+    requests come), with optional permanent ``start``/``stop`` codels run at launch and exit,
+    and an optional permanent ``cycle`` codel run at every period before the activities (the
+    task's own loop: sensor reading, servo loops, watchdogs; GenoM's permanent activity)."""
 
     name: str
     period_s: float | None = None
     start: Codel | None = None
     stop: Codel | None = None
     doc: str = ""
+    cycle: Codel | None = None
 
 
 @dataclass(frozen=True)

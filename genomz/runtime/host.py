@@ -99,7 +99,8 @@ class ComponentHost:
         self.drivers = build_drivers(c, self._driver_config, self.ports, self.clock, self._log)
         self.tasks = {t.name: ExecTask(t, self.clock, self._caller(t.start, f"task {t.name} start"),
                                        self._caller(t.stop, f"task {t.name} stop"),
-                                       self._on_finished, self._log)
+                                       self._on_finished, self._log,
+                                       self._caller(t.cycle, f"task {t.name} cycle"))
                       for t in c.tasks}
         self._plans = {s.name: _plan(c, s, self._caller) for s in c.services}
         if lockstep:

@@ -5,6 +5,10 @@ ends past its next deadline counts one overrun, and every deadline already misse
 (counted in ``skipped``): the task resumes on the period grid, never with a burst of catch-up
 cycles. A task without a period runs a cycle whenever a request arrives, and again right away
 while an activity is running (``pause::`` then means "wait for the next event").
+
+A periodic task's permanent ``cycle`` codel, if declared, runs at every period before the
+activities; an exception in it is logged (the first, then one in :data:`CYCLE_ERROR_LOG_EVERY`)
+and the task goes on with its next period.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from genomz.runtime.clock import Clock
 from genomz.runtime.codels import CodelCaller
 
 __all__ = ["ExecTask", "LatenessHistogram"]
+
+CYCLE_ERROR_LOG_EVERY = 1000
 
 
 class LatenessHistogram:
@@ -53,12 +59,14 @@ class LatenessHistogram:
 class ExecTask:
     def __init__(self, decl: Task, clock: Clock, start: CodelCaller | None,
                  stop: CodelCaller | None, on_finished: Callable[[ActivityInstance], None],
-                 on_error: Callable[[str], None]):
+                 on_error: Callable[[str], None], cycle: CodelCaller | None = None):
         self.decl = decl
         self.name = decl.name
         self.clock = clock
         self._start_codel = start
         self._stop_codel = stop
+        self._cycle_codel = cycle
+        self.cycle_errors = 0
         self._on_finished = on_finished
         self._on_error = on_error
         self._lock = threading.Lock()
@@ -135,6 +143,8 @@ class ExecTask:
 
     def _cycle(self, now_s: float) -> None:
         t0 = self.clock.now_s()
+        if self._cycle_codel is not None:
+            self._call_cycle(self._cycle_codel)
         self._admit_ready()
         for inst in list(self.running):
             if inst.step(now_s):
@@ -173,6 +183,14 @@ class ExecTask:
             a.end_unstarted(exception_reply("genomz::interrupted", by=by))
             self._on_finished(a)
         self.running.clear()
+
+    def _call_cycle(self, caller: CodelCaller) -> None:
+        try:
+            caller.call()
+        except Exception as e:  # the task's loop goes on; the error is reported, not lost
+            self.cycle_errors += 1
+            if self.cycle_errors % CYCLE_ERROR_LOG_EVERY == 1:
+                self._on_error(f"{caller.label}: {type(e).__name__}: {e} (error {self.cycle_errors})")
 
     def _call_permanent(self, caller: CodelCaller) -> bool:
         try:
