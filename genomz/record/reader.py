@@ -3,36 +3,33 @@
 A killed recorder leaves a file without summary or footer, its last record cut short. The
 reader streams records in file order and stops quietly at the first one that the file does not
 hold whole; :attr:`RecordingReader.closed` then stays False.
+
+Messages are parsed one at a time as they are asked for (a chunk is decompressed when its first
+message is wanted, its records parsed lazily, message indexes skipped unparsed), so a caller
+with deadlines, such as replay, decides when the reading happens.
 """
 
 from __future__ import annotations
 
-import json
 import os
+import struct
 from dataclasses import dataclass
-from typing import BinaryIO, Iterator
+from io import BytesIO
+from typing import Iterator
 
-from mcap.exceptions import EndOfFile
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import InvalidMagic
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import get_chunk_data_stream
 
 from genomz.record.layout import META_RECORDING, KeyInfo, classify_key
 
 __all__ = ["RecordingReader", "RecordedMessage", "recorded_ns", "time_range_ns"]
 
-
-class _WholeReads:
-    """A file whose short reads raise :class:`EndOfFile`: a record cut by the end of the file
-    is never parsed half."""
-
-    def __init__(self, f: BinaryIO):
-        self._f = f
-
-    def read(self, n: int) -> bytes:
-        data = self._f.read(n)
-        if len(data) < n:
-            raise EndOfFile()
-        return data
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEADER = struct.Struct("<BQ")
+_MESSAGE_HEADER = struct.Struct("<HIQQ")
 
 
 @dataclass(frozen=True)
@@ -57,59 +54,91 @@ class RecordingReader:
         """True once the footer was read: the recorder stopped properly."""
         self.chunks = 0
         """Complete chunks read."""
+        self._infos: dict[int, KeyInfo] = {}
 
     def messages(self) -> Iterator[RecordedMessage]:
-        infos: dict[int, KeyInfo] = {}
-        for r in self._flat_records():
-            if isinstance(r, Message):
-                channel = self.channels[r.channel_id]
-                yield RecordedMessage(channel.topic, infos[channel.id],
-                                      self.schemas.get(channel.schema_id), channel, r)
-            elif isinstance(r, Channel):
-                self.channels[r.id] = r
-                infos[r.id] = classify_key(r.topic)
-            elif isinstance(r, Schema):
-                self.schemas[r.id] = r
-            elif isinstance(r, Metadata):
-                self.metadata.append(r)
-            elif isinstance(r, Footer):
-                self.closed = True
-
-    def _flat_records(self) -> Iterator[object]:
-        for record in _complete_records(self.path):
-            if isinstance(record, Chunk):
+        for opcode, body in _complete_records(self.path):
+            if opcode == Opcode.CHUNK:
                 self.chunks += 1
-                yield from breakup_chunk(record)
+                yield from self._chunk_messages(body)
+            elif opcode == Opcode.FOOTER:
+                self.closed = True
             else:
-                yield record
+                self._take(opcode, body)
 
-    def read_all(self) -> list[RecordedMessage]:
-        return list(self.messages())
+    def _chunk_messages(self, body: bytes) -> Iterator[RecordedMessage]:
+        stream, size = get_chunk_data_stream(Chunk.read(_stream(body)))
+        data = stream.read(size)
+        for opcode, record in _records_in(data):
+            if opcode == Opcode.MESSAGE:
+                yield self._message(record)
+            else:
+                self._take(opcode, record)
 
-    def metadata_named(self, name: str) -> list[dict[str, str]]:
-        return [dict(m.metadata) for m in self.metadata if m.name == name]
+    def _message(self, record: memoryview) -> RecordedMessage:
+        channel_id, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(record)
+        message = Message(channel_id=channel_id, log_time=log_time, data=bytes(record[_MESSAGE_HEADER.size:]),
+                          publish_time=publish_time, sequence=sequence)
+        channel = self.channels[channel_id]
+        return RecordedMessage(channel.topic, self._infos[channel_id],
+                               self.schemas.get(channel.schema_id), channel, message)
 
-    def schema_json(self, schema: Schema | None) -> dict:
-        return json.loads(schema.data) if schema is not None and schema.data else {}
+    def _take(self, opcode: int, body: bytes | memoryview) -> None:
+        """Keep a schema, channel or metadata record; skip the others (indexes, statistics)."""
+        if opcode == Opcode.SCHEMA:
+            schema = Schema.read(_stream(body))
+            self.schemas[schema.id] = schema
+        elif opcode == Opcode.CHANNEL:
+            channel = Channel.read(_stream(body))
+            self.channels[channel.id] = channel
+            self._infos[channel.id] = classify_key(channel.topic)
+        elif opcode == Opcode.METADATA:
+            self.metadata.append(Metadata.read(_stream(body)))
 
 
-def _complete_records(path: str) -> Iterator[object]:
-    """The file's records, chunks left whole, up to the first one cut by the end of the file."""
+def _stream(body: bytes | memoryview) -> ReadDataStream:
+    return ReadDataStream(BytesIO(body))
+
+
+def _complete_records(path: str) -> Iterator[tuple[int, bytes]]:
+    """``(opcode, body)`` of the file's top-level records, up to the footer, or up to the
+    first record that the end of the file cuts short."""
     with open(path, "rb") as f:
-        records = StreamReader(_WholeReads(f), emit_chunks=True).records  # type: ignore[arg-type]
-        try:
-            yield from records
-        except EndOfFile:
-            return
+        magic = f.read(len(MAGIC))
+        if magic != MAGIC:
+            raise InvalidMagic(magic)
+        while True:
+            header = f.read(_RECORD_HEADER.size)
+            if len(header) < _RECORD_HEADER.size:
+                return
+            opcode, length = _RECORD_HEADER.unpack(header)
+            body = f.read(length)
+            if len(body) < length:
+                return
+            yield opcode, body
+            if opcode == Opcode.FOOTER:
+                return
+
+
+def _records_in(data: bytes) -> Iterator[tuple[int, memoryview]]:
+    view = memoryview(data)
+    pos, end = 0, len(data)
+    while pos + _RECORD_HEADER.size <= end:
+        opcode, length = _RECORD_HEADER.unpack_from(view, pos)
+        pos += _RECORD_HEADER.size
+        yield opcode, view[pos:pos + length]
+        pos += length
 
 
 def recorded_ns(path: str | os.PathLike[str]) -> str:
     """The namespace the recorder was given ('' if the file does not say). The recorder writes
     its metadata before the first chunk, so this reads only the head of the file."""
-    for record in _complete_records(os.fspath(path)):
-        if isinstance(record, Metadata) and record.name == META_RECORDING:
-            return record.metadata.get("ns", "")
-        if isinstance(record, Chunk):
+    for opcode, body in _complete_records(os.fspath(path)):
+        if opcode == Opcode.METADATA:
+            metadata = Metadata.read(_stream(body))
+            if metadata.name == META_RECORDING:
+                return metadata.metadata.get("ns", "")
+        elif opcode == Opcode.CHUNK:
             break
     return ""
 
@@ -117,8 +146,9 @@ def recorded_ns(path: str | os.PathLike[str]) -> str:
 def time_range_ns(path: str | os.PathLike[str]) -> tuple[int, int] | None:
     """First and last log times of the complete chunks, without decompressing them."""
     start = end = None
-    for record in _complete_records(os.fspath(path)):
-        if isinstance(record, Chunk):
-            start = record.message_start_time if start is None else min(start, record.message_start_time)
-            end = record.message_end_time if end is None else max(end, record.message_end_time)
+    for opcode, body in _complete_records(os.fspath(path)):
+        if opcode == Opcode.CHUNK:
+            chunk_start, chunk_end = struct.unpack_from("<QQ", body)
+            start = chunk_start if start is None else min(start, chunk_start)
+            end = chunk_end if end is None else max(end, chunk_end)
     return None if start is None else (start, end)

@@ -2,9 +2,10 @@
 
 The schedule is absolute: message ``i`` goes out at ``t_start + (log_i - log_0) / rate`` on the
 monotonic clock, ``log_0`` the first message of the recording (after ``start_offset_s``), so
-errors never accumulate. The sender sleeps until just before each deadline, then spins. A
-reader thread decodes the file ahead of the sender, so chunk decompression does not delay a
-deadline. Port data (and undeclared keys) are republished byte for byte; the clock only with
+errors never accumulate. The sender sleeps until just before each deadline, then spins. It
+reads the file itself, one message at a time, ahead of time and only while the next deadline
+is far enough (a reader thread would take the GIL at the wrong moments: decompressing a chunk
+holds it). Port data (and undeclared keys) are republished byte for byte; the clock only with
 ``clock``; recorded requests (trace channels) only with ``requests``, and then re-issued as real
 requests through the client, in order, on their own thread.
 """
@@ -17,8 +18,9 @@ import queue
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
 
 import zenoh
 
@@ -30,14 +32,20 @@ from genomz.types import decode
 
 __all__ = ["ReplayOptions", "ReplayStats", "replay"]
 
-SPIN_MIN_S, SPIN_MAX_S = 0.001, 0.005
+SPIN_MIN_S, SPIN_MAX_S = 0.002, 0.005
 """Bounds of how long before a deadline the sender stops sleeping and spins (see _Waiter)."""
 SPIN_DECAY = 0.98
 """Per wait, how much of the spin margin a sleep that woke on time lets go."""
 LEAD_S = 0.05
-"""Delay between the start of the replay and its first message."""
+"""Delay between the end of the first read-ahead and the first message."""
 READ_AHEAD = 10_000
-"""Messages the reader thread may decode ahead of the sender."""
+"""Messages read ahead of the sender, at most."""
+PREFILL_S = 0.05
+"""How long reading ahead may take before the first message (a file read again and again for
+a short loop never ends)."""
+READ_SLACK_S = 0.002
+"""Reading ahead goes on only while the next deadline is this much beyond the spin margin (a
+chunk's decompression takes about a millisecond per MiB)."""
 PROGRESS_PERIOD_S = 0.25
 COMPONENT_TIMEOUT_S = 5.0
 
@@ -80,7 +88,7 @@ class _Item:
     info: KeyInfo
     loop: int
     publisher: zenoh.Publisher | None
-    """Declared by the reader thread, ahead of time; None for a request."""
+    """Declared ahead of time; None for a request."""
 
 
 _END = object()
@@ -94,15 +102,13 @@ def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(
     stop = stop or threading.Event()
     stats = ReplayStats()
     client = Client(options.ns or recorded_ns(path) or None, settings)
-    feeder = _Feeder(os.fspath(path), options, client.session, stop)
+    schedule = _Schedule(os.fspath(path), options, client.session)
     requester = _Requester(client, stats)
     progress = _Progress(path, options) if options.progress else None
-    feeder.start()
     try:
-        _send_all(feeder.items, options.rate, stop, requester, stats, progress)
+        _send_all(schedule, options.rate, _Waiter(stop), requester, stats, progress)
     finally:
-        stop.set()
-        feeder.close()
+        schedule.close()
         requester.close()
         client.close()
         if progress:
@@ -110,15 +116,14 @@ def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(
     return stats
 
 
-def _send_all(items: queue.Queue, rate: float, stop: threading.Event, requester: "_Requester",
+def _send_all(schedule: "_Schedule", rate: float, waiter: "_Waiter", requester: "_Requester",
               stats: ReplayStats, progress: "_Progress | None") -> None:
-    waiter = _Waiter(stop)
+    prefill_until_s = time.perf_counter() + PREFILL_S
+    schedule.read_ahead(lambda: time.perf_counter() < prefill_until_s)
     start_s = time.perf_counter() + LEAD_S
-    while True:
-        item = _next_item(items, stop)
-        if item is None:
-            return
+    while (item := schedule.next()) is not None:
         deadline_s = start_s + item.offset_ns / 1e9 / rate
+        schedule.read_ahead(lambda: deadline_s - time.perf_counter() > waiter.margin_s + READ_SLACK_S)
         if not waiter.wait_until(deadline_s):
             return
         if item.publisher is None:
@@ -132,21 +137,10 @@ def _send_all(items: queue.Queue, rate: float, stop: threading.Event, requester:
             progress.show(time.perf_counter() - start_s, stats)
 
 
-def _next_item(items: queue.Queue, stop: threading.Event) -> "_Item | None":
-    """The next item, or None at the end or once stopped."""
-    while not stop.is_set():
-        try:
-            item = items.get(timeout=0.1)
-        except queue.Empty:
-            continue
-        return None if item is _END else item
-    return None
-
-
 class _Waiter:
     """Waits until a deadline: sleeps, then spins for a margin that follows how late sleeps
-    wake up (on a busy or virtual machine, now and then by 2 ms or more): it jumps to the worst
-    recent oversleep and decays slowly, within [SPIN_MIN_S, SPIN_MAX_S]."""
+    wake up (on a busy or virtual machine, now and then by 2 ms or more): it jumps to twice a
+    late wake-up and decays slowly, within [SPIN_MIN_S, SPIN_MAX_S]."""
 
     def __init__(self, stop: threading.Event):
         self._stop = stop
@@ -162,7 +156,7 @@ class _Waiter:
             self._follow(time.perf_counter() - woke_at_s)
         while time.perf_counter() < deadline_s:
             pass
-        return True
+        return not self._stop.is_set()
 
     def _follow(self, oversleep_s: float) -> None:
         wanted_s = 2 * oversleep_s
@@ -170,58 +164,50 @@ class _Waiter:
 
 
 # -- reading ahead ---------------------------------------------------------------------------
-class _Feeder:
-    """The reader thread: puts the items of every loop on :attr:`items`, then ``_END``, and
-    declares each key's publisher before its first item (a declaration takes time)."""
+class _Schedule:
+    """The items to send, in order, for every loop: read from the file on demand, and ahead
+    of time by :meth:`read_ahead`. Each key's publisher is declared when its first item is read
+    (a declaration takes time)."""
 
-    def __init__(self, path: str, options: ReplayOptions, session: zenoh.Session, stop: threading.Event):
+    def __init__(self, path: str, options: ReplayOptions, session: zenoh.Session):
         self.path = path
         self.options = options
-        self.items: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
         self._session = session
-        self._stop = stop
         self._from_ns = recorded_ns(path)
         self._publishers: dict[str, zenoh.Publisher] = {}
-        self._thread = threading.Thread(target=self._run, name="replay-reader", daemon=True)
+        self._ahead: deque[_Item] = deque()
+        self._items = self._all_loops()
+        self._exhausted = False
 
-    def start(self) -> None:
-        self._thread.start()
+    def next(self) -> _Item | None:
+        if not self._ahead:
+            self.read_ahead(lambda: not self._ahead)
+        return self._ahead.popleft() if self._ahead else None
+
+    def read_ahead(self, while_: Callable[[], bool]) -> None:
+        """Read items while ``while_()`` holds, up to READ_AHEAD of them."""
+        while not self._exhausted and len(self._ahead) < READ_AHEAD and while_():
+            item = next(self._items, None)
+            if item is None:
+                self._exhausted = True
+            else:
+                self._ahead.append(item)
 
     def close(self) -> None:
-        """Once ``stop`` is set: let the thread end, and undeclare the publishers."""
-        try:
-            while True:
-                self.items.get_nowait()
-        except queue.Empty:
-            pass
-        self._thread.join()
         for p in self._publishers.values():
             p.undeclare()
 
-    def _run(self) -> None:
-        try:
-            base_ns, loop = 0, 0
-            while not self._stop.is_set():
-                span_ns, sent = 0, 0
-                for item in self._loop_items(base_ns, loop):
-                    if not self._put(item):
-                        return
-                    span_ns, sent = item.offset_ns - base_ns, sent + 1
-                if not self.options.loop or sent == 0:
-                    break
-                base_ns += span_ns + (span_ns // max(1, sent - 1))  # a mean interval between loops
-                loop += 1
-        finally:
-            self._put(_END)
-
-    def _put(self, item: object) -> bool:
-        while not self._stop.is_set():
-            try:
-                self.items.put(item, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
+    def _all_loops(self) -> Iterator[_Item]:
+        base_ns, loop = 0, 0
+        while True:
+            span_ns, sent = 0, 0
+            for item in self._loop_items(base_ns, loop):
+                yield item
+                span_ns, sent = item.offset_ns - base_ns, sent + 1
+            if not self.options.loop or sent == 0:
+                return
+            base_ns += span_ns + (span_ns // max(1, sent - 1))  # a mean interval between loops
+            loop += 1
 
     def _loop_items(self, base_ns: int, loop: int) -> Iterator[_Item]:
         start_ns: int | None = None
