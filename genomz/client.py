@@ -81,7 +81,11 @@ class Client:
 
     def __init__(self, ns: str | None = None, settings: ZenohSettings | None = None):
         self.ns = ns or default_ns()
-        self.session = open_session(settings)
+        try:
+            self.session = open_session(settings)
+        except zenoh.ZError as e:  # a router that refuses our credentials, or none there
+            reason = str(e).split("  at ")[0].strip()
+            raise NoAnswer(f"no answer from the zenoh network (not running, or access denied): {reason}") from e
         self._readers: list[PortReader] = []
 
     def close(self) -> None:

@@ -23,8 +23,9 @@ Payloads are MessagePack. A port sample is ``[timestamp_s, seq, value]``; a requ
 
 Sessions: peers on loopback that find each other by multicast scouting restricted to the
 loopback interface (no router, nothing leaves the machine). ``GENOMZ_ZENOH_CONNECT`` (comma
-separated endpoints) adds explicit peers or a router; ``GENOMZ_ZENOH_CONFIG`` names a JSON5
-file that replaces the whole configuration. Every session opened here is closed at interpreter
+separated endpoints) makes the session a client of those (a deployment's router),
+``GENOMZ_ZENOH_USER``/``GENOMZ_ZENOH_PASSWORD`` give credentials, ``GENOMZ_ZENOH_CONFIG`` names
+a JSON5 file that replaces the whole configuration. Every session opened here is closed at interpreter
 exit at the latest, because an open zenoh session hangs the interpreter.
 """
 
@@ -112,9 +113,16 @@ class ZenohSettings:
 
     @classmethod
     def from_env(cls) -> "ZenohSettings":
+        """Defaults, changed by ``GENOMZ_ZENOH_CONNECT`` (endpoints: then a client of those,
+        multicast off), ``GENOMZ_ZENOH_USER``/``GENOMZ_ZENOH_PASSWORD`` (credentials for a
+        router that demands them) and ``GENOMZ_ZENOH_CONFIG`` (a whole JSON5 configuration)."""
         s = cls()
         if os.environ.get("GENOMZ_ZENOH_CONNECT"):
             s.connect = [e.strip() for e in os.environ["GENOMZ_ZENOH_CONNECT"].split(",") if e.strip()]
+            s.mode, s.listen, s.multicast = "client", [], False
+        if os.environ.get("GENOMZ_ZENOH_USER"):
+            s.extra["transport/auth/usrpwd/user"] = json.dumps(os.environ["GENOMZ_ZENOH_USER"])
+            s.extra["transport/auth/usrpwd/password"] = json.dumps(os.environ.get("GENOMZ_ZENOH_PASSWORD", ""))
         if os.environ.get("GENOMZ_ZENOH_CONFIG"):
             s.config_file = os.environ["GENOMZ_ZENOH_CONFIG"]
         return s

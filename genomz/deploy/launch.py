@@ -67,6 +67,10 @@ class Running:
     stopping: bool = False
     log: TextIO | None = None
     history: list[str] = field(default_factory=list)
+    started: list[float] = field(default_factory=list)
+    """Wall-clock times (s) the process was started, first start and restarts."""
+    alive_at: float | None = None
+    pids: list[int] = field(default_factory=list)
 
 
 class Launcher:
@@ -96,6 +100,7 @@ class Launcher:
             self._start_network()
             self._start_processes()
             self._print_table()
+            self._write_status()
             self._start_recorder()
             watcher = threading.Thread(target=self._supervise, name="supervisor", daemon=True)
             watcher.start()
@@ -122,6 +127,9 @@ class Launcher:
         if z.router:
             self.router_port = free_port()
             self.router = open_session(router_settings(self.d, self.router_port, self.run_dir))
+            endpoint = f"{'tls' if z.tls else 'tcp'}/127.0.0.1:{self.router_port}"
+            (self.run_dir / "zenoh.json").write_text(json.dumps({"router": endpoint}))
+            self._say(f"zenoh router on {endpoint} (clients: GENOMZ_ZENOH_CONNECT={endpoint})")
         password = z.users.get(z.component_user or "") if z.users else None
         settings = member_settings(self.d, self.router_port, "127.0.0.1", z.component_user, password)
         self.client = genomz.connect(self.d.namespace, settings)
@@ -150,10 +158,12 @@ class Launcher:
         return Running(spec, plan_file, self.run_dir / f"{spec.name}.log")
 
     def _spawn(self, r: Running) -> None:
+        r.started.append(time.time())
         r.log = open(r.log_file, "a", buffering=1)
         r.proc = subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(r.plan_file)],
                                   stdout=r.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                   preexec_fn=_die_with_parent)
+        r.pids.append(r.proc.pid)
         r.status = "running"
 
     def _wait_alive(self, spec: ProcessSpec) -> None:
@@ -172,6 +182,7 @@ class Launcher:
             missing = [c for c in missing if c not in alive]
             if missing:
                 time.sleep(0.1)
+        self.running[spec.name].alive_at = time.time()
 
     def _tail(self, r: Running, lines: int = 10) -> str:
         try:
@@ -189,11 +200,11 @@ class Launcher:
                 code = r.proc.returncode
                 wanted = r.spec.restart == "always" or (r.spec.restart == "on-failure" and code != 0)
                 if not wanted or r.restarts >= r.spec.max_restarts:
-                    r.status = f"exited {code}"
                     r.history.append(f"exited {code}, not restarted")
                     self._say(f"process {r.spec.name} exited with {code}; not restarted "
                               f"({r.restarts}/{r.spec.max_restarts} restarts, policy {r.spec.restart})")
                     r.status = "gone"
+                    self._write_status()
                     continue
                 delay = BACKOFF_S[min(r.restarts, len(BACKOFF_S) - 1)]
                 self._say(f"process {r.spec.name} exited with {code}; restart {r.restarts + 1}/"
@@ -203,6 +214,16 @@ class Launcher:
                 r.restarts += 1
                 r.history.append(f"exited {code}, restarted")
                 self._spawn(r)
+                self._write_status()
+
+    def _write_status(self) -> None:
+        """``<run>/status.json``: what runs now (written once all is up, and at each restart)."""
+        status = {n: {"pid": r.proc.pid if r.proc else None, "host": r.spec.host,
+                      "components": r.spec.components, "restarts": r.restarts, "status": r.status}
+                  for n, r in self.running.items()}
+        tmp = self.run_dir / "status.json.tmp"
+        tmp.write_text(json.dumps(status, indent=1))
+        tmp.replace(self.run_dir / "status.json")
 
     def _print_table(self) -> None:
         rows = [("process", "pid", "host", "components", "restart")]
@@ -317,7 +338,8 @@ class Launcher:
         summary = {
             "deployment": str(self.d.file), "namespace": self.d.namespace, "exit_code": code,
             "mission": self.mission_outcome,
-            "processes": {n: {"restarts": r.restarts, "history": r.history,
+            "processes": {n: {"restarts": r.restarts, "history": r.history, "pids": r.pids,
+                              "started": r.started, "alive_at": r.alive_at,
                               "last_exit": r.proc.returncode if r.proc else None}
                           for n, r in self.running.items()},
             "ticks": self.master.tick if self.master else None,

@@ -24,7 +24,7 @@ CASES = [
     ("duplicate_placement.toml", "process.1.components", None, "component 'demo' is already in process 'p'"),
     ("bad_rate.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got 0.0"),
     ("bad_period.toml", "component.bad_period.spec", "spec", "period_s must be > 0"),
-    ("unknown_driver.toml", "component.driven.drivers.motor", "drivers", "unknown driver 'warp' for motor (one of fake, noisy)"),
+    ("unknown_driver.toml", "component.driven.drivers.motor", "drivers", "unknown driver 'warp' for motor (one of fake, noisy, stuck)"),
     ("cycle.toml", "process.0.after", 'after = ["b"]', "cycle in after: a -> b -> a"),
     ("unknown_after.toml", "process.0.after", "nobody", "unknown process 'nobody'"),
     ("bad_param.toml", "component.demo.params.speed", "params", "expected a number"),

@@ -1,0 +1,250 @@
+"""genomz launch: processes up and down, restarts, ordering, failures, lockstep, router, ACL."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+import genomz
+from tests.support import ROOT
+
+FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text.replace("@FIX@", str(ROOT / "tests" / "fixtures" / "components")))
+    return path
+
+
+def launch(path: Path, run_dir: Path, *extra: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "genomz.cli", "launch", str(path), "--run-dir", str(run_dir),
+                           *extra], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def start_launch(path: Path, run_dir: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "genomz.cli", "launch", str(path), "--run-dir", str(run_dir),
+                             *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def stop_launch(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.stdout.read()
+
+
+def summary(run_dir: Path) -> dict:
+    return json.loads((run_dir / "launch.json").read_text())
+
+
+def assert_all_gone(s: dict) -> None:
+    for name, p in s["processes"].items():
+        for pid in p["pids"]:
+            with pytest.raises(ProcessLookupError):
+                os.kill(pid, 0)
+
+
+def wait_for(predicate, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+TWO_PROCESSES = """
+namespace = "{ns}"
+[[process]]
+name = "first"
+components = ["probe"]
+[[process]]
+name = "second"
+components = ["demo"]
+after = ["first"]
+[component.probe]
+spec = "@FIX@/probe.py"
+[component.demo]
+spec = "components/demo.py"
+params = {{ speed = 1.0 }}
+[mission]
+call = "demo.GotoPosition"
+args = {{ position = 0.2 }}
+"""
+
+
+def test_up_mission_down_in_after_order_with_nothing_left(tmp_path):
+    path = write(tmp_path, "d.toml", TWO_PROCESSES.format(ns=f"launch_up_{os.getpid()}"))
+    out = launch(path, tmp_path / "run")
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "mission done" in out.stdout and "'position': 0.2" in out.stdout
+    s = summary(tmp_path / "run")
+    assert s["mission"] == {"status": "done", "output": {"position": 0.2}}
+    assert s["processes"]["second"]["started"][0] >= s["processes"]["first"]["alive_at"]
+    assert_all_gone(s)
+    assert (tmp_path / "run" / "first.log").read_text().strip()
+
+
+def test_mission_exception_becomes_the_exit_code(tmp_path):
+    path = write(tmp_path, "d.toml", TWO_PROCESSES.format(ns=f"launch_fail_{os.getpid()}"))
+    out = launch(path, tmp_path / "run", "--set", "mission.args.position=42")
+    assert out.returncode == 1
+    assert "demo::out_of_range" in out.stdout
+    assert_all_gone(summary(tmp_path / "run"))
+
+
+def test_a_component_that_never_comes_up_fails_the_launch_with_its_name(tmp_path):
+    path = write(tmp_path, "d.toml", f"""
+namespace = "launch_never_{os.getpid()}"
+[[process]]
+name = "stuck"
+components = ["driven"]
+[component.driven]
+spec = "@FIX@/driven.py"
+drivers = {{ motor = "stuck" }}
+""")
+    out = launch(path, tmp_path / "run", "--alive-timeout", "3")
+    assert out.returncode == 3, out.stdout + out.stderr
+    assert "driven (process stuck) did not come up within 3 s" in out.stdout
+    assert "stuck motor: waiting for the board to answer" in out.stdout  # its last log lines
+    assert_all_gone(summary(tmp_path / "run"))
+
+
+def test_a_killed_process_is_restarted_per_policy_and_counted(tmp_path):
+    ns = f"launch_restart_{os.getpid()}"
+    path = write(tmp_path, "d.toml", f"""
+namespace = "{ns}"
+[[process]]
+name = "motion"
+components = ["demo"]
+restart = "on-failure"
+max_restarts = 1
+[component.demo]
+spec = "components/demo.py"
+""")
+    proc = start_launch(path, tmp_path / "run")
+    status_file = tmp_path / "run" / "status.json"
+    try:
+        with genomz.connect(ns=ns) as g:
+            assert wait_for(status_file.exists, 30)  # all up
+            for restarts in range(2):  # the first SIGKILL is restarted, the second is not (max 1)
+                assert wait_for(lambda: json.loads(status_file.read_text())["motion"]["restarts"] == restarts, 10)
+                assert wait_for(lambda: "demo" in g.components(), 30)
+                os.kill(json.loads(status_file.read_text())["motion"]["pid"], signal.SIGKILL)
+                assert wait_for(lambda: "demo" not in g.components(), 10)
+            assert wait_for(lambda: json.loads(status_file.read_text())["motion"]["status"] == "gone", 10)
+            assert "demo" not in g.components()
+    finally:
+        out = stop_launch(proc)
+    assert "restart 1/1" in out and "not restarted (1/1 restarts" in out
+    s = summary(tmp_path / "run")
+    assert s["processes"]["motion"]["restarts"] == 1 and len(s["processes"]["motion"]["pids"]) == 2
+    assert_all_gone(s)
+
+
+LOCKSTEP = """
+namespace = "{ns}"
+clock = {{ mode = "lockstep", rate_hz = 200 }}
+[[process]]
+name = "a"
+components = ["source"]
+[[process]]
+name = "b"
+components = ["sink"]
+[component.source]
+spec = "@FIX@/chain_source.py"
+[component.sink]
+spec = "@FIX@/chain_sink.py"
+[mission]
+call = "sink.Run"
+args = {{ n = 200 }}
+[record]
+path = "session.mcap"
+"""
+
+
+def port_values(mcap_path: Path) -> dict[str, list]:
+    import msgpack
+
+    values: dict[str, list] = {}
+    with open(mcap_path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if "/port/" in channel.topic and not channel.topic.endswith("genom_state"):
+                topic = channel.topic.split("/", 1)[1]  # without the namespace
+                values.setdefault(topic, []).append(msgpack.unpackb(message.data))
+    return values
+
+
+def test_two_lockstep_runs_of_a_deployment_give_identical_port_data(tmp_path):
+    runs = []
+    for k in range(2):
+        path = write(tmp_path, f"d{k}.toml", LOCKSTEP.format(ns=f"launch_ls{k}_{os.getpid()}"))
+        out = launch(path, tmp_path / f"run{k}")
+        assert out.returncode == 0, out.stdout + out.stderr
+        runs.append(port_values(tmp_path / f"run{k}" / "session.mcap"))
+        assert_all_gone(summary(tmp_path / f"run{k}"))
+    assert set(runs[0]) == {"sink/port/Y"} and len(runs[0]["sink/port/Y"]) == 200
+    assert runs[0] == runs[1]  # value by value, timestamps and sequence numbers included
+
+
+def test_multi_host_through_the_router_on_three_loopback_addresses(tmp_path):
+    proc = start_launch(FIXTURES / "multihost.toml", tmp_path / "run")
+    try:
+        assert wait_for(lambda: (tmp_path / "run" / "zenoh.json").exists(), 30)
+        endpoint = json.loads((tmp_path / "run" / "zenoh.json").read_text())["router"]
+        env = dict(os.environ, GENOMZ_ZENOH_CONNECT=f"{endpoint}#bind=127.0.0.5:0")
+        script = ("import genomz\nwith genomz.connect(ns='multihost') as g:\n"
+                  "    g.component('source', timeout=30)\n"
+                  "    print(sorted(g.components()), g.component('demo').GotoPosition(position=0.05).wait(10))\n")
+        out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+        assert out.stdout.strip() == "['demo', 'probe', 'source'] {'position': 0.05}", out.stderr
+        port = endpoint.rsplit(":", 1)[1]
+        peers = subprocess.run(["ss", "-tnH", "state", "established", f"( sport = :{port} )"],
+                               capture_output=True, text=True).stdout
+        assert {"127.0.0.2", "127.0.0.3", "127.0.0.4"} <= {line.split()[-1].rsplit(":", 1)[0] for line in peers.splitlines()}
+    finally:
+        stop_launch(proc)
+    assert_all_gone(summary(tmp_path / "run"))
+
+
+def test_secured_operator_calls_viewer_and_anonymous_are_refused(tmp_path):
+    proc = start_launch(FIXTURES / "secured.toml", tmp_path / "run")
+    try:
+        assert wait_for(lambda: (tmp_path / "run" / "zenoh.json").exists(), 30)
+        endpoint = json.loads((tmp_path / "run" / "zenoh.json").read_text())["router"]
+
+        def as_user(user: str | None, password: str = "", *args: str) -> subprocess.CompletedProcess:
+            env = dict(os.environ, GENOMZ_ZENOH_CONNECT=endpoint, GENOMZ_NS="secured")
+            if user:
+                env.update(GENOMZ_ZENOH_USER=user, GENOMZ_ZENOH_PASSWORD=password)
+            return subprocess.run([sys.executable, "-m", "genomz.cli", *args], cwd=ROOT, env=env,
+                                  capture_output=True, text=True, timeout=60)
+
+        assert wait_for(lambda: as_user("operator", "operator-secret", "list").returncode == 0, 30)
+        ok = as_user("operator", "operator-secret", "call", "demo.GetSpeed")
+        assert ok.returncode == 0 and "speed: 0.1" in ok.stdout
+        viewer_read = as_user("viewer", "viewer-secret", "echo", "demo/Mobile", "--once")
+        assert viewer_read.returncode == 0 and "position" in viewer_read.stdout
+        viewer_call = as_user("viewer", "viewer-secret", "call", "demo.GetSpeed")
+        assert viewer_call.returncode == 3 and "not running, or access denied" in viewer_call.stderr
+        viewer_write = as_user("viewer", "viewer-secret", "call", "demo.SetSpeed", "speed=0.9")
+        assert viewer_write.returncode == 3
+        anonymous = as_user(None, "", "call", "demo.GetSpeed")
+        assert anonymous.returncode == 3 and "not running, or access denied" in anonymous.stderr
+        wrong = as_user("operator", "guess", "call", "demo.GetSpeed")
+        assert wrong.returncode == 3
+        assert as_user("operator", "operator-secret", "call", "demo.GetSpeed").stdout.strip() == "speed: 0.1"
+    finally:
+        stop_launch(proc)
+    assert_all_gone(summary(tmp_path / "run"))
