@@ -232,6 +232,16 @@ class Twin:
         contacts = self._client.getContactPoints(self._robot.body, self._board_body)
         return float(sum(contact[9] for contact in contacts))
 
+    def true_contact_force_vector_n(self) -> np.ndarray:
+        """Force the robot exerts on the board at the last step, world frame, N: the contacts'
+        normal forces along the board's inward normal, plus their friction forces."""
+        force = np.zeros(3)
+        for contact in self._client.getContactPoints(self._robot.body, self._board_body):
+            normal_on_board, normal_n = np.array(contact[7]), contact[9]
+            friction = contact[10] * np.array(contact[11]) + contact[12] * np.array(contact[13])
+            force -= normal_n * normal_on_board + friction
+        return force
+
     def true_wheel_angles_rad(self) -> np.ndarray:
         """[right, left] wheel joint angles, rad, as PyBullet has them."""
         return self._joint_angles(self._robot.wheels)
