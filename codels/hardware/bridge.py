@@ -17,6 +17,11 @@ watchdog: speeds that are not re-commanded within its period (50 ms) fall to zer
 
 Timeouts use the host's monotonic clock (socket timeouts): this driver is for realtime
 deployments; the returned time stamps are board time.
+
+Driver factories for the components' driver slots (kind ``bridge``): :func:`platform`,
+:func:`arm`, :func:`force_sensor` build a driver from the deployment's settings ``host``,
+``port``, ``reply_timeout_s``, ``silence_timeout_s`` (:func:`bridge_config`), e.g.
+``drivers = { platform = { kind = "bridge", host = "10.0.0.2", port = 47000 } }``.
 """
 
 from __future__ import annotations
@@ -25,10 +30,13 @@ import socket
 import time
 from collections import deque
 from collections.abc import Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from codels.hardware import bridge_protocol as wire
 from codels.hardware.arm import ARM_JOINT_COUNT, JointAngles
+from codels.hardware.faults import DriverFault
 from codels.hardware.force_sensor import WrenchSample
 from codels.hardware.platform import WheelAngles
 from codels.hardware.bridge_protocol import Frame, MsgId
@@ -38,7 +46,7 @@ RECENT_SEQ_MEMORY = 256  # board seqs remembered for duplicate detection, own se
 DATAGRAM_BUFFER_BYTES = 2048
 
 
-class BridgeFault(Exception):
+class BridgeFault(DriverFault):
     """The link to the board misbehaved; the driver has commanded zero speed."""
 
 
@@ -297,3 +305,31 @@ class BridgeDriver:
 
 def _stamp_s(reply: Frame) -> float:
     return reply.stamp_us / MICROSECONDS_PER_SECOND
+
+
+# -- driver factories (kind "bridge" of the components' driver slots) ------------------------
+
+BRIDGE_SETTINGS = {"host": "board_host", "port": "board_port", "reply_timeout_s": "reply_timeout_s",
+                   "silence_timeout_s": "silence_timeout_s"}
+"""Deployment setting -> :class:`BridgeConfig` field."""
+
+
+def bridge_config(settings: Mapping[str, Any]) -> BridgeConfig:
+    """A BridgeConfig from driver settings (defaults for what is not said; unknown keys refused)."""
+    unknown = sorted(set(settings) - set(BRIDGE_SETTINGS))
+    if unknown:
+        raise ValueError(f"bridge driver: unknown setting {unknown[0]!r} "
+                         f"(known: {', '.join(BRIDGE_SETTINGS)})")
+    return BridgeConfig(**{BRIDGE_SETTINGS[k]: v for k, v in settings.items()})
+
+
+def driver(ctx) -> BridgeDriver:
+    """The bridge driver of a component's slot: a PlatformDriver, ArmDriver and
+    ForceSensorDriver over the board link, configured by the slot's settings."""
+    config = bridge_config(ctx.settings)
+    ctx.log(f"{ctx.slot}: bridge to {config.board_host}:{config.board_port}")
+    return BridgeDriver(config)
+
+
+platform = arm = force_sensor = driver
+"""The factories of the locomotion, arm and force components' ``bridge`` kind (one link each)."""
