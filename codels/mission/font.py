@@ -22,9 +22,9 @@ def _font(name: str) -> HersheyFonts:
 
 
 def _cap_extent(font: HersheyFonts) -> tuple[float, float]:
-    """Baseline and cap-height lines of the font, in its own units (from the glyph 'H')."""
+    """Baseline and cap-height lines in the font's own units, y pointing down (from 'H')."""
     ys = [y for stroke in font.strokes_for_text("H") for _, y in stroke]
-    return min(ys), max(ys)
+    return max(ys), min(ys)
 
 
 def message_strokes(message: str, letter_height_m: float, font: str = "futural") -> list[np.ndarray]:
@@ -33,10 +33,10 @@ def message_strokes(message: str, letter_height_m: float, font: str = "futural")
         raise ValueError(f"letter height must be > 0 m, got {letter_height_m}")
     f = _font(font)
     base, cap = _cap_extent(f)
-    scale = letter_height_m / (cap - base)
+    scale = letter_height_m / (base - cap)
     polylines: list[list[tuple[float, float]]] = []
     for segment in f.strokes_for_text(message):
-        points = [((x * scale), (y - base) * scale) for x, y in segment]
+        points = [(x * scale, (base - y) * scale) for x, y in segment]
         if polylines and np.hypot(*np.subtract(polylines[-1][-1], points[0])) < _JOIN_TOLERANCE * max(scale, 1):
             polylines[-1].extend(points[1:])
         else:

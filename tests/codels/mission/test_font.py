@@ -15,6 +15,14 @@ def test_capitals_have_the_letter_height_and_start_at_the_origin():
     assert 0.1 < pts[:, 0].max() < 0.25  # four letters about as wide as tall, with spacing
 
 
+def test_glyphs_are_upright():
+    (l_stroke,) = message_strokes("L", 0.1)
+    np.testing.assert_allclose(l_stroke[:2], [[0.0, 0.1], [0.0, 0.0]], atol=1e-12)  # down the stem
+    assert l_stroke[2, 1] == pytest.approx(0.0) and l_stroke[2, 0] > 0  # then along the baseline
+    v_left, v_right = message_strokes("V", 0.1)
+    assert v_left[-1, 1] == pytest.approx(0.0) and v_left[0, 1] == pytest.approx(0.1)  # the point at the bottom
+
+
 def test_connected_segments_are_one_stroke():
     l_strokes = message_strokes("L", 0.1)
     assert len(l_strokes) == 1 and len(l_strokes[0]) == 3  # down, then along the baseline
