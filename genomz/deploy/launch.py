@@ -115,7 +115,19 @@ class Launcher:
             self._shutdown()
             signal.signal(signal.SIGTERM, previous)
         self._write_summary(code)
+        self._run_report()
         return code
+
+    def _run_report(self) -> None:
+        """The deployment's own post-processing (pictures, figures), once everything stopped."""
+        if not self.d.report:
+            return
+        import importlib
+
+        try:
+            importlib.import_module(self.d.report).report(self.run_dir, self.d, self.mission_outcome)
+        except Exception as e:  # a broken report must not hide the run's outcome
+            self._say(f"report {self.d.report} failed: {type(e).__name__}: {e}")
 
     def _say(self, text: str) -> None:
         print(text, file=self.out, flush=True)

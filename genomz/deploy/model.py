@@ -99,6 +99,8 @@ class Deployment:
     components: dict[str, ComponentSpec]
     mission: MissionSpec | None
     record: RecordSpec | None
+    report: str | None = None
+    """A module whose ``report(run_dir, deployment, outcome)`` runs after the deployment stopped."""
 
     @property
     def base(self) -> Path:
@@ -207,7 +209,7 @@ def _toml_kind(python_names: str) -> str:
 
 # -- loading ------------------------------------------------------------------------------
 
-TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record")
+TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record", "report")
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> Deployment:
@@ -264,7 +266,8 @@ def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
     zenoh = _zenoh(raw, r)
     mission = _mission(raw, r, components)
     record = _record(raw, r)
-    return Deployment(file, text, ns, clock, rate, pace, zenoh, processes, components, mission, record)
+    return Deployment(file, text, ns, clock, rate, pace, zenoh, processes, components, mission, record,
+                      _report(raw, r))
 
 
 def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None]:
@@ -445,6 +448,23 @@ def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Mis
         raise r.fail(path + ["args"] + ([e.path] if e.path else []), e.reason) from e
     timeout = r.get(m, path, "timeout_s", float, None)
     return MissionSpec(call, args, timeout)
+
+
+def _report(raw: dict, r: _Reader) -> str | None:
+    rep = r.get(raw, [], "report", dict, None)
+    if rep is None:
+        return None
+    r.known(rep, ["report"], ("module",))
+    module = r.get(rep, ["report"], "module", str)
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec(module)
+    except ModuleNotFoundError:
+        found = None
+    if found is None:
+        raise r.fail(["report", "module"], f"no module {module!r}")
+    return module
 
 
 def _record(raw: dict, r: _Reader) -> RecordSpec | None:
