@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from codels.control import Gains, load_h2bis
+from codels.freshness import NEVER_S, NEVER_SEQ, is_fresh, observe
 from codels.supervisor_schemes import (
     STEPS,
     ZERO_U,
@@ -68,26 +69,48 @@ def board_of(ids) -> Board:
 
 
 # -- sensing ------------------------------------------------------------------------------------
-def _fresh(port, name: str, now_s: float, timeout_s: float) -> dict:
-    """The latest value of in port ``name``; ``no_data`` / ``stale_data`` when there is none
-    or its ``stamp_s`` is older than ``timeout_s``."""
-    sample = getattr(port, name).read()
-    if sample is None:
+SENSOR_PORTS = ("odometry", "joint_state", "wrench")
+"""The in ports; each has ids fields ``<port>_seq`` and ``<port>_seen_s`` (codels/freshness.py)."""
+
+
+def observe_sensors(ids, port, clock) -> None:
+    """The control task's cycle, every period before the scheme: note which in port samples are
+    new (freshness by arrival on our clock), and while no scheme runs publish the telemetry of
+    where the pen is (nothing is commanded then, so other clients may drive the actuators)."""
+    now = clock.now_s()
+    for name in SENSOR_PORTS:
+        seq, seen_s = observe(getattr(port, name).read(), getattr(ids, f"{name}_seq"),
+                              getattr(ids, f"{name}_seen_s"), now)
+        setattr(ids, f"{name}_seq", seq)
+        setattr(ids, f"{name}_seen_s", seen_s)
+    if ids.scheme != "idle":
+        return
+    try:
+        sense = read_sense(ids, port, clock, need_wrench=False)
+    except SchemeFault:
+        return  # silent until the sensors speak
+    port.telemetry.write(telemetry(_schemes(ids), "idle", sense, board_of(ids), sense.kin.xi, np.zeros(6)))
+
+
+def _fresh(ids, port, name: str, now_s: float) -> dict:
+    """The latest value of in port ``name``; ``no_data`` when none ever came, ``stale_data``
+    when no new sample came for ``sensor_timeout_s`` (age -1: only one sample ever seen)."""
+    if getattr(ids, f"{name}_seq") == NEVER_SEQ:
         raise SchemeFault("no_data", port=name)
-    age_s = now_s - float(sample.value["stamp_s"])
-    if age_s > timeout_s:
-        raise SchemeFault("stale_data", port=name, age_s=age_s)
-    return sample.value
+    seen_s = getattr(ids, f"{name}_seen_s")
+    if not is_fresh(seen_s, now_s, ids.sensor_timeout_s):
+        raise SchemeFault("stale_data", port=name, age_s=now_s - seen_s if seen_s > NEVER_S else -1.0)
+    return getattr(port, name).read().value
 
 
 def read_sense(ids, port, clock, need_wrench: bool) -> Sense:
     """A :class:`Sense` from the odometry, joint state and wrench ports. Without
     ``need_wrench`` a missing or stale wrench is left out (moves in free space do without)."""
     now = clock.now_s()
-    odometry = _fresh(port, "odometry", now, ids.sensor_timeout_s)
-    joints = _fresh(port, "joint_state", now, ids.sensor_timeout_s)
+    odometry = _fresh(ids, port, "odometry", now)
+    joints = _fresh(ids, port, "joint_state", now)
     try:
-        wrench_value = _fresh(port, "wrench", now, ids.sensor_timeout_s)
+        wrench_value = _fresh(ids, port, "wrench", now)
         wrench = np.concatenate((wrench_value["force_n"], wrench_value["torque_nm"]))
     except SchemeFault:
         if need_wrench:
@@ -156,18 +179,6 @@ def stop(ids, port, clock) -> None:
     """Stop: the interrupted schemes already halted; command rest once more (also when idle)."""
     write_zero_commands(port, clock.now_s())
     ids.scheme = "idle"
-
-
-def publish_idle(ids, port, clock) -> None:
-    """The control task's cycle: while no scheme runs, telemetry of where the pen is (nothing
-    is commanded, so other clients may drive the actuators). Silent until the sensors speak."""
-    if ids.scheme != "idle":
-        return
-    try:
-        sense = read_sense(ids, port, clock, need_wrench=False)
-    except SchemeFault:
-        return
-    port.telemetry.write(telemetry(_schemes(ids), "idle", sense, board_of(ids), sense.kin.xi, np.zeros(6)))
 
 
 def _begin(ids, port, local, clock, plan: Any) -> str:

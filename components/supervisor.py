@@ -7,34 +7,30 @@ when it ends, however it ends. Ports: docs/h2bis-ports.md.
 """
 
 from codels import supervisor as c
+from codels.freshness import NEVER_S, NEVER_SEQ
 from codels.supervisor_schemes import SCHEMES
+from components.h2bis_ports import JOINT_SPEED_CMD, JOINT_STATE, ODOMETRY, SPEED_CMD, STAMP, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, ExceptionDecl, Field, Function, Port, Task
 from genomz.types import Array, Enum, Float, Optional, Str
 
 SENSORS = ["port.odometry", "port.joint_state", "port.wrench"]
 COMMANDS = ["port.speed_cmd", "port.joint_speed_cmd"]
 SCHEME_SERVICES = ("MoveTo", "Approach", "Track", "Lift")
-SENSING_IDS = ["ids.sensor_timeout_s", "ids.force_gain_per_s", "ids.stiffness_estimate_n_per_m"]
+FRESHNESS_IDS = [f"ids.{p}_{k}" for p in c.SENSOR_PORTS for k in ("seq", "seen_s")]
+SENSING_IDS = ["ids.sensor_timeout_s", "ids.force_gain_per_s", "ids.stiffness_estimate_n_per_m", *FRESHNESS_IDS]
 SENSOR_FAULTS = ["no_data", "stale_data"]
 
-vec3 = Array(Float(), size=3)
-vec6 = Array(Float(), size=6)
 pose7 = Field(Array(Float(), size=7), doc="pen-tip pose, world: x, y, z (m), quaternion qx, qy, qz, qw")
-stamp = Field(float, doc="s, writer's clock")
-
-ODOMETRY = {"x_m": float, "y_m": float, "theta_rad": float, "v_mps": float, "omega_radps": float, "stamp_s": stamp}
-JOINT_STATE = {"q_rad": vec6, "dq_radps": vec6, "stamp_s": stamp}
-WRENCH = {"force_n": vec3, "torque_nm": vec3, "stamp_s": stamp}
 TELEMETRY = {
     "scheme": Field(Enum(*SCHEMES), doc="the active control scheme"),
     "xi": pose7,
     "xi_des": Field(pose7.type, doc="its reference, same layout"),
-    "f": Field(vec6, doc="measured wrench on the board, contact frame (x into the board: f[0] > 0 pressing), N and N m"),
-    "f_des": Field(vec6, doc="its reference, same frame"),
+    "f": Field(VEC6, doc="measured wrench on the board, contact frame (x into the board: f[0] > 0 pressing), N and N m"),
+    "f_des": Field(VEC6, doc="its reference, same frame"),
     "manipulability": Field(float, doc="sqrt(det(Jbar Jbar^T))"),
     "impact": Field(float, doc="n^T C n along the board normal, 1/kg (larger: smaller impact impulse)"),
     "board_distance": Field(float, doc="platform point Op to the board line, m"),
-    "stamp_s": stamp,
+    "stamp_s": STAMP,
 }
 
 
@@ -60,14 +56,14 @@ LOCALS = {"plan": Field(Optional(Str()), None, "runtime-only: the scheme's plan 
           "t0_s": Field(float, 0.0, "start time, s")}
 
 MOVE_TO_INPUTS = {
-    "position_m": Field(vec3, doc="goal pen-tip position, world, m"),
+    "position_m": Field(VEC3, doc="goal pen-tip position, world, m"),
     "orientation_xyzw": Field(Optional(Array(Float(), size=4)), None,
                               "goal pen orientation, quaternion xyzw, world (none: keep the current one)"),
     "duration_s": Field(Float(minimum=0.0, maximum=600.0), 0.0, "at least this long, s (0: from the speed limits)"),
     "redundancy": Field(bool, True, "climb the manipulability through the internal motion"),
 }
 MOVE_OUTPUTS = {
-    "position_m": Field(vec3, doc="pen-tip position reached, world, m"),
+    "position_m": Field(VEC3, doc="pen-tip position reached, world, m"),
     "error_m": Field(float, doc="distance to the goal at the end, m"),
     "duration_s": Field(float, doc="s"),
 }
@@ -79,7 +75,7 @@ APPROACH_INPUTS = {
     "update_board": Field(bool, True, "move the believed board to the contact point"),
 }
 APPROACH_OUTPUTS = {
-    "contact_position_m": Field(vec3, doc="pen tip at contact, world, m"),
+    "contact_position_m": Field(VEC3, doc="pen tip at contact, world, m"),
     "contact_force_n": Field(float, doc="normal force that detected the contact, N"),
     "contact_speed_mps": Field(float, doc="pen speed towards the board at contact, m/s"),
     "travelled_m": Field(float, doc="along the normal, m"),
@@ -105,7 +101,7 @@ LIFT_INPUTS = {
     "speed_mps": Field(Float(minimum=1e-4, maximum=0.2), 0.02, "peak speed, m/s"),
 }
 LIFT_OUTPUTS = {
-    "position_m": Field(vec3, doc="pen-tip position reached, world, m"),
+    "position_m": Field(VEC3, doc="pen-tip position reached, world, m"),
     "force_n": Field(float, doc="normal force at the end, N"),
     "duration_s": Field(float, doc="s"),
 }
@@ -114,8 +110,8 @@ component = Component(
     name="supervisor",
     doc=__doc__.split("\n\n")[0],
     ids={
-        "board_point_m": Field(vec3, [2.0, 0.0, 1.2], "a point of the board's surface, world, m: origin of board coordinates"),
-        "board_normal": Field(vec3, [-1.0, 0.0, 0.0], "the board's unit normal, out of the surface (towards the robot), world"),
+        "board_point_m": Field(VEC3, [2.0, 0.0, 1.2], "a point of the board's surface, world, m: origin of board coordinates"),
+        "board_normal": Field(VEC3, [-1.0, 0.0, 0.0], "the board's unit normal, out of the surface (towards the robot), world"),
         "scheme": Field(Enum(*SCHEMES), "idle", "the active control scheme"),
         "max_pen_speed_mps": Field(float, 0.2, "MoveTo: peak pen speed, m/s"),
         "max_pen_rate_radps": Field(float, 0.5, "MoveTo: peak pen turn rate, rad/s"),
@@ -124,21 +120,24 @@ component = Component(
         "max_lead_in_m": Field(float, 0.05, "Track: farthest the pen may start from the path's first point, m"),
         "force_gain_per_s": Field(float, 10.0, "Track: kpf of [17], 1/s"),
         "stiffness_estimate_n_per_m": Field(float, 1e4, "Track: ke_est of [17], N/m (over-estimate: slower, safer)"),
-        "sensor_timeout_s": Field(float, 0.1, "in ports older than this are stale, s"),
+        "sensor_timeout_s": Field(float, 0.1, "an in port without a new sample for this long is stale, s"),
+        **{f"{p}_seq": Field(int, NEVER_SEQ, f"seq of the last {p} sample seen") for p in c.SENSOR_PORTS},
+        **{f"{p}_seen_s": Field(float, NEVER_S, "clock time it was first seen, s") for p in c.SENSOR_PORTS},
     },
     ports=[
         Port.in_("odometry", ODOMETRY, "platform pose and speed, world frame", source="locomotion"),
         Port.in_("joint_state", JOINT_STATE, "arm joint angles and rates", source="arm"),
         Port.in_("wrench", WRENCH, "at the pen tip, world frame: force the pen exerts on the environment", source="force"),
-        Port.out("speed_cmd", {"v_mps": float, "omega_radps": float, "stamp_s": stamp},
+        Port.out("speed_cmd", SPEED_CMD,
                  "platform speed command, every period while a scheme is active"),
-        Port.out("joint_speed_cmd", {"dq_radps": vec6, "stamp_s": stamp},
+        Port.out("joint_speed_cmd", JOINT_SPEED_CMD,
                  "arm joint speed command, every period while a scheme is active"),
         Port.out("telemetry", TELEMETRY, "every period: the pen's pose and force, their references, the potentials"),
     ],
     tasks=[Task("control", period_s=c.PERIOD_S, start=Codel(c.load_model),
-                cycle=Codel(c.publish_idle, reads=["ids.scheme", "ids.board_point_m", "ids.board_normal",
-                                                   *SENSING_IDS, *SENSORS], writes=["port.telemetry"]),
+                cycle=Codel(c.observe_sensors, reads=["ids.scheme", "ids.board_point_m", "ids.board_normal",
+                                                      *SENSING_IDS, *SENSORS],
+                            writes=[*FRESHNESS_IDS, "port.telemetry"]),
                 doc="operational control: one step of the active scheme per period")],
     exceptions=[
         ExceptionDecl("no_data", doc="an in port was never written", port=str),
