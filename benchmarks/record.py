@@ -42,7 +42,7 @@ from genomz.transport import RELIABLE, open_session, pack_sample, unpack_sample 
 KEY = "bench/port/data"
 PAYLOAD_FLOATS = 12
 DISCOVERY_S = 0.5
-THROUGHPUT_RATES_HZ = [1_000, 5_000, 20_000, 50_000]
+THROUGHPUT_RATES_HZ = [1_000, 10_000, 50_000, 100_000, 200_000]
 LATENCY_RATE_HZ = 1_000
 
 
@@ -57,10 +57,9 @@ def publish(ns: str, rate_hz: float, seconds: float) -> None:
     value = {"q": [0.1] * PAYLOAD_FLOATS}
     start_s = time.perf_counter()
     for seq in range(1, n + 1):
-        deadline_s = start_s + seq / rate_hz
-        while time.perf_counter() < deadline_s:
-            if deadline_s - time.perf_counter() > 0.002:
-                time.sleep(0.001)
+        ahead_s = start_s + seq / rate_hz - time.perf_counter()
+        if ahead_s > 0:
+            time.sleep(ahead_s)  # no spinning: this process must not take a CPU from the others
         pub.put(pack_sample(time.perf_counter(), seq, value))
     elapsed_s = time.perf_counter() - start_s
     time.sleep(0.2)

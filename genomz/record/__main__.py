@@ -4,10 +4,12 @@ import argparse
 import sys
 
 from genomz.record.verbs import add_verbs
+from genomz.transport import default_ns
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m genomz.record")
+    parser.add_argument("--ns", default=default_ns(), help="namespace (default $GENOMZ_NS or h2bis)")
     add_verbs(parser.add_subparsers(dest="verb", required=True))
     args = parser.parse_args(argv)
     return args.func(args)

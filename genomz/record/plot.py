@@ -54,9 +54,13 @@ def parse_field(text: str) -> FieldSpec:
 
 def plot_fields(path: str | os.PathLike[str], fields: Sequence[str], output: str | os.PathLike[str],
                 ns: str | None = None) -> dict[str, int]:
-    """Draw ``fields`` of recording ``path`` into the image ``output``; points per field."""
+    """Draw ``fields`` of recording ``path`` into the image ``output``; points per field.
+    The fields are in namespace ``ns``, or in the recorded one if ``ns`` has none of them."""
     specs = [parse_field(f) for f in fields]
-    series = _collect(path, specs, ns or recorded_ns(path))
+    recorded = recorded_ns(path)
+    series = _collect(path, specs, ns or recorded)
+    if ns and ns != recorded and not any(s.values for s in series.values()):
+        series = _collect(path, specs, recorded)
     for spec in specs:
         if not series[spec.text].values:
             raise PlotError(f"{spec.text}: no numeric samples in {os.fspath(path)}")

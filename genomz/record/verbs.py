@@ -14,6 +14,8 @@ from genomz.transport import default_ns
 __all__ = ["add_verbs"]
 
 NS_HELP = "namespace (default $GENOMZ_NS or h2bis)"
+"""Each verb's ``--ns`` leaves the value alone unless given, so that one given before the verb
+(``genomz --ns X record``) counts."""
 
 
 def add_verbs(subparsers: argparse._SubParsersAction) -> None:
@@ -28,7 +30,7 @@ def add_verbs(subparsers: argparse._SubParsersAction) -> None:
 def _add_record(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="record a session into an MCAP file (until Ctrl-C)")
     p.add_argument("-o", "--output", required=True, help="the MCAP file to write")
-    p.add_argument("--ns", default=default_ns(), help=NS_HELP)
+    p.add_argument("--ns", default=argparse.SUPPRESS, help=NS_HELP)
     p.add_argument("key_exprs", nargs="*", metavar="KEYEXPR",
                    help="zenoh key expressions (default: <ns>/** and <ns>/@clock)")
     p.set_defaults(func=_record)
@@ -38,14 +40,13 @@ def _add_info(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("info", help="what a recording holds: duration, channels, rates, gaps, metadata")
     p.add_argument("file")
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--ns", default=default_ns(), help="unused: a recording names its keys in full")
     p.set_defaults(func=_info)
 
 
 def _add_replay(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="republish a recording with its original timing")
     p.add_argument("file")
-    p.add_argument("--ns", default=default_ns(),
+    p.add_argument("--ns", default=argparse.SUPPRESS,
                    help="namespace to replay into, whatever the recorded one (default $GENOMZ_NS or h2bis)")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
@@ -63,7 +64,6 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="convert a recording to JSON messages (for Foxglove)")
     p.add_argument("file")
     p.add_argument("-o", "--output", required=True, help="the MCAP file to write")
-    p.add_argument("--ns", default=default_ns(), help="unused: a recording names its keys in full")
     p.set_defaults(func=_export)
 
 
@@ -73,7 +73,8 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fields", nargs="+", required=True, metavar="COMP/PORT.path",
                    help="fields to plot, such as demo/Mobile.position")
     p.add_argument("-o", "--output", required=True, help="the image to write (PNG, SVG, PDF)")
-    p.add_argument("--ns", default=None, help="namespace of the fields (default: the recorded one)")
+    p.add_argument("--ns", default=argparse.SUPPRESS,
+                   help="namespace of the fields (default: the recorded one, unless the file has the default one)")
     p.set_defaults(func=_plot)
 
 
@@ -81,7 +82,7 @@ def _record(args: argparse.Namespace) -> int:
     from genomz.record.writer import Recorder
 
     stop = _stop_on_signals()
-    recorder = Recorder(args.output, ns=args.ns, key_exprs=args.key_exprs,
+    recorder = Recorder(args.output, ns=_ns(args), key_exprs=args.key_exprs,
                         command=shlex.join(["genomz", *sys.argv[1:]])).start()
     print(f"recording {' '.join(recorder.key_exprs)} into {args.output} (Ctrl-C to stop)",
           file=sys.stderr, flush=True)
@@ -116,8 +117,8 @@ def _replay(args: argparse.Namespace) -> int:
         return 2
     options = ReplayOptions(rate=args.rate, loop=args.loop, topics=args.topics,
                             start_offset_s=args.start_offset, clock=args.clock,
-                            requests=args.requests, ns=args.ns, progress=sys.stderr.isatty())
-    print(f"replaying {args.file} ({source_ns or '?'} -> {args.ns}) at rate {args.rate:g}",
+                            requests=args.requests, ns=_ns(args), progress=sys.stderr.isatty())
+    print(f"replaying {args.file} ({source_ns or '?'} -> {options.ns}) at rate {args.rate:g}",
           file=sys.stderr, flush=True)
     stats = replay(args.file, options, stop=_stop_on_signals())
     print(f"replayed {stats.published} messages, {stats.requests} requests "
@@ -142,13 +143,17 @@ def _plot(args: argparse.Namespace) -> int:
     from genomz.record.plot import PlotError, plot_fields
 
     try:
-        points = plot_fields(args.file, args.fields, args.output, ns=args.ns)
+        points = plot_fields(args.file, args.fields, args.output, ns=getattr(args, "ns", None))
     except (PlotError, OSError) as e:
         print(f"genomz plot: {e}", file=sys.stderr)
         return 2
     print(f"plotted {', '.join(f'{f} ({n} points)' for f, n in points.items())} into {args.output}",
           file=sys.stderr)
     return 0
+
+
+def _ns(args: argparse.Namespace) -> str:
+    return getattr(args, "ns", None) or default_ns()
 
 
 def _or_usage_error(verb: str, action):

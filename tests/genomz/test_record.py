@@ -74,10 +74,11 @@ class Collector:
 
 
 class RecorderProcess:
-    """``genomz record`` in its own process, ready once it said so and subscriptions settled."""
+    """``genomz record`` in its own process, ready once it said so and subscriptions settled.
+    (``--ns`` before the verb: replays give it after the verb.)"""
 
     def __init__(self, path: Path, ns: str):
-        self.proc = subprocess.Popen(genomz_cmd("record", "-o", str(path), "--ns", ns), cwd=ROOT,
+        self.proc = subprocess.Popen(genomz_cmd("--ns", ns, "record", "-o", str(path)), cwd=ROOT,
                                      stderr=subprocess.PIPE, text=True)
         line = self.proc.stderr.readline()
         assert line.startswith("recording"), line + self.proc.stderr.read()
@@ -274,7 +275,7 @@ def test_sigkilled_recorder_loses_at_most_a_second(tmp_path):
     assert done.returncode == 0, done.stderr
     info = json.loads(done.stdout)
     assert info["closed"] is False
-    recorded = {c["topic"]: c["count"] for c in info["channels"]}[mobile_key]
+    recorded = {c["topic"]: c["count"] for c in info["channels"]}.get(mobile_key, 0)
     lost_s = (len(seen) - recorded) * MOBILE_PERIOD_S
     assert recorded > 0 and lost_s <= 1.0, (len(seen), recorded)
     assert "NOT closed properly" in run_verb("info", str(path)).stdout
