@@ -1,5 +1,5 @@
 """The supervisor's schemes as pure step functions, in closed loop against a kinematic robot and
-a spring board (tests/codels/kinematic_world.py); ``lag`` delays every command by that many
+a spring board (sim/kinematic_world.py); ``lag`` delays every command by that many
 control periods, as the actuator loops and the force pipeline do on the twin."""
 
 import numpy as np
@@ -34,7 +34,7 @@ from codels.supervisor_trajectories import (
     trapezoid,
     trapezoid_duration_s,
 )
-from tests.codels.kinematic_world import PERIOD_S, KinematicWorld, Trace
+from sim.kinematic_world import PERIOD_S, KinematicWorld, Trace
 
 KE = 1e4  # N/m, the stiff end of DESIGN §5's range
 F_STAR = 5.0

@@ -1,4 +1,4 @@
-"""A kinematic stand-in for the twin, for closed-loop tests of the supervisor's schemes.
+"""A kinematic stand-in for the twin, for closed-loop runs of the supervisor's schemes (tests, benchmarks, mission).
 
 The robot moves exactly as commanded (``codels.control.integrate`` of ``u`` over each control
 period, optionally ``lag_periods`` late, as the actuator loops and the sensor pipeline are), and
