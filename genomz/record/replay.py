@@ -46,6 +46,7 @@ a short loop never ends)."""
 READ_SLACK_S = 0.002
 """Reading ahead goes on only while the next deadline is this much beyond the spin margin (a
 chunk's decompression takes about a millisecond per MiB)."""
+LATENESS_KEPT = 100_000
 PROGRESS_PERIOD_S = 0.25
 COMPONENT_TIMEOUT_S = 5.0
 
@@ -70,8 +71,8 @@ class ReplayStats:
     requests: int = 0
     request_errors: int = 0
     loops: int = 0
-    lateness_s: list[float] = field(default_factory=list)
-    """Per message sent, how late it went out against its deadline."""
+    lateness_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENESS_KEPT))
+    """Per message sent (the last LATENESS_KEPT), how late it went out against its deadline."""
 
     def lateness_quantile_s(self, q: float) -> float:
         if not self.lateness_s:

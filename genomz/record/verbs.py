@@ -140,11 +140,13 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
+    from mcap.exceptions import McapError
+
     from genomz.record.plot import PlotError, plot_fields
 
     try:
         points = plot_fields(args.file, args.fields, args.output, ns=getattr(args, "ns", None))
-    except (PlotError, OSError) as e:
+    except (PlotError, OSError, McapError) as e:
         print(f"genomz plot: {e}", file=sys.stderr)
         return 2
     print(f"plotted {', '.join(f'{f} ({n} points)' for f, n in points.items())} into {args.output}",
