@@ -32,7 +32,7 @@ MOBILE_PERIOD_S = 0.01
 CLOCK_SAMPLES = 3
 FAKE_SEQS = [1, 2, 5, 6]  # two missing: 3 and 4
 SUBSCRIPTION_SETTLE_S = 0.4
-TIMING_ATTEMPTS = 3
+TIMING_ATTEMPTS = 5
 
 
 # -- helpers ----------------------------------------------------------------------------------
