@@ -11,3 +11,12 @@ class DriverFault(Exception):
 
 class NoMeasurement(DriverFault):
     """Nothing was measured yet (the sensor's port was never written)."""
+
+
+def call_or_count(ids, call, *args):
+    """``call(*args)``; on a :class:`DriverFault`, None, counted in ``ids.driver_faults``."""
+    try:
+        return call(*args)
+    except DriverFault:
+        ids.driver_faults = ids.driver_faults + 1
+        return None
