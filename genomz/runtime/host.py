@@ -460,7 +460,8 @@ class ComponentHost:
 
     def _on_interface(self, query: zenoh.Query) -> None:
         try:
-            query.reply(query.key_expr, json.dumps(self.interface).encode())
+            # on our own key: a query for <ns>/*/@interface must learn whose interface this is
+            query.reply(interface_key(self.ns, self.component.name), json.dumps(self.interface).encode())
         finally:
             query.drop()
 

@@ -32,7 +32,11 @@ MOBILE_PERIOD_S = 0.01
 CLOCK_SAMPLES = 3
 FAKE_SEQS = [1, 2, 5, 6]  # two missing: 3 and 4
 SUBSCRIPTION_SETTLE_S = 0.4
-TIMING_ATTEMPTS = 5
+TIMING_ATTEMPTS = 3
+TIMING_BOUND_S = 0.004
+"""A behaviour bound: a replay that bursts, drifts or ignores the rate is off by the sample
+interval (10 ms) or by the whole duration. The 2 ms p99 goal is measured by
+benchmarks/record.py, since tests check behaviour, not timings, on a shared machine."""
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -312,7 +316,7 @@ def test_replay_keeps_the_recorded_timing(session, rate):
     for _ in range(TIMING_ATTEMPTS):
         p99_s, drift_s = replay_timing_errors_s(session, rate)
         tries.append(f"p99 {p99_s * 1e3:.2f} ms, drift {drift_s * 1e3:.2f} ms")
-        if p99_s <= 0.002 and abs(drift_s) <= 0.002:
+        if p99_s <= TIMING_BOUND_S and abs(drift_s) <= TIMING_BOUND_S:
             return
     pytest.fail(f"inter-arrival errors at rate {rate}: " + "; ".join(tries))
 
