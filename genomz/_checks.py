@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections import Counter
 from typing import Iterable
 
+from genomz.types import contains_opaque
 from genomz.model import (
     ETHER, NAMESPACES, PAUSE, START, Activity, Attribute, Codel, Component, DeclarationError,
     Function, codel_parameters,
@@ -23,6 +24,8 @@ def check_component(c: Component) -> None:
     _check_unique(c.name, "exception", (e.name for e in c.exceptions))
     for p in c.ports:
         _check_identifier(p.name, f"{c.name}: port name {p.name!r}")
+        if contains_opaque(p.type):
+            raise DeclarationError(f"{c.name}: port {p.name}: an opaque value cannot travel")
         if p.direction not in ("in", "out"):
             raise DeclarationError(f"{c.name}: port {p.name}: direction must be 'in' or 'out', not {p.direction!r}")
     for t in c.tasks:
@@ -59,6 +62,10 @@ def check_component(c: Component) -> None:
                 _check_codel(c, s.codel, where, s.inputs, s.outputs, ())
         elif isinstance(s, Activity):
             _check_activity(c, s)
+        for kind, struct in (("input", c.inputs_of(s)), ("output", c.outputs_of(s))):
+            opaque = [n for n, f in struct.fields.items() if contains_opaque(f.type)]
+            if opaque:
+                raise DeclarationError(f"{c.name}: {where}: {kind} {opaque[0]!r} is opaque and cannot travel")
 
 
 def _check_identifier(name: str, what: str) -> None:

@@ -17,7 +17,8 @@ from typing import Any, Mapping, Sequence
 import msgpack
 
 __all__ = [
-    "Type", "Float", "Int", "Bool", "Str", "Enum", "Array", "Struct", "Field", "Optional",
+    "Type", "Float", "Int", "Bool", "Str", "Enum", "Array", "Struct", "Field", "Optional", "Opaque",
+    "contains_opaque",
     "ValidationError", "as_type", "encode", "decode", "REQUIRED",
 ]
 
@@ -372,6 +373,38 @@ class Optional(Type):
 
     def describe(self) -> str:
         return f"{self.item.describe()}?"
+
+
+@dataclass(frozen=True)
+class Opaque(Type):
+    """A runtime-only Python object (a plan, a hardware handle), as GenoM's native types.
+
+    It never travels: the load-time checks allow it in ids and activity locals only."""
+
+    what: str = "object"
+
+    def validate(self, value: Any, path: str = "") -> Any:
+        return value
+
+    def default(self) -> None:
+        return None
+
+    def schema(self) -> dict:
+        return {"description": f"runtime-only {self.what}; never serialized"}
+
+    def describe(self) -> str:
+        return f"opaque<{self.what}>"
+
+
+def contains_opaque(t: Type) -> bool:
+    """True when a value of ``t`` could hold a runtime-only object."""
+    if isinstance(t, Opaque):
+        return True
+    if isinstance(t, (Array, Optional)):
+        return contains_opaque(t.item)
+    if isinstance(t, Struct):
+        return any(contains_opaque(f.type) for f in t.fields.values())
+    return False
 
 
 _BUILTINS: dict[Any, Type] = {float: Float(), int: Int(), bool: Bool(), str: Str()}

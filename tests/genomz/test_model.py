@@ -122,3 +122,15 @@ def test_throws_must_be_declared_and_attributes_name_ids_fields():
 def test_bad_periods_and_names():
     assert "period_s must be > 0" in refused(comp(tasks=[Task("t", period_s=0)]))
     assert "must be a non-empty identifier" in refused(comp(Function("bad name")))
+
+
+def test_opaque_values_stay_in_ids_and_locals():
+    from genomz.types import Opaque
+
+    def keep(local) -> str:
+        return "ether"
+    comp(activity(Codel(keep, writes=["local.plan"]), locals={"plan": Field(Opaque("plan"))}),
+         ids={"handle": Field(Opaque("board handle"))}).check()
+    assert "port P: an opaque value cannot travel" in refused(comp(ports=[Port.out("P", Opaque())]))
+    assert "input 'p' is opaque" in refused(comp(Function("F", inputs={"p": Opaque()})))
+    assert "output 'p' is opaque" in refused(comp(Function("F", outputs={"p": Opaque()})))
