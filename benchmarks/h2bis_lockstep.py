@@ -1,0 +1,88 @@
+"""Lockstep speed of the H2bis actuator level: the twin, locomotion, arm and force components.
+
+    .venv/bin/python benchmarks/h2bis_lockstep.py [--seconds 4]
+
+A clock master ticks at 200 Hz (one tick = one 5 ms twin tick) as fast as the components allow,
+while locomotion drives an arc and the arm moves to the writing pose (so that every loop works).
+Rows: one process per component (as a deployment runs them), and all four in one process.
+Real-time factor = simulated time / wall time. Prints one table, then one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import genomz  # noqa: E402
+from codels.control.model import NOMINAL_WRITING_Q_ARM  # noqa: E402
+from genomz.runtime.lockstep import ClockMaster  # noqa: E402
+from genomz.runtime.process import ComponentPlan, ProcessPlan  # noqa: E402
+
+TICK_HZ = 200.0
+COMPONENTS = {"twin": "sim/twin_component.py", "locomotion": "components/locomotion.py",
+              "arm": "components/arm.py", "force": "components/force.py"}
+
+
+def start(folder: Path, ns: str, groups: dict[str, list[str]]) -> list[subprocess.Popen]:
+    procs = []
+    for name, members in groups.items():
+        plan = ProcessPlan(name=name, ns=ns, clock="lockstep",
+                           components=[ComponentPlan(COMPONENTS[m], base=str(ROOT)) for m in members])
+        path = folder / f"{name}.json"
+        path.write_text(plan.to_json())
+        procs.append(subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)],
+                                      cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    return procs
+
+
+def measure(groups: dict[str, list[str]], seconds: float) -> dict:
+    ns = f"bench_h2bis_{len(groups)}_{int(time.time() * 1e3) % 100000}"
+    with tempfile.TemporaryDirectory() as folder, genomz.connect(ns=ns) as g:
+        procs = start(Path(folder), ns, groups)
+        try:
+            proxies = {n: g.component(n, timeout=30) for n in COMPONENTS}
+            master = ClockMaster(g.session, ns, list(COMPONENTS), rate_hz=TICK_HZ).start(ticks=20)
+            master.wait_tick(19, 30)
+            proxies["locomotion"].Drive(v_mps=0.3, omega_radps=0.2, duration_s=seconds, wait=False)
+            proxies["arm"].MoveJoints(q_rad=NOMINAL_WRITING_Q_ARM.tolist(), wait=False)
+            ticks = int(seconds * TICK_HZ)
+            t0 = time.perf_counter()
+            master.resume(ticks)
+            master.wait_tick(20 + ticks - 1, 600)
+            wall = time.perf_counter() - t0
+            master.stop()
+            for p in proxies.values():
+                p.kill()
+        finally:
+            for p in procs:
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+    return {"processes": len(groups), "ticks": ticks, "wall_s": wall, "ticks_per_s": ticks / wall,
+            "rtf": seconds / wall}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per row")
+    args = parser.parse_args()
+    rows = [("one process each", measure({n: [n] for n in COMPONENTS}, args.seconds)),
+            ("all in one process", measure({"all": list(COMPONENTS)}, args.seconds))]
+    print(f"{'layout':<20} {'ticks/s':>8} {'RTF':>6} {'ms/tick':>8}")
+    for label, r in rows:
+        print(f"{label:<20} {r['ticks_per_s']:8.0f} {r['rtf']:6.2f} {1e3 / r['ticks_per_s']:8.2f}")
+    print(json.dumps({label: {k: round(v, 3) for k, v in r.items()} for label, r in rows}))
+
+
+if __name__ == "__main__":
+    main()
