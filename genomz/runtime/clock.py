@@ -36,7 +36,8 @@ class Clock(Protocol):
 
 
 class RealtimeClock:
-    """The wall clock (monotonic), with time 0 at creation.
+    """The machine's monotonic clock (CLOCK_MONOTONIC), the same in every process of a machine,
+    so that stamps from other processes compare with ours.
 
     Waiting sleeps until shortly before the deadline and then spins on the monotonic clock for
     the last fraction of a millisecond: Linux's sleep overshoots by 50–100 µs, which would eat
@@ -46,11 +47,10 @@ class RealtimeClock:
     SPIN_S = 0.0003
 
     def __init__(self) -> None:
-        self._t0 = time.monotonic()
         self._stopped = threading.Event()
 
     def now_s(self) -> float:
-        return time.monotonic() - self._t0
+        return time.monotonic()
 
     def wait_until(self, task: str, t_s: float) -> bool:
         while True:

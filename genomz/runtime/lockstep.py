@@ -60,8 +60,10 @@ class PinnedPorts:
         return all(self.ports[n].seq_received() >= seq for n, seq in targets.items())
 
     def pin(self, targets: Mapping[str, int]) -> None:
+        """Pin each port fed by a participant; one fed from outside the lockstep (a person at
+        the shell, a replay) reads its latest value, as it comes."""
         for name, port in self.ports.items():
-            port.pin(targets.get(name, 0))
+            port.pin(targets.get(name))
 
 
 class LockstepClock:

@@ -130,7 +130,8 @@ class InPort:
         with self._lock:
             return self._history[-1].seq if self._history else 0
 
-    def pin(self, seq: int) -> None:
+    def pin(self, seq: int | None) -> None:
+        """Read at most sample ``seq`` from now on (None: the latest)."""
         with self._lock:
             self._pinned = seq
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from typing import Callable
 
 from genomz.model import Task
@@ -142,7 +143,7 @@ class ExecTask:
             self._cycle(self.clock.now_s())
 
     def _cycle(self, now_s: float) -> None:
-        t0 = self.clock.now_s()
+        t0 = time.perf_counter()  # codel durations are diagnostics: wall time, whatever the clock
         if self._cycle_codel is not None:
             self._call_cycle(self._cycle_codel)
         self._admit_ready()
@@ -151,7 +152,7 @@ class ExecTask:
                 self.running.remove(inst)
                 self._on_finished(inst)
         self._admit_ready()  # one that waited for the activities just ended runs from next cycle
-        dt = self.clock.now_s() - t0
+        dt = time.perf_counter() - t0
         self.cycles += 1
         self.last_s, self.max_s, self.total_s = dt, max(self.max_s, dt), self.total_s + dt
 

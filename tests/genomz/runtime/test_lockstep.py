@@ -3,6 +3,7 @@
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 
@@ -38,6 +39,7 @@ def run_chain(tmp_path, ns: str) -> tuple[list[bytes], list[bytes], list[int]]:
             source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
             subs = [g.session.declare_subscriber(f"{ns}/source/port/X", collect),
                     g.session.declare_subscriber(f"{ns}/sink/port/Y", collect)]
+            time.sleep(0.5)  # let the subscriptions reach the writers before tick 0
             rq_source = source.Run(n=TICKS // 2, wait=False)
             rq_sink = sink.Run(n=TICKS, wait=False)
             master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start(ticks=TICKS)
