@@ -11,7 +11,7 @@ from codels.freshness import NEVER_S, NEVER_SEQ
 from codels.supervisor_schemes import SCHEMES
 from components.h2bis_ports import JOINT_SPEED_CMD, JOINT_STATE, ODOMETRY, SPEED_CMD, STAMP, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, ExceptionDecl, Field, Function, Port, Task
-from genomz.types import Array, Enum, Float, Optional, Str
+from genomz.types import Array, Enum, Float, Opaque, Optional
 
 SENSORS = ["port.odometry", "port.joint_state", "port.wrench"]
 COMMANDS = ["port.speed_cmd", "port.joint_speed_cmd"]
@@ -52,7 +52,7 @@ def _scheme(name, doc, start, inputs, outputs, throws, start_ids=(), main=c.run_
                     codels=codels, throws=[*SENSOR_FAULTS, *throws], interrupts=SCHEME_SERVICES)
 
 
-LOCALS = {"plan": Field(Optional(Str()), None, "runtime-only: the scheme's plan object (codels.supervisor_schemes)"),
+LOCALS = {"plan": Field(Opaque("scheme plan"), None, "the scheme's plan (codels.supervisor_schemes), runtime-only"),
           "t0_s": Field(float, 0.0, "start time, s")}
 
 MOVE_TO_INPUTS = {
