@@ -106,7 +106,7 @@ def test_approach_track_lift_on_the_spring_board(deployment):
 
 def test_bad_input_is_a_typed_error_and_moves_nothing(deployment):
     d = deployment
-    before = d.port("supervisor", "speed_cmd")
+    before = d.port("plant", "joint_state").value["q_rad"]
     with pytest.raises(genomz.BadInput) as e:
         d.sup.Track(path_m=[[0.0, 0.0, 0.0]])
     assert e.value.detail["field"].startswith("path_m")
@@ -119,8 +119,9 @@ def test_bad_input_is_a_typed_error_and_moves_nothing(deployment):
         d.sup.SetBoard(board_point_m=[1, 0, 1], board_normal=[0, 0, 1])
     assert e.value.name == "supervisor::bad_board"
     assert d.sup.GetBoard()["board_normal"] == [-1.0, 0.0, 0.0]
-    after = d.port("supervisor", "speed_cmd")
-    assert after is None or before is None or after.value["v_mps"] == 0.0
+    assert_at_rest(d)  # the refused Track commanded rest, and nothing else was ever commanded
+    assert d.port("supervisor", "speed_cmd").seq == 1
+    np.testing.assert_allclose(d.port("plant", "joint_state").value["q_rad"], before)
 
 
 def test_stop_interrupts_a_move_into_the_safe_state(deployment):
