@@ -31,6 +31,8 @@ def check_component(c: Component) -> None:
     for t in c.tasks:
         if t.period_s is not None and not t.period_s > 0:
             raise DeclarationError(f"{c.name}: task {t.name}: period_s must be > 0, got {t.period_s}")
+        if t.phase_s and (t.period_s is None or not 0 <= t.phase_s < t.period_s):
+            raise DeclarationError(f"{c.name}: task {t.name}: phase_s must be in [0, period_s), got {t.phase_s}")
         if t.cycle is not None and t.period_s is None:
             raise DeclarationError(f"{c.name}: task {t.name}: a cycle codel needs a period")
         for codel in (t.start, t.stop, t.cycle):

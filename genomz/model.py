@@ -163,6 +163,9 @@ class Task:
     stop: Codel | None = None
     doc: str = ""
     cycle: Codel | None = None
+    phase_s: float = 0.0
+    """Deadlines fall at ``k * period_s + phase_s`` on the clock's time line, the same grid in
+    every process: a task that consumes another's output can run ``phase_s`` after it."""
 
 
 @dataclass(frozen=True)
@@ -359,7 +362,8 @@ class Component:
             "doc": self.doc,
             "version": self.version,
             "ports": [_port_json(p) for p in self.ports],
-            "tasks": [{"name": t.name, "period_s": t.period_s, "doc": t.doc} for t in self.tasks],
+            "tasks": [{"name": t.name, "period_s": t.period_s, "phase_s": t.phase_s, "doc": t.doc}
+                      for t in self.tasks],
             "services": [self._service_json(s) for s in self.services],
             "exceptions": [{"name": f"{self.name}::{e.name}", "doc": e.doc, "detail": e.detail.schema()}
                            for e in self.exceptions],

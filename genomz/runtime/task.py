@@ -1,6 +1,6 @@
 """Exec tasks: one thread each, running its activities on the clock the runtime hands it.
 
-Periodic tasks wake at absolute deadlines ``t0 + k * period_s``. Overrun policy: a cycle that
+Periodic tasks wake at absolute deadlines ``k * period_s + phase_s`` of their clock. Overrun policy: a cycle that
 ends past its next deadline counts one overrun, and every deadline already missed is skipped
 (counted in ``skipped``): the task resumes on the period grid, never with a burst of catch-up
 cycles. A task without a period runs a cycle whenever a request arrives, and again right away
@@ -55,6 +55,12 @@ class LatenessHistogram:
             if acc >= target:
                 return min((i + 1) * self.BIN_S, self.max_s)
         return self.max_s
+
+
+def first_deadline(now_s: float, period_s: float, phase_s: float) -> float:
+    """The first point of the grid ``k * period_s + phase_s`` at or after ``now_s``."""
+    k = math.ceil((now_s - phase_s) / period_s - 1e-9)
+    return k * period_s + phase_s
 
 
 class ExecTask:
@@ -117,7 +123,7 @@ class ExecTask:
             self._call_permanent(self._stop_codel)
 
     def _run_periodic(self, period_s: float) -> None:
-        deadline = self.clock.now_s()
+        deadline = first_deadline(self.clock.now_s(), period_s, self.decl.phase_s)
         while not self._stopping.is_set():
             if not self.clock.wait_until(self.name, deadline):
                 return

@@ -134,3 +134,9 @@ def test_opaque_values_stay_in_ids_and_locals():
     assert "port P: an opaque value cannot travel" in refused(comp(ports=[Port.out("P", Opaque())]))
     assert "input 'p' is opaque" in refused(comp(Function("F", inputs={"p": Opaque()})))
     assert "output 'p' is opaque" in refused(comp(Function("F", outputs={"p": Opaque()})))
+
+
+def test_task_phase_must_lie_within_its_period():
+    assert "phase_s must be in [0, period_s)" in refused(comp(tasks=[Task("t", period_s=0.01, phase_s=0.01)]))
+    assert "phase_s must be in [0, period_s)" in refused(comp(tasks=[Task("t", phase_s=0.005)]))
+    comp(tasks=[Task("t", period_s=0.01, phase_s=0.005)]).check()
