@@ -4,7 +4,9 @@
 
 The same ~200-byte payload four ways: raw zenoh pub/sub one-way, raw zenoh query round trip,
 genomz port one-way (validation, framing, decoding included) and genomz function-call round
-trip. One-way latency uses CLOCK_MONOTONIC stamps, shared by all processes of a machine.
+trip. Raw zenoh uses the options genomz uses (express: unbatched), so that the ratios measure
+genomz's own cost. One-way latency uses CLOCK_MONOTONIC stamps, shared by all processes of a
+machine.
 Prints one table and, last, one JSON object. Goals: port ratio <= 1.2, call ratio <= 1.3.
 """
 
@@ -39,10 +41,10 @@ def raw_payload() -> bytes:
 def serve(ns: str) -> None:
     """The far process: raw echo and blast on plain zenoh, plus the hosted echo component."""
     session = open_session()
-    raw_pub = session.declare_publisher(f"{ns}/raw/data")
+    raw_pub = session.declare_publisher(f"{ns}/raw/data", express=True)  # the options genomz uses
 
     def on_echo(query):
-        query.reply(query.key_expr, query.payload.to_bytes())
+        query.reply(query.key_expr, query.payload.to_bytes(), express=True)
         query.drop()
 
     def on_blast(query):
@@ -115,7 +117,7 @@ def measure(ns: str, n: int) -> dict[str, np.ndarray]:
         payload = raw_payload()
 
         def raw_call():
-            for r in s.get(f"{ns}/raw/echo", payload=payload, timeout=5):
+            for r in s.get(f"{ns}/raw/echo", payload=payload, timeout=5, express=True):
                 r.ok.payload.to_bytes()
 
         results = round_trips({"raw query round trip": raw_call,

@@ -186,7 +186,7 @@ class ComponentProxy:
     def _query(self, key: str, payload: bytes | None, timeout: float, parameters: str = "") -> dict:
         selector = f"{key}?{parameters}" if parameters else key
         for reply in self._client.session.get(selector, payload=payload, timeout=timeout,
-                                              congestion_control=RELIABLE):
+                                              congestion_control=RELIABLE, express=True):
             if reply.ok is not None:
                 return decode(reply.ok.payload.to_bytes())
         raise NoAnswer(self._client._no_component(self.name))

@@ -240,7 +240,7 @@ class ComponentHost:
 
     def _reply(self, query: zenoh.Query, reply: dict) -> None:
         try:
-            query.reply(query.key_expr, encode(reply))  # replies are reliable by default
+            query.reply(query.key_expr, encode(reply), express=True)  # reliable by default; unbatched
         finally:
             query.drop()
 

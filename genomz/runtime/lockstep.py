@@ -83,7 +83,7 @@ class LockstepClock:
         self._stopped = False
         self._ports = PinnedPorts({})
         self._out_seqs: Callable[[], dict[str, int]] = dict
-        self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE)
+        self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
         self._sub = session.declare_subscriber(clock_key(ns), self._on_tick)
 
     def attach(self, periodic_tasks: list[str], ports: Mapping[str, object],
@@ -204,7 +204,7 @@ class ClockMaster:
         self._budget: int | None = None
         self.history: deque[float] = deque(maxlen=1000)
         """Wall-clock durations of the last ticks, seconds."""
-        self._pub = session.declare_publisher(clock_key(ns), congestion_control=RELIABLE)
+        self._pub = session.declare_publisher(clock_key(ns), congestion_control=RELIABLE, express=True)
         self._sub = session.declare_subscriber(done_key(ns), self._on_done)
         self._thread = threading.Thread(target=self._run, name="clock-master", daemon=True)
 

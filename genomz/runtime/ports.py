@@ -41,7 +41,8 @@ class OutPort:
         self._last: bytes | None = None
         self._last_sample: Sample | None = None
         self._publisher = session.declare_publisher(
-            self.key, congestion_control=LOSSY if decl.lossy and may_drop else RELIABLE)
+            self.key, congestion_control=LOSSY if decl.lossy and may_drop else RELIABLE,
+            express=True)  # robot data is latency-bound, not throughput-bound: never wait for a batch
         self._queryable = session.declare_queryable(self.key, self._answer_last)
 
     def write(self, value: Any) -> int:
