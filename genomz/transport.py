@@ -115,7 +115,8 @@ class ZenohSettings:
     def from_env(cls) -> "ZenohSettings":
         """Defaults, changed by ``GENOMZ_ZENOH_CONNECT`` (endpoints: then a client of those,
         multicast off), ``GENOMZ_ZENOH_USER``/``GENOMZ_ZENOH_PASSWORD`` (credentials for a
-        router that demands them) and ``GENOMZ_ZENOH_CONFIG`` (a whole JSON5 configuration)."""
+        router that demands them), ``GENOMZ_ZENOH_TLS_ROOT_CA`` (the CA that signed a TLS
+        router's certificate) and ``GENOMZ_ZENOH_CONFIG`` (a whole JSON5 configuration)."""
         s = cls()
         if os.environ.get("GENOMZ_ZENOH_CONNECT"):
             s.connect = [e.strip() for e in os.environ["GENOMZ_ZENOH_CONNECT"].split(",") if e.strip()]
@@ -123,6 +124,8 @@ class ZenohSettings:
         if os.environ.get("GENOMZ_ZENOH_USER"):
             s.extra["transport/auth/usrpwd/user"] = json.dumps(os.environ["GENOMZ_ZENOH_USER"])
             s.extra["transport/auth/usrpwd/password"] = json.dumps(os.environ.get("GENOMZ_ZENOH_PASSWORD", ""))
+        if os.environ.get("GENOMZ_ZENOH_TLS_ROOT_CA"):
+            s.extra["transport/link/tls/root_ca_certificate"] = json.dumps(os.environ["GENOMZ_ZENOH_TLS_ROOT_CA"])
         if os.environ.get("GENOMZ_ZENOH_CONFIG"):
             s.config_file = os.environ["GENOMZ_ZENOH_CONFIG"]
         return s

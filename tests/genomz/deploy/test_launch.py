@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -245,6 +246,51 @@ def test_secured_operator_calls_viewer_and_anonymous_are_refused(tmp_path):
         wrong = as_user("operator", "guess", "call", "demo.GetSpeed")
         assert wrong.returncode == 3
         assert as_user("operator", "operator-secret", "call", "demo.GetSpeed").stdout.strip() == "speed: 0.1"
+    finally:
+        stop_launch(proc)
+    assert_all_gone(summary(tmp_path / "run"))
+
+
+def make_certificates(folder: Path) -> None:
+    """A throw-away CA and a router certificate for 127.0.0.1, made with openssl."""
+    def run(*args: str) -> None:
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+    run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-days", "1",
+        "-subj", "/CN=genomz test CA")
+    run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "router.key", "-out", "router.csr", "-subj", "/CN=localhost")
+    (folder / "san.cnf").write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    run("x509", "-req", "-in", "router.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
+        "-out", "router.pem", "-days", "1", "-extfile", "san.cnf")
+
+
+@pytest.mark.skipif(not shutil.which("openssl"), reason="needs the openssl command to make certificates")
+def test_tls_router_serves_clients_that_trust_its_ca_only(tmp_path):
+    make_certificates(tmp_path)
+    path = write(tmp_path, "tls.toml", f"""
+namespace = "launch_tls_{os.getpid()}"
+[zenoh]
+router = true
+[zenoh.tls]
+listen_certificate = "router.pem"
+listen_private_key = "router.key"
+root_ca_certificate = "ca.pem"
+[component.demo]
+spec = "components/demo.py"
+""")
+    proc = start_launch(path, tmp_path / "run")
+    try:
+        assert wait_for((tmp_path / "run" / "status.json").exists, 30)
+        endpoint = json.loads((tmp_path / "run" / "zenoh.json").read_text())["router"]
+        assert endpoint.startswith("tls/")
+
+        def call(**env: str) -> subprocess.CompletedProcess:
+            return subprocess.run([sys.executable, "-m", "genomz.cli", "call", "demo.GetSpeed"], cwd=ROOT,
+                                  env=dict(os.environ, GENOMZ_NS=f"launch_tls_{os.getpid()}", **env),
+                                  capture_output=True, text=True, timeout=60)
+        trusted = call(GENOMZ_ZENOH_CONNECT=endpoint, GENOMZ_ZENOH_TLS_ROOT_CA=str(tmp_path / "ca.pem"))
+        assert trusted.returncode == 0 and "speed: 0.1" in trusted.stdout, trusted.stderr
+        plain = call(GENOMZ_ZENOH_CONNECT=endpoint.replace("tls/", "tcp/"))
+        assert plain.returncode == 3 and "not running, or access denied" in plain.stderr
     finally:
         stop_launch(proc)
     assert_all_gone(summary(tmp_path / "run"))
