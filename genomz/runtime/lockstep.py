@@ -16,7 +16,9 @@ same inputs then give the same port data, bit for bit, as fast as the CPUs allow
 tick, time does not advance: codels see ``now_s() == t_s``.
 
 The master re-sends the current tick when a participant stays silent for a while (a subscriber
-declared late may have missed it); participants ignore ticks they have already run.
+declared late may have missed it); participants ignore ticks they have already run. A
+participant whose liveliness token goes away once ticking started (its process died) is dropped:
+the others tick on without it, and its in-port readers see its ports go stale.
 """
 
 from __future__ import annotations
@@ -206,6 +208,10 @@ class ClockMaster:
         """Wall-clock durations of the last ticks, seconds."""
         self._pub = session.declare_publisher(clock_key(ns), congestion_control=RELIABLE, express=True)
         self._sub = session.declare_subscriber(done_key(ns), self._on_done)
+        self.lost: list[str] = []
+        """Participants dropped because their liveliness token went away while ticking."""
+        self._ticking = False
+        self._alive_sub = session.liveliness().declare_subscriber(alive_key(ns, "*"), self._on_alive)
         self._thread = threading.Thread(target=self._run, name="clock-master", daemon=True)
 
     def start(self, ticks: int | None = None) -> "ClockMaster":
@@ -236,6 +242,7 @@ class ClockMaster:
             self._cond.notify_all()
         if self._thread.is_alive():
             self._thread.join(5)
+        self._alive_sub.undeclare()
         self._sub.undeclare()
         self._pub.undeclare()
 
@@ -258,6 +265,8 @@ class ClockMaster:
     def _run(self) -> None:
         if not self._wait_participants():
             return
+        with self._cond:
+            self._ticking = True
         t0 = time.monotonic()
         while not self._stop.is_set():
             self._running.wait()
@@ -297,6 +306,19 @@ class ClockMaster:
                     self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
                 self._pub.put(data)
         return False
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        """A participant's token went away while ticking: tick on without it."""
+        if sample.kind != zenoh.SampleKind.DELETE:
+            return
+        name = str(sample.key_expr).rsplit("/", 1)[1]
+        with self._cond:
+            if not self._ticking or name not in self.participants:
+                return
+            self.participants = [p for p in self.participants if p != name]
+            self.lost.append(name)
+            self._cond.notify_all()
+        self._log(f"lockstep: {name} is gone (liveliness lost at tick {self.tick}); ticking on without it")
 
     def _on_done(self, sample: zenoh.Sample) -> None:
         comp = str(sample.key_expr).rsplit("/", 1)[1]

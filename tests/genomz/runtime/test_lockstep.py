@@ -73,3 +73,28 @@ def test_a_reader_sees_the_value_of_the_previous_tick(tmp_path):
     # sink runs every tick (5 ms), source every other tick (10 ms) from tick 0: at tick k the
     # sink sees what the source had written by the end of tick k-1, i.e. ceil(k/2) samples
     assert seen == [(k + 1) // 2 for k in range(TICKS)]
+
+
+def test_a_participant_that_dies_is_dropped_and_the_others_tick_on(tmp_path):
+    ns = unique_ns("lockstep_lost")
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    with genomz.connect(ns=ns) as g:
+        master = None
+        try:
+            sink = g.component("sink", timeout=15)
+            g.component("source", timeout=15)
+            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start()
+            assert master.wait_tick(20, timeout_s=30)
+            procs[0].kill()  # the source's process dies without a word
+            procs[0].wait(10)
+            reached = master.tick
+            assert master.wait_tick(reached + 100, timeout_s=30), "the clock stopped with its participant"
+            assert master.lost == ["source"] and master.participants == ["sink"]
+            sink.kill()
+        finally:
+            if master is not None:
+                master.stop()
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                p.wait(10)
