@@ -55,6 +55,23 @@ def _nested(base: str, e: ValidationError) -> ValidationError:
     return ValidationError(path, e.reason)
 
 
+def _within(value: Any, minimum: Any, maximum: Any, path: str) -> Any:
+    if minimum is not None and value < minimum:
+        raise ValidationError(path, f"{value} is below the minimum {minimum}")
+    if maximum is not None and value > maximum:
+        raise ValidationError(path, f"{value} is above the maximum {maximum}")
+    return value
+
+
+def _bounded_schema(kind: str, minimum: Any, maximum: Any) -> dict:
+    s: dict = {"type": kind}
+    if minimum is not None:
+        s["minimum"] = minimum
+    if maximum is not None:
+        s["maximum"] = maximum
+    return s
+
+
 class Type:
     """Base of all interface types."""
 
@@ -96,11 +113,7 @@ class Float(Type):
             if not self.allow_nan:
                 raise ValidationError(path, f"expected a finite number, got {value}")
             return value
-        if self.minimum is not None and value < self.minimum:
-            raise ValidationError(path, f"{value} is below the minimum {self.minimum}")
-        if self.maximum is not None and value > self.maximum:
-            raise ValidationError(path, f"{value} is above the maximum {self.maximum}")
-        return value
+        return _within(value, self.minimum, self.maximum, path)
 
     def default(self) -> float:
         if self.minimum is not None and self.minimum > 0:
@@ -108,12 +121,7 @@ class Float(Type):
         return 0.0
 
     def schema(self) -> dict:
-        s: dict = {"type": "number"}
-        if self.minimum is not None:
-            s["minimum"] = self.minimum
-        if self.maximum is not None:
-            s["maximum"] = self.maximum
-        return s
+        return _bounded_schema("number", self.minimum, self.maximum)
 
     def describe(self) -> str:
         return "float"
@@ -140,22 +148,13 @@ class Int(Type):
                 raise ValidationError(path, f"expected an integer, got {_kind(value)}")
         if not -(2**63) <= value < 2**64:
             raise ValidationError(path, f"{value} does not fit in 64 bits")
-        if self.minimum is not None and value < self.minimum:
-            raise ValidationError(path, f"{value} is below the minimum {self.minimum}")
-        if self.maximum is not None and value > self.maximum:
-            raise ValidationError(path, f"{value} is above the maximum {self.maximum}")
-        return value
+        return _within(value, self.minimum, self.maximum, path)
 
     def default(self) -> int:
         return self.minimum if self.minimum is not None and self.minimum > 0 else 0
 
     def schema(self) -> dict:
-        s: dict = {"type": "integer"}
-        if self.minimum is not None:
-            s["minimum"] = self.minimum
-        if self.maximum is not None:
-            s["maximum"] = self.maximum
-        return s
+        return _bounded_schema("integer", self.minimum, self.maximum)
 
     def describe(self) -> str:
         return "int"

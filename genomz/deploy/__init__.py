@@ -10,11 +10,18 @@ from genomz.deploy.model import Deployment, DeploymentError, load
 __all__ = ["Deployment", "DeploymentError", "load", "add_verbs"]
 
 
-def _check(args: argparse.Namespace) -> int:
+def _load(verb: str, args: argparse.Namespace) -> Deployment | None:
+    """The validated deployment, or None after saying why on stderr."""
     try:
-        d = load(args.file, args.set)
+        return load(args.file, args.set)
     except DeploymentError as e:
-        print(f"genomz check: {e}", file=sys.stderr)
+        print(f"genomz {verb}: {e}", file=sys.stderr)
+        return None
+
+
+def _check(args: argparse.Namespace) -> int:
+    d = _load("check", args)
+    if d is None:
         return 2
     procs = ", ".join(f"{p.name}[{' '.join(p.components)}]" for p in d.start_order())
     clock = f"lockstep {d.rate_hz:g} Hz" if d.clock == "lockstep" else "realtime"
@@ -28,10 +35,8 @@ def _launch(args: argparse.Namespace) -> int:
 
     from genomz.deploy.launch import Launcher
 
-    try:
-        d = load(args.file, args.set)
-    except DeploymentError as e:
-        print(f"genomz launch: {e}", file=sys.stderr)
+    d = _load("launch", args)
+    if d is None:
         return 2
     return Launcher(d, Path(args.run_dir) if args.run_dir else None,
                     alive_timeout_s=args.alive_timeout).run()
