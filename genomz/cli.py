@@ -21,6 +21,7 @@ import importlib
 import importlib.util
 import json
 import math
+import os
 import re
 import signal
 import statistics
@@ -819,6 +820,9 @@ def main(argv: list[str] | None = None) -> int:
     console = Console()
     try:
         return dispatch(args, console)
+    except BrokenPipeError:  # `genomz list | head`: the reader left, which is not an error
+        sys.stdout = open(os.devnull, "w")
+        return EXIT_OK
     finally:
         console.close()
 
