@@ -38,6 +38,8 @@ from codels.supervisor_schemes import (
 
 PERIOD_S = 0.01
 """The control task's period (DESIGN §6: operational level at 10 ms)."""
+PHASE_S = 0.005
+"""It runs 5 ms after the force component's 10 ms task: each period sees that period's wrench."""
 
 
 @functools.cache

@@ -66,7 +66,8 @@ from codels.supervisor_trajectories import (
 )
 from genomz.model import Throw
 
-SCHEMES = ("idle", "move_to", "approach", "track", "lift")
+SCHEMES = ("idle", "move_to", "approach", "track", "lift", "hold")
+"""The control schemes; ``hold`` (zero speed) is the mission's, for its waits."""
 ZERO_U = np.zeros(8)
 """The safe state: every wheel and joint rate zero."""
 

@@ -3,19 +3,23 @@
 Reads the platform odometry, the arm joint state and the pen wrench; runs the active scheme
 (codels/supervisor_schemes.py, Table I of the paper) and writes the platform speed command
 ``(v, omega)`` and the arm joint speed command every period while a scheme is active, zeros
-when it ends, however it ends. Ports: docs/h2bis-ports.md.
+when it ends, however it ends. ``GoAndWrite`` runs a whole mission, a hybrid automaton read
+from a file (deploy/missions/blackboard.toml), switching between the same schemes. The control
+task runs 5 ms after the force component's (phase), so that each period uses the wrench of that
+period. Ports: docs/h2bis-ports.md.
 """
 
 from codels import supervisor as c
+from codels import supervisor_mission as mission
 from codels.freshness import NEVER_S, NEVER_SEQ
 from codels.supervisor_schemes import SCHEMES
 from components.h2bis_ports import JOINT_SPEED_CMD, JOINT_STATE, ODOMETRY, SPEED_CMD, STAMP, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, ExceptionDecl, Field, Function, Port, Task
-from genomz.types import Array, Enum, Float, Opaque, Optional
+from genomz.types import Array, Enum, Float, Opaque, Optional, Str, Struct
 
 SENSORS = ["port.odometry", "port.joint_state", "port.wrench"]
 COMMANDS = ["port.speed_cmd", "port.joint_speed_cmd"]
-SCHEME_SERVICES = ("MoveTo", "Approach", "Track", "Lift")
+SCHEME_SERVICES = ("MoveTo", "Approach", "Track", "Lift", "GoAndWrite")
 FRESHNESS_IDS = [f"ids.{p}_{k}" for p in c.SENSOR_PORTS for k in ("seq", "seen_s")]
 SENSING_IDS = ["ids.sensor_timeout_s", "ids.force_gain_per_s", "ids.stiffness_estimate_n_per_m", *FRESHNESS_IDS]
 SENSOR_FAULTS = ["no_data", "stale_data"]
@@ -106,6 +110,79 @@ LIFT_OUTPUTS = {
     "duration_s": Field(float, doc="s"),
 }
 
+MISSION_STATE = {
+    "mission": Field(Str(), doc="the mission's name"),
+    "mode": Field(Str(), doc="the automaton's current mode"),
+    "outcome": Field(Enum("running", "normal_stop", "premature_stop"), doc="how the mission stands"),
+    "reason": Field(Str(), doc="why it stopped prematurely (empty otherwise)"),
+    "stroke": Field(int, doc="the stroke in hand, from 0"),
+    "strokes": Field(int, doc="strokes of the message"),
+    "entered_s": Field(float, doc="when the current mode was entered, s"),
+    "board": Field(Array(Float(), size=4), doc="the believed board: surface point x, y, z (m, world) and yaw of "
+                                               "its inward normal (rad)"),
+    "board_bound_m": Field(float, doc="how far along its normal the true board may be at that point, m"),
+    "yaw_bound_rad": Field(float, doc="how far its yaw may be, rad"),
+    "force_offset_n": Field(VEC3, doc="force offset measured at rest and removed, world, N"),
+    "transitions": Field(Array(Struct(
+        source=Str(), target=Str(), when=Field(Str(), doc="the events that fired, or 'anomaly'"), stroke=int,
+        entered_s=Field(float, doc="when source was entered, s"), t_s=Field(float, doc="when it fired, s"),
+        planned_s=Field(float, doc="when the plan expected it, s"),
+        earliest_s=Field(float, doc="its planned window, s"), latest_s=float, reason=Str()), max_size=10000),
+        doc="every transition taken, with the window the plan gave it when its mode was entered"),
+    "plan": Field(Array(Struct(mode=Str(), stroke=int, start_s=float, end_s=float, earliest_s=float,
+                               latest_s=float), max_size=10000),
+                  doc="the plan from the current mode on: nominal start and end, window of the exit, s"),
+    "strokes_ab": Field(Array(Array(Array(Float(), size=2), max_size=10000), max_size=1000),
+                        doc="the message's strokes as placed, board coordinates (a along, b up), m"),
+    "stamp_s": STAMP,
+}
+GO_AND_WRITE_INPUTS = {
+    "message": Field(Str(max_length=200), "LAAS", "what to write"),
+    "board": Field(Array(Float(), size=3), [2.0, 0.0, 0.0],
+                   "the believed board: surface centre x, y (m, world) and yaw of its inward normal (rad)"),
+    "board_height_m": Field(Float(minimum=0.0, maximum=3.0), 1.2, "height of the board's surface centre, m"),
+    "letter_height_m": Field(Float(minimum=0.005, maximum=0.3), 0.05, "capital height, m"),
+    "force_n": Field(Float(minimum=0.5, maximum=20.0), 5.0, "f*, the writing force, N"),
+    "writing_speed_mps": Field(Float(minimum=0.001, maximum=0.1), 0.02, "pen speed along the strokes, m/s"),
+    "contact_speed_mps": Field(Float(minimum=0.001, maximum=0.05), 0.01, "pen speed when contact may come, m/s"),
+    "board_uncertainty_m": Field(Float(minimum=0.0, maximum=0.5), 0.05, "the believed board is right within, m"),
+    "board_uncertainty_rad": Field(Float(minimum=0.0, maximum=0.5), 0.0873, "... and within, rad"),
+    "mission_file": Field(Str(), "deploy/missions/blackboard.toml",
+                          "the automaton (relative: to the current folder, else to the project)"),
+    "approach_speed_scale": Field(Float(minimum=0.1, maximum=10.0), 1.0,
+                                  "fault injection (tests, benchmarks): approaches run this much faster than planned"),
+}
+GO_AND_WRITE_OUTPUTS = {
+    "outcome": Field(Str(), doc="normal_stop"),
+    "strokes_written": Field(int, doc="strokes"),
+    "duration_s": Field(float, doc="from the start to the normal stop, s"),
+    "transitions": Field(int, doc="transitions taken"),
+    "board": Field(Array(Float(), size=4), doc="the board as believed at the end: x, y, z (m), yaw (rad)"),
+}
+
+
+def _go_and_write():
+    """GoAndWrite: the mission automaton, one step per control period (codels/supervisor_mission.py)."""
+    codels = [
+        Codel(mission.go_and_write_start, yields=["main"],
+              reads=[*SENSING_IDS, *SENSORS, *(f"input.{n}" for n in GO_AND_WRITE_INPUTS)],
+              writes=["ids.scheme", "local.run", *COMMANDS, "port.mission_state"]),
+        Codel(mission.go_and_write_main, states=["main"], yields=["pause::main", "ether"],
+              reads=[*SENSING_IDS, *SENSORS, "local.run"],
+              writes=["ids.scheme", "local.run", *COMMANDS, "port.telemetry", "port.mission_state",
+                      *(f"output.{n}" for n in GO_AND_WRITE_OUTPUTS)]),
+        Codel(mission.go_and_write_stop, states=["stop"],
+              reads=["local.run"], writes=["ids.scheme", "local.run", *COMMANDS, "port.mission_state"]),
+    ]
+    return Activity(
+        "GoAndWrite", task="control", codels=codels, inputs=GO_AND_WRITE_INPUTS, outputs=GO_AND_WRITE_OUTPUTS,
+        locals={"run": Field(Opaque("mission run"), None, "the automaton's state (codels.mission.execution), runtime-only")},
+        doc="Go to the blackboard and write: run a mission file (modes, events, switching pattern) from the "
+            "believed board pose; the plan is updated at every transition (the board re-estimated at each "
+            "contact); any anomaly stops the robot (every velocity zero) and throws premature_stop.",
+        throws=["bad_mission", "premature_stop"], interrupts=SCHEME_SERVICES)
+
+
 component = Component(
     name="supervisor",
     doc=__doc__.split("\n\n")[0],
@@ -133,8 +210,10 @@ component = Component(
         Port.out("joint_speed_cmd", JOINT_SPEED_CMD,
                  "arm joint speed command, every period while a scheme is active"),
         Port.out("telemetry", TELEMETRY, "every period: the pen's pose and force, their references, the potentials"),
+        Port.out("mission_state", MISSION_STATE,
+                 "GoAndWrite: the mode, the transitions taken and the plan, at every transition"),
     ],
-    tasks=[Task("control", period_s=c.PERIOD_S, start=Codel(c.load_model),
+    tasks=[Task("control", period_s=c.PERIOD_S, phase_s=c.PHASE_S, start=Codel(c.load_model),
                 cycle=Codel(c.observe_sensors, reads=["ids.scheme", "ids.board_point_m", "ids.board_normal",
                                                       *SENSING_IDS, *SENSORS],
                             writes=[*FRESHNESS_IDS, "port.telemetry"]),
@@ -153,6 +232,9 @@ component = Component(
         ExceptionDecl("still_in_contact", doc="a lift ended with the pen still pressing", force_n=float),
         ExceptionDecl("bad_board", doc="a board normal must be non-zero and not vertical", reason=str),
         ExceptionDecl("bad_gain", doc="gains and limits must be positive", reason=str),
+        ExceptionDecl("bad_mission", doc="a mission file refused, or nothing to write", reason=str),
+        ExceptionDecl("premature_stop", doc="the mission stopped on an anomaly, the robot at rest",
+                      reason=str, mode=str, t_s=float),
     ],
     services=[
         Attribute("SetBoard", sets=["board_point_m", "board_normal"], throws=["bad_board"],
@@ -187,7 +269,8 @@ component = Component(
         _scheme("Lift", "Move the pen away from the board along its normal by a distance, orientation held.",
                 c.lift_start, LIFT_INPUTS, LIFT_OUTPUTS, ["bad_goal", "not_reached", "still_in_contact"],
                 start_ids=["ids.position_tolerance_m"]),
-        Function("Stop", doc="Interrupt every scheme; command the platform and the arm to rest.",
+        _go_and_write(),
+        Function("Stop", doc="Interrupt every scheme and the mission; command the platform and the arm to rest.",
                  codel=Codel(c.stop, writes=["ids.scheme", *COMMANDS]), interrupts=SCHEME_SERVICES),
     ],
 ).check()

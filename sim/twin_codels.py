@@ -140,6 +140,18 @@ def place_board(input, driver) -> None:
         driver.world.twin.place_board(board)
 
 
+def place_board_at_pose(ids, driver) -> None:
+    """Task start: the board at ``ids.board_pose`` ``[x, y, yaw]``, if given (height and surface
+    kept)."""
+    if ids.board_pose is None:
+        return
+    x, y, yaw = ids.board_pose
+    with driver.world.lock:
+        twin = driver.world.twin
+        z = twin.board.surface_center_m[2]
+        twin.place_board(dataclasses.replace(twin.board, surface_center_m=(x, y, z), yaw_rad=yaw))
+
+
 def pause(driver) -> None:
     with driver.world.lock:
         driver.world.twin.pause()

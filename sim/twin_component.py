@@ -9,12 +9,16 @@ Ports are those of docs/h2bis-ports.md. The world is the driver slot ``world`` (
 
 (any :class:`sim.twin.TwinParams` field; nested tables for its parameter sets). Under lockstep the
 clock master must tick at 200 Hz: one tick of the genomz clock is one twin tick (5 ms).
+
+A convenience: ``params = { board_pose = [x, y, yaw] }`` moves the board's surface centre to
+``(x, y)`` (m, world; its height and surface as the settings make them) facing ``yaw`` (rad: the
+heading of the direction into the board) when the physics task starts, before the first tick.
 """
 
 from components.h2bis_ports import (ARM_ENCODERS, FT_RAW, JOINT_CMD, TRUTH, WHEEL_CMD,
                                     WHEEL_ENCODERS)
 from genomz.model import Codel, Component, Driver, ExceptionDecl, Field, Function, Port, Task
-from genomz.types import Bool, Float, Int
+from genomz.types import Array, Bool, Float, Int, Optional
 from sim import twin_codels as c
 
 _BOARD = c.board_defaults()
@@ -31,6 +35,9 @@ component = Component(
         "joint_cmd_seq": Field(int, -1, "seq of the last joint_cmd sample seen"),
         "joint_cmd_seen_s": Field(float, -1.0e9, "clock time it was first seen, s"),
         "ft_stamp_s": Field(float, c.NO_FT_STAMP, "twin time of the last F/T sample published, s"),
+        "board_pose": Field(Optional(Array(Float(), size=3)), None,
+                            "board surface centre x, y (m, world) and yaw (rad), set before the first tick "
+                            "(none: as the driver settings place it)"),
     },
     ports=[
         Port.in_("wheel_cmd", WHEEL_CMD, source="locomotion", doc="wheel speed set-points"),
@@ -45,6 +52,7 @@ component = Component(
                              doc="the PyBullet world; settings: sim.twin.TwinParams fields")},
     tasks=[Task("physics", period_s=c.PHYSICS_PERIOD_S,
                 doc="apply commands, step one tick, publish sensors and truth",
+                start=Codel(c.place_board_at_pose, reads=["ids.board_pose", *_WORLD]),
                 cycle=Codel(c.physics_cycle,
                             reads=["port.wheel_cmd", "port.joint_cmd", "ids.cmd_timeout_s", *_WORLD],
                             writes=["ids.wheel_cmd_seq", "ids.wheel_cmd_seen_s", "ids.joint_cmd_seq",

@@ -1,0 +1,215 @@
+"""The figures of a mission run, from its recording (:class:`~codels.mission.session.Session`):
+what ``summary.json`` holds and the issue's goals are checked against (pure numpy).
+
+Measured on the twin's ground truth unless said otherwise:
+
+- per transition: the window the plan gave it when its mode was entered, and when it came;
+- per contact (every transition out of an approach mode): the peak force of the contact
+  transition, from the first touch to the start of writing (impact and force settling), over
+  ``f*``, and the pen's speed towards the board at the first touch;
+- while writing (modes tracking a stroke): the RMS of ``f - f*``, and the distance of the pen
+  tip, on the true board, to the glyph of its stroke once the message's placement is fitted (a
+  translation in the board's plane: where the message lands depends on the believed pose, its
+  shape on the control);
+- the minimum manipulability (telemetry) and the minimum distance of the platform point to the
+  true board line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from codels.mission.automaton import Mission
+from codels.mission.session import Session
+from codels.supervisor_schemes import Board
+
+__all__ = ["Interval", "intervals", "summarize", "written_trace", "GOALS", "check_goals"]
+
+GOALS = {"peak_force_over_fstar": 1.3, "force_rms_error_over_fstar": 0.1, "path_error_rms_mm": 2.0}
+"""Issue 9's goals for the nominal mission (upper bounds)."""
+TOUCH_N = 0.05
+"""A true normal force above this is a touch, N."""
+
+
+@dataclass(frozen=True)
+class Interval:
+    mode: str
+    stroke: int
+    start_s: float
+    end_s: float
+
+
+def intervals(state: dict, end_s: float) -> list[Interval]:
+    """The modes the mission went through, from the transitions of its last state."""
+    out = []
+    for r in state["transitions"]:
+        out.append(Interval(r["source"], r["stroke"], r["entered_s"], r["t_s"]))
+    last = state["transitions"][-1]["target"] if state["transitions"] else state["mode"]
+    out.append(Interval(last, state["stroke"], out[-1].end_s if out else state["entered_s"], end_s))
+    return out
+
+
+def _board_of(pose: list[float]) -> Board:
+    x, y, z, yaw = pose
+    return Board.from_pose(x, y, yaw, z)
+
+
+def _normal_force(s: Session, board: Board) -> np.ndarray:
+    return s.truth_force @ -board.normal
+
+
+def _between(t: np.ndarray, start: float, end: float) -> np.ndarray:
+    return (t >= start) & (t <= end)
+
+
+def _transitions(state: dict) -> list[dict]:
+    return [{"from": r["source"], "to": r["target"], "when": r["when"], "stroke": r["stroke"],
+             "planned_s": round(r["planned_s"], 3), "planned_window_s": [round(r["earliest_s"], 3), round(r["latest_s"], 3)],
+             "actual_s": round(r["t_s"], 3), "in_window": bool(r["earliest_s"] - 1e-6 <= r["t_s"] <= r["latest_s"] + 0.011),
+             **({"reason": r["reason"]} if r["reason"] else {})} for r in state["transitions"]]
+
+
+def _contacts(s: Session, mission: Mission, state: dict, board: Board, f_star: float) -> list[dict]:
+    force = _normal_force(s, board)
+    out = []
+    records = state["transitions"]
+    for i, r in enumerate(records):
+        if mission.modes.get(r["source"]) is None or mission.modes[r["source"]].scheme != "approach":
+            continue
+        if r["when"] == "anomaly" and r["reason"] != "interrupted" and np.max(force[_between(s.truth_t, r["entered_s"], r["t_s"])], initial=0.0) <= TOUCH_N:
+            continue  # stopped before any touch
+        end = records[i + 1]["t_s"] if i + 1 < len(records) else r["t_s"] + 0.5
+        before = _between(s.truth_t, r["entered_s"], r["t_s"]) & (force <= TOUCH_N)
+        touch = s.truth_t[before][-1] if before.any() else r["entered_s"]
+        during = _between(s.truth_t, touch, end)
+        peak = float(np.max(force[during], initial=0.0))
+        out.append({"t_s": round(float(touch), 3), "stroke": r["stroke"], "to": r["target"],
+                    "peak_force_n": round(peak, 3), "peak_force_over_fstar": round(peak / f_star, 3),
+                    "speed_mps": round(_speed_at(s, touch, -board.normal), 5)})
+    return out
+
+
+def _speed_at(s: Session, t_s: float, direction: np.ndarray, span_s: float = 0.02) -> float:
+    i0, i1 = np.searchsorted(s.truth_t, [t_s - span_s, t_s])
+    i1 = min(i1, len(s.truth_t) - 1)
+    if i1 <= i0:
+        return 0.0
+    return float((s.truth_pen[i1] - s.truth_pen[i0]) @ direction / (s.truth_t[i1] - s.truth_t[i0]))
+
+
+def _writing(mission: Mission, spans: list[Interval]) -> list[Interval]:
+    def writes(mode: str) -> bool:
+        m = mission.modes.get(mode)
+        return m is not None and m.scheme == "track" and m.setpoints.get("target") == "stroke"
+    return [iv for iv in spans if writes(iv.mode)]
+
+
+def written_trace(s: Session, mission: Mission, state: dict, board: Board, end_s: float):
+    """The pen tip while writing, in the true board's coordinates, with its stroke index:
+    ``(ab (n, 2), stroke (n,), glyphs [(m, 2)], offset (2,))``; ``glyphs`` are the message's
+    strokes as placed by the mission (its last believed board), moved by the fitted ``offset``."""
+    belief = _board_of(state["board"])
+    glyphs = [_coordinates(board, belief.to_world(np.array(g))) for g in state["strokes_ab"]]
+    ab, strokes = [np.zeros((0, 2))], [np.zeros(0, int)]
+    for iv in _writing(mission, intervals(state, end_s)):
+        sel = _between(s.truth_t, iv.start_s, iv.end_s)
+        ab.append(_coordinates(board, s.truth_pen[sel]))
+        strokes.append(np.full(int(sel.sum()), iv.stroke))
+    ab, strokes = np.vstack(ab), np.concatenate(strokes)
+    offset = _fit_offset(ab, strokes, glyphs)
+    return ab, strokes, [g + offset for g in glyphs], offset
+
+
+def _coordinates(board: Board, points_m: np.ndarray) -> np.ndarray:
+    """Board coordinates (n, 2) of world points (n, 3)."""
+    return (np.asarray(points_m) - board.point_m) @ board.rotation[:, 1:]
+
+
+def _nearest_on_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
+    if len(line) == 1:
+        return line[0]
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    sq = np.einsum("ij,ij->i", ab, ab)
+    tau = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(sq > 0, sq, 1.0), 0.0, 1.0)
+    near = a + tau[:, None] * ab
+    return near[np.argmin(np.linalg.norm(near - p, axis=1))]
+
+
+def _fit_offset(ab: np.ndarray, strokes: np.ndarray, glyphs: list[np.ndarray], iterations: int = 5) -> np.ndarray:
+    """The in-plane translation of the glyphs that best fits the trace (ICP, translation only)."""
+    offset = np.zeros(2)
+    if not len(ab):
+        return offset
+    for _ in range(iterations):
+        nearest = np.array([_nearest_on_polyline(p, glyphs[k] + offset) for p, k in zip(ab, strokes)])
+        offset = offset + np.mean(ab - nearest, axis=0)
+    return offset
+
+
+def _path_errors_m(ab: np.ndarray, strokes: np.ndarray, glyphs: list[np.ndarray]) -> np.ndarray:
+    return np.array([np.linalg.norm(p - _nearest_on_polyline(p, glyphs[k])) for p, k in zip(ab, strokes)])
+
+
+def summarize(s: Session, mission: Mission, board: Board, f_star: float, outcome: dict | None = None) -> dict:
+    """The run's figures (see the module's doc); ``board`` is the true board."""
+    state = s.last_state
+    if state is None:
+        return {"outcome": "premature_stop", "reason": _outcome_reason(outcome) or "no mission state recorded"}
+    start_s, end_s = s.states[0]["stamp_s"], state["stamp_s"]
+    force = _normal_force(s, board)
+    writing = _writing(mission, intervals(state, end_s))
+    in_writing = np.zeros(len(s.truth_t), bool)
+    for iv in writing:
+        in_writing |= _between(s.truth_t, iv.start_s, iv.end_s)
+    ab, strokes, glyphs, offset = written_trace(s, mission, state, board, end_s)
+    path = _path_errors_m(ab, strokes, glyphs) if len(ab) else np.zeros(0)
+    contacts = _contacts(s, mission, state, board, f_star)
+    mission_span = _between(s.tel_t, start_s, end_s)
+    truth_span = _between(s.truth_t, start_s, end_s)
+    distance = (board.point_m[:2] - s.truth_base[truth_span, :2]) @ -board.normal[:2]
+    wall_s = s.state_log_s[-1] - s.state_log_s[0] if len(s.state_log_s) > 1 else 0.0
+    sim_s = end_s - start_s
+    summary = {
+        "outcome": state["outcome"] if state["outcome"] != "running" else "premature_stop",
+        "reason": state["reason"] or _outcome_reason(outcome),
+        "sim_time_s": round(sim_s, 3),
+        "wall_time_s": round(wall_s, 3),
+        "wall_over_sim": round(wall_s / sim_s, 3) if sim_s > 0 else None,
+        "strokes_written": len(writing),
+        "strokes": state["strokes"],
+        "transitions": _transitions(state),
+        "contacts": contacts,
+        "peak_force_over_fstar": max((c["peak_force_over_fstar"] for c in contacts), default=0.0),
+        "force_rms_error_n": round(_rms(force[in_writing] - f_star), 4),
+        "force_rms_error_over_fstar": round(_rms(force[in_writing] - f_star) / f_star, 4),
+        "path_error_rms_mm": round(_rms(path) * 1e3, 3),
+        "path_error_max_mm": round(float(np.max(path, initial=0.0)) * 1e3, 3),
+        "placement_offset_mm": [round(float(x) * 1e3, 2) for x in offset],
+        "min_manipulability": round(float(np.min(s.tel_manipulability[mission_span], initial=np.inf)), 5)
+        if mission_span.any() else None,
+        "min_board_distance_m": round(float(np.min(distance, initial=np.inf)), 4) if len(distance) else None,
+        "believed_board_end": [round(float(x), 4) for x in state["board"]],
+        "f_star_n": f_star,
+    }
+    summary["goals"] = check_goals(summary)
+    return summary
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
+
+
+def _outcome_reason(outcome: dict | None) -> str:
+    if not outcome or outcome.get("status") == "done":
+        return ""
+    detail = outcome.get("detail")
+    return detail.get("reason", str(detail)) if isinstance(detail, dict) else str(detail or outcome.get("exception", ""))
+
+
+def check_goals(summary: dict) -> dict:
+    """Each of :data:`GOALS`: the figure, the bound, and whether it is met."""
+    return {k: {"value": summary.get(k), "max": bound, "met": summary.get(k) is not None and summary[k] <= bound}
+            for k, bound in GOALS.items()}

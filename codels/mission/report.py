@@ -1,0 +1,82 @@
+"""After a blackboard deployment: ``summary.json``, ``mission.png`` and ``written.png`` in the
+run folder, from its ``session.mcap``, and a summary table on the console.
+
+The deployment's ``[report] module = "codels.mission.report"`` runs :func:`report` once every
+process stopped (docs/deployment.md). The true board is the twin's (``board_pose`` parameter,
+else its driver settings); ``f*`` and the mission file are the mission's arguments (or their
+defaults).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from codels.mission.automaton import load
+from codels.mission.figures import summarize
+from codels.mission.plots import plot_mission, plot_written
+from codels.mission.session import read_session
+from codels.supervisor_mission import mission_path
+from codels.supervisor_schemes import Board
+
+__all__ = ["report", "true_board", "mission_arguments"]
+
+DEFAULT_MISSION = "deploy/missions/blackboard.toml"
+
+
+def true_board(deployment: Any) -> Board:
+    """The board where the twin put it."""
+    twin = deployment.components["twin"]
+    world = twin.drivers.get("world", {})
+    settings = world.get("board", {}) if isinstance(world, dict) else {}
+    x, y, z = settings.get("surface_center_m", (2.0, 0.0, 1.2))
+    yaw = settings.get("yaw_rad", 0.0)
+    pose = twin.params.get("board_pose")
+    if pose is not None:
+        x, y, yaw = pose
+    return Board.from_pose(x, y, yaw, z)
+
+
+def mission_arguments(deployment: Any) -> dict:
+    return dict(deployment.mission.args) if deployment.mission is not None else {}
+
+
+def report(run_dir: str | Path, deployment: Any, outcome: dict | None) -> dict:
+    """Write the run's figures and pictures; returns the summary."""
+    run_dir = Path(run_dir)
+    args = mission_arguments(deployment)
+    mission = load(mission_path(args.get("mission_file", DEFAULT_MISSION)))
+    f_star = float(args.get("force_n", mission.parameters.get("force_n", 5.0)))
+    board = true_board(deployment)
+    session = read_session(run_dir / "session.mcap")  # the namespace it recorded
+    summary = summarize(session, mission, board, f_star, outcome)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    if session.states:
+        plot_mission(session, mission, board, summary, run_dir / "mission.png")
+        plot_written(session, mission, board, summary, run_dir / "written.png")
+    print(table(summary), file=sys.stdout, flush=True)
+    return summary
+
+
+def table(summary: dict) -> str:
+    """The console's summary: outcome, times, the figures and the goals."""
+    rows = [("outcome", summary["outcome"] + (f": {summary['reason']}" if summary.get("reason") else ""))]
+    if "sim_time_s" in summary:
+        rows += [
+            ("simulated / wall time", f"{summary['sim_time_s']:.1f} s / {summary['wall_time_s']:.1f} s "
+                                      f"(wall = {summary['wall_over_sim']} x simulated)"),
+            ("strokes written", f"{summary['strokes_written']} of {summary['strokes']}"),
+            ("transitions in their window", f"{sum(t['in_window'] for t in summary['transitions'])} of "
+                                            f"{len(summary['transitions'])}"),
+            ("peak contact force", f"{summary['peak_force_over_fstar']:.2f} f* (over {len(summary['contacts'])} contacts)"),
+            ("force RMS error writing", f"{summary['force_rms_error_n']:.3f} N = {summary['force_rms_error_over_fstar']:.3f} f*"),
+            ("path error RMS / max", f"{summary['path_error_rms_mm']:.2f} / {summary['path_error_max_mm']:.2f} mm"),
+            ("min manipulability", f"{summary['min_manipulability']}"),
+            ("min board distance", f"{summary['min_board_distance_m']} m"),
+        ]
+        for name, goal in summary["goals"].items():
+            rows.append((f"goal {name} <= {goal['max']}", "met" if goal["met"] else "NOT met"))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k.ljust(width)}  {v}" for k, v in rows)
