@@ -32,6 +32,8 @@ the viewer's left to right (along ``-a``: board coordinate ``a`` points to the r
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -95,8 +97,9 @@ class MissionPlan:
     quantities: Mapping[str, float]
     schedule: tuple[Instance, ...] = field(default_factory=tuple)
 
-    @property
+    @functools.cached_property
     def board(self) -> Board:
+        """The board as believed by this plan (computed once: its frame is used every period)."""
         return self.estimate.board()
 
     @property
@@ -124,13 +127,14 @@ def plan(mission: Mission, estimate: BoardEstimate, strokes: tuple[np.ndarray, .
     ``pen_pose``, to a final mode. Without a pen pose (the sensors are not up yet) the plan
     holds only the current mode, which must be a ``hold``: the rest waits for the sensors."""
     quantities = mission.quantities()
-    board = estimate.board()
     if pen_pose is None:
         if mission.modes[mode].scheme != "hold":
             raise ValueError(f"mode {mode}: only a hold can be planned before the pen's pose is known")
-        inst = _instance(mission.modes[mode], stroke, t_s, np.eye(4), board, estimate, strokes, quantities,
+        p = MissionPlan(mission, estimate, strokes, quantities)
+        inst = _instance(mission.modes[mode], stroke, t_s, np.eye(4), p.board, estimate, strokes, quantities,
                          planned_exit(mission, mode, {"strokes_left": float(len(strokes) - stroke - 1)}, quantities))
-        return MissionPlan(mission, estimate, strokes, quantities, (inst,))
+        return dataclasses.replace(p, schedule=(inst,))
+    board = estimate.board()
     schedule: list[Instance] = []
     pose = np.array(pen_pose, float)
     known = estimate

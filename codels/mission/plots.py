@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -92,8 +93,9 @@ def plot_mission(s: Session, mission: Mission, board: Board, summary: dict, path
     strip = fig.add_subplot(grid[0, 0])
     axes = [fig.add_subplot(grid[i, 0], sharex=strip) for i in (1, 2, 3)]
     _mode_strip(strip, [("plan", _planned_spans(s)), ("actual", spans)], colors, t0)
-    strip.set_title(f"{mission.name}: {summary['outcome']}" + (f" ({summary['reason']})" if summary.get("reason") else "")
-                    + f", {summary['sim_time_s']:.1f} s simulated in {summary['wall_time_s']:.1f} s", fontsize=10)
+    strip.set_title(f"{mission.name}: {summary['outcome']}, {summary['sim_time_s']:.1f} s simulated in "
+                    f"{summary['wall_time_s']:.1f} s" + (f"\n{summary['reason']}" if summary.get("reason") else ""),
+                    fontsize=10)
     ref_n, ref_a = _speeds(s.tel_t, s.tel_xi_des[:, :3], board, 1)
     ref_n, ref_a = _median3(ref_n), _median3(ref_a)
     act_n, act_a = _speeds(s.truth_t, s.truth_pen, board, 4)
@@ -114,8 +116,10 @@ def plot_mission(s: Session, mission: Mission, board: Board, summary: dict, path
         ax.set_ylabel(label, fontsize=9)
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(alpha=0.3)
-    axes[0].set_yscale("symlog", linthresh=2.0)
-    axes[1].set_yscale("symlog", linthresh=2.0)
+    for ax in axes[:2]:
+        ax.set_yscale("symlog", linthresh=1.0, linscale=1.5)
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    _figures_box(fig.add_subplot(grid[0, 1]), summary)
     axes[-1].set_xlabel("mission time (s)")
     strip.set_xlim(0, t_end - t0)
     for ax in [strip, *axes[:-1]]:
@@ -123,6 +127,19 @@ def plot_mission(s: Session, mission: Mission, board: Board, summary: dict, path
     _contact_zoom(fig, grid, s, spans, colors, summary, board, (ref_n, act_n, truth_f), t0)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
+
+
+def _figures_box(ax, summary: dict) -> None:
+    ax.axis("off")
+    contacts = summary.get("contacts") or []
+    lines = [f"strokes written: {summary.get('strokes_written', 0)} of {summary.get('strokes', 0)}",
+             f"contacts: {len(contacts)}, peak force {summary.get('peak_force_over_fstar', 0):.2f} f*",
+             f"force RMS error writing: {summary.get('force_rms_error_n', 0):.3f} N",
+             f"path error RMS / max: {summary.get('path_error_rms_mm', 0):.2f} / {summary.get('path_error_max_mm', 0):.2f} mm",
+             f"transitions in their window: {sum(t['in_window'] for t in summary.get('transitions', []))}"
+             f" of {len(summary.get('transitions', []))}"]
+    ax.text(0.0, 0.5, "\n".join(lines), va="center", ha="left", fontsize=8.5, family="monospace",
+            transform=ax.transAxes)
 
 
 def _contact_zoom(fig, grid, s: Session, spans, colors, summary: dict, board: Board, signals, t0: float) -> None:
@@ -180,7 +197,7 @@ def plot_written(s: Session, mission: Mission, board: Board, summary: dict, path
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     ax.set_title(f"written: path error RMS {summary['path_error_rms_mm']:.2f} mm, max {summary['path_error_max_mm']:.2f} mm; "
-                 f"force RMS error {summary['force_rms_error_n']:.2f} N; message placed "
+                 f"force RMS error {summary['force_rms_error_n']:.2f} N\nmessage placed "
                  f"{offset[0] * -1e3:+.1f} / {offset[1] * 1e3:+.1f} mm from the plan", fontsize=9)
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
