@@ -4,8 +4,9 @@
 believed board and makes the run (:func:`codels.mission.execution.start`); ``main`` runs one
 period of the automaton (:func:`codels.mission.execution.step`), writes the commands, the
 telemetry and, whenever the mode changes, the ``mission_state``; the activity ends with the
-normal stop, or throws ``premature_stop{reason}`` after commanding zero; ``stop`` (interrupted)
-commands zero too.
+normal stop, or, in the premature stop, keeps commanding zero for :data:`SAFE_HOLD_S` (the robot
+comes to rest under the supervisor's eyes, its actuator loops braking) and then throws
+``premature_stop{reason}``; ``stop`` (interrupted) commands zero too.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from genomz.model import Throw
 __all__ = ["go_and_write_start", "go_and_write_main", "go_and_write_stop", "mission_state", "mission_path"]
 
 ROOT = Path(__file__).resolve().parent.parent
+SAFE_HOLD_S = 1.0
+"""How long the premature stop keeps commanding zero before the activity throws, s."""
 INPUT_PARAMETERS = ("force_n", "writing_speed_mps", "contact_speed_mps", "board_uncertainty_m",
                     "board_uncertainty_rad")
 """GoAndWrite inputs that override the mission file's parameters of the same name."""
@@ -106,13 +109,15 @@ def go_and_write_main(ids, port, local, output, clock) -> str:
 def _after(ids, port, local, output, run: MissionRun, changed: bool, now: float) -> str:
     local.run = run
     ids.scheme = "idle" if run.finished else (run.mode_decl.scheme or "idle")
-    if changed or run.finished:
+    if changed:
         port.mission_state.write(mission_state(run, now))
     if not run.finished:
         return "pause::main"
     if run.outcome == "premature_stop":
+        if now - run.entered_s < SAFE_HOLD_S - 1e-9:
+            return "pause::main"  # the safe state: zero commands, every period
         raise Throw("premature_stop", reason=run.reason, mode=run.history[-1].source if run.history else run.mode,
-                    t_s=now)
+                    t_s=run.entered_s)
     output.outcome = run.outcome
     output.strokes_written = run.strokes_written
     output.duration_s = now - (run.history[0].entered_s if run.history else now)
