@@ -8,7 +8,9 @@ import shlex
 import signal
 import sys
 import threading
+from pathlib import Path
 
+from genomz.record.layout import META_DEPLOYMENT
 from genomz.transport import default_ns
 
 __all__ = ["add_verbs"]
@@ -31,6 +33,8 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="record a session into an MCAP file (until Ctrl-C)")
     p.add_argument("-o", "--output", required=True, help="the MCAP file to write")
     p.add_argument("--ns", default=argparse.SUPPRESS, help=NS_HELP)
+    p.add_argument("--deployment", metavar="FILE",
+                   help="store this deployment file in the recording's metadata")
     p.add_argument("key_exprs", nargs="*", metavar="KEYEXPR",
                    help="zenoh key expressions (default: <ns>/** and <ns>/@clock)")
     p.set_defaults(func=_record)
@@ -82,7 +86,10 @@ def _record(args: argparse.Namespace) -> int:
     from genomz.record.writer import Recorder
 
     stop = _stop_on_signals()
-    recorder = Recorder(args.output, ns=_ns(args), key_exprs=args.key_exprs,
+    metadata = {}
+    if args.deployment:
+        metadata[META_DEPLOYMENT] = {"path": args.deployment, "text": Path(args.deployment).read_text()}
+    recorder = Recorder(args.output, ns=_ns(args), key_exprs=args.key_exprs, metadata=metadata,
                         command=shlex.join(["genomz", *sys.argv[1:]])).start()
     print(f"recording {' '.join(recorder.key_exprs)} into {args.output} (Ctrl-C to stop)",
           file=sys.stderr, flush=True)
