@@ -406,7 +406,10 @@ class TrackPlan:
     """Hybrid writing along ``path`` (world points on the surface; ``path_ab`` the same in board
     coordinates) at the normal force ``f_desired[0]``, orientation held. ``contact_lost`` when the
     force stays under ``lost_threshold_n`` for ``lost_time_s``; ``force_too_high`` over
-    ``max_force_n``. ``lost_since_s`` and ``stats`` are the step's memory."""
+    ``max_force_n``. ``integral_gain_per_s`` > 0 adds integral action to [17]: the force
+    reference becomes ``f* + ki * integral(f* - f)`` (bounded by ``0.5 f*``), which removes the
+    steady error a board turned from the believed one leaves while the pen moves along it.
+    ``lost_since_s``, ``stats``, ``force_integral_n`` and ``last_t_s`` are the step's memory."""
 
     board: Board
     path: PathTrajectory
@@ -419,13 +422,17 @@ class TrackPlan:
     redundancy: bool
     lost_since_s: float | None = None
     stats: TrackStats = TrackStats()
+    integral_gain_per_s: float = 0.0
+    force_integral_n: float = 0.0
+    last_t_s: float | None = None
     scheme: ClassVar[str] = "track"
 
 
 def plan_track(sense: Sense, board: Board, path_ab_m: np.ndarray, *, speed_mps: float = 0.02,
                force_n: float = 5.0, accel_mps2: float = 0.05, lost_threshold_n: float | None = None,
                lost_time_s: float = 0.2, max_force_n: float | None = None, max_lead_in_m: float = 0.05,
-               lead_in_tolerance_m: float = 1e-3, redundancy: bool = True) -> TrackPlan:
+               lead_in_tolerance_m: float = 1e-3, redundancy: bool = True,
+               integral_gain_per_s: float = 0.0) -> TrackPlan:
     """Write the polyline ``path_ab_m`` (n, 2), board coordinates, from where the pen is.
 
     When the pen is more than ``lead_in_tolerance_m`` from the first point, the stroke starts
@@ -448,7 +455,8 @@ def plan_track(sense: Sense, board: Board, path_ab_m: np.ndarray, *, speed_mps: 
     f_desired[0] = force_n
     return TrackPlan(board, path, path_ab, sense.kin.xi[:3, :3].copy(), f_desired,
                      0.2 * force_n if lost_threshold_n is None else lost_threshold_n, lost_time_s,
-                     3.0 * force_n if max_force_n is None else max_force_n, redundancy)
+                     3.0 * force_n if max_force_n is None else max_force_n, redundancy,
+                     integral_gain_per_s=integral_gain_per_s)
 
 
 def track_step(schemes: Schemes, plan: TrackPlan, sense: Sense) -> Step:
@@ -466,15 +474,27 @@ def track_step(schemes: Schemes, plan: TrackPlan, sense: Sense) -> Step:
     point, velocity = plan.path.sample(sense.t_s)
     xi_desired = pose_of(plan.orientation, point)
     path_error = distance_to_polyline(plan.board.coordinates(sense.kin.xi[:3, 3]), plan.path_ab)
-    plan = dataclasses.replace(plan, lost_since_s=lost_since,
+    plan = dataclasses.replace(plan, lost_since_s=lost_since, force_integral_n=_force_integral(plan, sense.t_s, normal_force),
+                               last_t_s=sense.t_s,
                                stats=plan.stats.add(plan.f_desired[0] - normal_force, path_error, normal_force))
     if sense.t_s >= plan.path.end_s:
         return _done("track", xi_desired, plan.f_desired, plan)
     line = plan.board.line
     potential = (lambda kin: board_distance(kin.q, line)) if plan.redundancy else None
+    f_reference = plan.f_desired.copy()
+    f_reference[0] += plan.force_integral_n
     u = schemes.writing.hybrid_step(sense.kin, xi_desired, np.concatenate((velocity, np.zeros(3))), f,
-                                    plan.f_desired, plan.board.rotation, WRITING_SELECTION, potential)
+                                    f_reference, plan.board.rotation, WRITING_SELECTION, potential)
     return Step("track", schemes.saturate(u), xi_desired, plan.f_desired, False, plan)
+
+
+def _force_integral(plan: TrackPlan, t_s: float, normal_force_n: float) -> float:
+    """``ki * integral(f* - f)`` up to ``t_s``, bounded by ``0.5 f*`` (0 without integral action)."""
+    if plan.integral_gain_per_s <= 0.0 or plan.last_t_s is None:
+        return plan.force_integral_n
+    bound = 0.5 * plan.f_desired[0]
+    grown = plan.force_integral_n + plan.integral_gain_per_s * (plan.f_desired[0] - normal_force_n) * (t_s - plan.last_t_s)
+    return float(np.clip(grown, -bound, bound))
 
 
 STEPS: dict[str, Callable[[Schemes, Any, Sense], Step]] = {

@@ -79,7 +79,9 @@ PLANNED: dict[str, str] = {
 
 OUTCOMES = ("normal_stop", "premature_stop")
 MODE_KEYS = ("doc", "task", "scheme", "redundancy", "final", "target", "standoff", "speed", "force",
-             "duration", "distance", "wait_for_sensors", "measure_force_offset", "advance_stroke")
+             "duration", "distance", "force_integral", "wait_for_sensors", "measure_force_offset", "advance_stroke")
+OPTIONAL_SETPOINTS = {"track": ("force_integral",)}
+"""Set-points a scheme may take: ``force_integral`` (1/s), integral action on the force."""
 TOP_KEYS = ("name", "doc", "initial", "parameters", "thresholds", "mode", "event", "transition", "monitor")
 
 
@@ -387,7 +389,11 @@ class _Validator:
                 out[key] = self.one_of(t[key], where + key, TARGETS[scheme], "target")
             else:
                 out[key] = self.quantity(t[key], where + key)
-        extra = sorted(set(t) & {"target", "standoff", "speed", "force", "duration", "distance"} - set(needed))
+        optional = [k for k in OPTIONAL_SETPOINTS.get(scheme, ()) if k in t]
+        for key in optional:
+            out[key] = self.quantity(t[key], where + key)
+        extra = sorted(set(t) & {"target", "standoff", "speed", "force", "duration", "distance", "force_integral"}
+                       - set(needed) - set(optional))
         if extra:
             raise self.fail(where + extra[0], f"not a set-point of scheme {scheme} (it takes {', '.join(needed)})")
         return out

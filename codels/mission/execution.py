@@ -148,7 +148,7 @@ def step(schemes: Schemes, run: MissionRun, sense: Sense) -> tuple[MissionRun, O
     except SchemeFault as fault:
         return _premature(run, sense, monitor.scheme_fault_reason(fault.name, fault.detail))
     signals = _signals(run, sense, scheme_step)
-    run = dataclasses.replace(run, last_signals=signals)
+    run = dataclasses.replace(run, last_signals=signals, scheme_plan=scheme_step.plan)  # the scheme's memory
     quantities = run.plan.values()
     anomaly = monitor.rule_fired(run.mission, run.mode, signals, quantities)
     if anomaly:
@@ -314,8 +314,10 @@ def _track_plan(mode: Mode, inst: Instance, sense: Sense, board: Board, q, redun
                        redundancy=redundancy)
         p = dataclasses.replace(p, path=dataclasses.replace(p.path, t0_s=p.path.t0_s + setpoint(mode, "duration", q)))
         return p, p.path
+    integral = setpoint(mode, "force_integral", q) if "force_integral" in mode.setpoints else 0.0
     p = plan_track(sense, board, inst.path[1:], speed_mps=setpoint(mode, "speed", q), force_n=force,
-                   accel_mps2=q["writing_accel_mps2"], max_lead_in_m=MAX_LEAD_IN_M, redundancy=redundancy)
+                   accel_mps2=q["writing_accel_mps2"], max_lead_in_m=MAX_LEAD_IN_M, redundancy=redundancy,
+                   integral_gain_per_s=integral)
     return p, p.path
 
 

@@ -6,13 +6,15 @@ Measured on the twin's ground truth unless said otherwise:
 - per transition: the window the plan gave it when its mode was entered, and when it came;
 - per contact (every transition out of an approach mode): the peak force of the contact
   transition, from the first touch to the start of writing (impact and force settling), over
-  ``f*``, and the pen's speed towards the board at the first touch;
+  ``f*``; the impact peak alone (the first :data:`IMPACT_S` after the touch); the pen's speed
+  towards the board at the touch; ``n^T C n`` (telemetry) there;
 - while writing (modes tracking a stroke): the RMS of ``f - f*``, and the distance of the pen
   tip, on the true board, to the glyph of its stroke once the message's placement is fitted (a
   translation in the board's plane: where the message lands depends on the believed pose, its
   shape on the control);
 - the minimum manipulability (telemetry) and the minimum distance of the platform point to the
-  true board line.
+  true board line, over the mission and over the modes whose potential they are (free moves,
+  writing): what the redundancy ablation compares.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ GOALS = {"peak_force_over_fstar": 1.3, "force_rms_error_over_fstar": 0.1, "path_
 """Issue 9's goals for the nominal mission (upper bounds)."""
 TOUCH_N = 0.05
 """A true normal force above this is a touch, N."""
+IMPACT_S = 0.05
+"""The impact: this long after the touch, before the force loop has done much, s."""
 
 
 @dataclass(frozen=True)
@@ -83,11 +87,13 @@ def _contacts(s: Session, mission: Mission, state: dict, board: Board, f_star: f
         end = records[i + 1]["t_s"] if i + 1 < len(records) else r["t_s"] + 0.5
         before = _between(s.truth_t, r["entered_s"], r["t_s"]) & (force <= TOUCH_N)
         touch = s.truth_t[before][-1] if before.any() else r["entered_s"]
-        during = _between(s.truth_t, touch, end)
-        peak = float(np.max(force[during], initial=0.0))
+        peak = float(np.max(force[_between(s.truth_t, touch, end)], initial=0.0))
+        impact = float(np.max(force[_between(s.truth_t, touch, touch + IMPACT_S)], initial=0.0))
+        i_tel = min(int(np.searchsorted(s.tel_t, touch)), len(s.tel_t) - 1)
         out.append({"t_s": round(float(touch), 3), "stroke": r["stroke"], "to": r["target"],
                     "peak_force_n": round(peak, 3), "peak_force_over_fstar": round(peak / f_star, 3),
-                    "speed_mps": round(_speed_at(s, touch, -board.normal), 5)})
+                    "impact_peak_n": round(impact, 3), "speed_mps": round(_speed_at(s, touch, -board.normal), 5),
+                    "impact_potential": round(float(s.tel_impact[i_tel]), 5) if len(s.tel_t) else None})
     return out
 
 
@@ -97,6 +103,17 @@ def _speed_at(s: Session, t_s: float, direction: np.ndarray, span_s: float = 0.0
     if i1 <= i0:
         return 0.0
     return float((s.truth_pen[i1] - s.truth_pen[i0]) @ direction / (s.truth_t[i1] - s.truth_t[i0]))
+
+
+def _in_modes(t: np.ndarray, spans: list[Interval]) -> np.ndarray:
+    inside = np.zeros(len(t), bool)
+    for iv in spans:
+        inside |= _between(t, iv.start_s, iv.end_s)
+    return inside
+
+
+def _of_scheme(mission: Mission, spans: list[Interval], scheme: str) -> list[Interval]:
+    return [iv for iv in spans if mission.modes.get(iv.mode) is not None and mission.modes[iv.mode].scheme == scheme]
 
 
 def _writing(mission: Mission, spans: list[Interval]) -> list[Interval]:
@@ -160,16 +177,20 @@ def summarize(s: Session, mission: Mission, board: Board, f_star: float, outcome
         return {"outcome": "premature_stop", "reason": _outcome_reason(outcome) or "no mission state recorded"}
     start_s, end_s = s.states[0]["stamp_s"], state["stamp_s"]
     force = _normal_force(s, board)
-    writing = _writing(mission, intervals(state, end_s))
-    in_writing = np.zeros(len(s.truth_t), bool)
-    for iv in writing:
-        in_writing |= _between(s.truth_t, iv.start_s, iv.end_s)
+    spans = intervals(state, end_s)
+    writing = _writing(mission, spans)
+    in_writing = _in_modes(s.truth_t, writing)
+    first_move = next((iv for iv in spans if mission.modes.get(iv.mode) is not None
+                       and mission.modes[iv.mode].scheme == "move_to"), None)
+    after_move = s.tel_t >= (first_move.end_s if first_move else np.inf)
+    tracking = _in_modes(s.truth_t, _of_scheme(mission, spans, "track"))
     ab, strokes, glyphs, offset = written_trace(s, mission, state, board, end_s)
     path = _path_errors_m(ab, strokes, glyphs) if len(ab) else np.zeros(0)
     contacts = _contacts(s, mission, state, board, f_star)
     mission_span = _between(s.tel_t, start_s, end_s)
     truth_span = _between(s.truth_t, start_s, end_s)
-    distance = (board.point_m[:2] - s.truth_base[truth_span, :2]) @ -board.normal[:2]
+    all_distances = (board.point_m[:2] - s.truth_base[:, :2]) @ -board.normal[:2]
+    distance = all_distances[truth_span]
     wall_s = s.state_log_s[-1] - s.state_log_s[0] if len(s.state_log_s) > 1 else 0.0
     sim_s = end_s - start_s
     summary = {
@@ -191,11 +212,20 @@ def summarize(s: Session, mission: Mission, board: Board, f_star: float, outcome
         "min_manipulability": round(float(np.min(s.tel_manipulability[mission_span], initial=np.inf)), 5)
         if mission_span.any() else None,
         "min_board_distance_m": round(float(np.min(distance, initial=np.inf)), 4) if len(distance) else None,
+        "min_manipulability_after_move": _min(s.tel_manipulability[after_move & mission_span], 5),
+        "min_board_distance_writing_m": _min(all_distances[tracking], 4),
+        "impact_peak_n": round(float(np.mean([c["impact_peak_n"] for c in contacts])), 3) if contacts else None,
+        "impact_potential_at_contact": round(float(np.mean([c["impact_potential"] for c in contacts])), 5)
+        if contacts and contacts[0]["impact_potential"] is not None else None,
         "believed_board_end": [round(float(x), 4) for x in state["board"]],
         "f_star_n": f_star,
     }
     summary["goals"] = check_goals(summary)
     return summary
+
+
+def _min(x: np.ndarray, digits: int) -> float | None:
+    return round(float(np.min(x)), digits) if len(x) else None
 
 
 def _rms(x: np.ndarray) -> float:

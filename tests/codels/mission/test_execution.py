@@ -144,3 +144,11 @@ def test_the_force_offset_measured_at_rest_is_removed(schemes, mission):
     assert r.run.outcome == "normal_stop"
     np.testing.assert_allclose(r.run.offset, bias, atol=1e-9)
     assert writing_force_rms_n(r) < 0.1 * F_STAR
+
+
+def test_integral_action_removes_most_of_the_force_error_a_turned_board_leaves(schemes, mission):
+    turned = Board.from_pose(2.0, 0.0, np.radians(5.0))
+    with_integral = fly(schemes, mission, turned)
+    without = fly(schemes, mission.with_parameters({"force_integral_per_s": 0.0}), turned)
+    assert with_integral.run.outcome == without.run.outcome == "normal_stop"
+    assert writing_force_rms_n(with_integral) < 0.6 * writing_force_rms_n(without)
