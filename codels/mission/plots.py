@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 
 import matplotlib
+import matplotlib.patches
 import matplotlib.ticker
 
 matplotlib.use("Agg")
@@ -68,9 +69,9 @@ def _mode_strip(ax, rows: list[tuple[str, list[Interval]]], colors: dict, t0: fl
             width = iv.end_s - iv.start_s
             ax.broken_barh([(iv.start_s - t0, max(width, 1e-3))], (y - 0.4, 0.8), color=colors.get(iv.mode, "w"),
                            edgecolor="k", lw=0.3)
-            if width > 1.2:
+            if width > 2.5:
                 ax.text(iv.start_s - t0 + width / 2, y, iv.mode.replace("_", " ").lower(), ha="center", va="center",
-                        fontsize=6.5, clip_on=True)
+                        fontsize=7, clip_on=True)
     ax.set_yticks(range(len(rows)), [label for label, _ in rows], fontsize=8)
     ax.set_ylim(-0.6, len(rows) - 0.4)
     ax.invert_yaxis()
@@ -94,8 +95,8 @@ def plot_mission(s: Session, mission: Mission, board: Board, summary: dict, path
     axes = [fig.add_subplot(grid[i, 0], sharex=strip) for i in (1, 2, 3)]
     _mode_strip(strip, [("plan", _planned_spans(s)), ("actual", spans)], colors, t0)
     strip.set_title(f"{mission.name}: {summary['outcome']}, {summary['sim_time_s']:.1f} s simulated in "
-                    f"{summary['wall_time_s']:.1f} s" + (f"\n{summary['reason']}" if summary.get("reason") else ""),
-                    fontsize=10)
+                    f"{summary['wall_time_s']:.1f} s" + (f": {summary['reason']}" if summary.get("reason") else "")
+                    + f"\n{_headline(summary)}", fontsize=9.5)
     ref_n, ref_a = _speeds(s.tel_t, s.tel_xi_des[:, :3], board, 1)
     ref_n, ref_a = _median3(ref_n), _median3(ref_a)
     act_n, act_a = _speeds(s.truth_t, s.truth_pen, board, 4)
@@ -119,7 +120,7 @@ def plot_mission(s: Session, mission: Mission, board: Board, summary: dict, path
     for ax in axes[:2]:
         ax.set_yscale("symlog", linthresh=1.0, linscale=1.5)
         ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
-    _figures_box(fig.add_subplot(grid[0, 1]), summary)
+    _modes_legend(fig.add_subplot(grid[0, 1]), {m: colors[m] for m in mission.modes if any(iv.mode == m for iv in spans)})
     axes[-1].set_xlabel("mission time (s)")
     strip.set_xlim(0, t_end - t0)
     for ax in [strip, *axes[:-1]]:
@@ -129,17 +130,20 @@ def plot_mission(s: Session, mission: Mission, board: Board, summary: dict, path
     plt.close(fig)
 
 
-def _figures_box(ax, summary: dict) -> None:
+def _modes_legend(ax, colors: dict) -> None:
     ax.axis("off")
+    handles = [matplotlib.patches.Patch(color=c, label=m.replace("_", " ").lower()) for m, c in colors.items()]
+    ax.legend(handles=handles, loc="center", fontsize=7.5, ncol=3, frameon=False, handlelength=1.0,
+              columnspacing=1.0, title="modes", title_fontsize=8)
+
+
+def _headline(summary: dict) -> str:
     contacts = summary.get("contacts") or []
-    lines = [f"strokes written: {summary.get('strokes_written', 0)} of {summary.get('strokes', 0)}",
-             f"contacts: {len(contacts)}, peak force {summary.get('peak_force_over_fstar', 0):.2f} f*",
-             f"force RMS error writing: {summary.get('force_rms_error_n', 0):.3f} N",
-             f"path error RMS / max: {summary.get('path_error_rms_mm', 0):.2f} / {summary.get('path_error_max_mm', 0):.2f} mm",
-             f"transitions in their window: {sum(t['in_window'] for t in summary.get('transitions', []))}"
-             f" of {len(summary.get('transitions', []))}"]
-    ax.text(0.0, 0.5, "\n".join(lines), va="center", ha="left", fontsize=8.5, family="monospace",
-            transform=ax.transAxes)
+    return (f"{summary.get('strokes_written', 0)} of {summary.get('strokes', 0)} strokes, {len(contacts)} contacts "
+            f"(peak {summary.get('peak_force_over_fstar', 0):.2f} f*), force RMS error {summary.get('force_rms_error_n', 0):.3f} N, "
+            f"path error RMS {summary.get('path_error_rms_mm', 0):.2f} mm, "
+            f"{sum(t['in_window'] for t in summary.get('transitions', []))} of {len(summary.get('transitions', []))} "
+            f"transitions in their window")
 
 
 def _contact_zoom(fig, grid, s: Session, spans, colors, summary: dict, board: Board, signals, t0: float) -> None:
@@ -195,7 +199,7 @@ def plot_written(s: Session, mission: Mission, board: Board, summary: dict, path
     ax.set_xlabel("along the board, as read (mm)")
     ax.set_ylabel("up (mm)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=3, frameon=False)
     ax.set_title(f"written: path error RMS {summary['path_error_rms_mm']:.2f} mm, max {summary['path_error_max_mm']:.2f} mm; "
                  f"force RMS error {summary['force_rms_error_n']:.2f} N\nmessage placed "
                  f"{offset[0] * -1e3:+.1f} / {offset[1] * 1e3:+.1f} mm from the plan", fontsize=9)
