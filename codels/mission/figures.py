@@ -76,21 +76,26 @@ def _transitions(state: dict) -> list[dict]:
 
 
 def _contacts(s: Session, mission: Mission, state: dict, board: Board, f_star: float) -> list[dict]:
+    """Every contact transition (out of an approach mode), and any premature stop that came
+    with the pen touching the board (a collision while moving, say)."""
     force = _normal_force(s, board)
     out = []
     records = state["transitions"]
     for i, r in enumerate(records):
-        if mission.modes.get(r["source"]) is None or mission.modes[r["source"]].scheme != "approach":
+        touched = np.max(force[_between(s.truth_t, r["entered_s"], r["t_s"])], initial=0.0) > TOUCH_N
+        approach = mission.modes.get(r["source"]) is not None and mission.modes[r["source"]].scheme == "approach"
+        stopped = r["target"] == mission.safe_mode
+        if not (approach and (touched or not stopped)) and not (stopped and touched):
             continue
-        if r["when"] == "anomaly" and r["reason"] != "interrupted" and np.max(force[_between(s.truth_t, r["entered_s"], r["t_s"])], initial=0.0) <= TOUCH_N:
-            continue  # stopped before any touch
         end = records[i + 1]["t_s"] if i + 1 < len(records) else r["t_s"] + 0.5
+        if stopped:
+            end = s.truth_t[-1] if len(s.truth_t) else r["t_s"]  # until the robot is at rest
         before = _between(s.truth_t, r["entered_s"], r["t_s"]) & (force <= TOUCH_N)
         touch = s.truth_t[before][-1] if before.any() else r["entered_s"]
         peak = float(np.max(force[_between(s.truth_t, touch, end)], initial=0.0))
         impact = float(np.max(force[_between(s.truth_t, touch, touch + IMPACT_S)], initial=0.0))
         i_tel = min(int(np.searchsorted(s.tel_t, touch)), len(s.tel_t) - 1)
-        out.append({"t_s": round(float(touch), 3), "stroke": r["stroke"], "to": r["target"],
+        out.append({"t_s": round(float(touch), 3), "from": r["source"], "stroke": r["stroke"], "to": r["target"],
                     "peak_force_n": round(peak, 3), "peak_force_over_fstar": round(peak / f_star, 3),
                     "impact_peak_n": round(impact, 3), "speed_mps": round(_speed_at(s, touch, -board.normal), 5),
                     "impact_potential": round(float(s.tel_impact[i_tel]), 5) if len(s.tel_t) else None})

@@ -76,7 +76,8 @@ def table(summary: dict) -> str:
             ("min manipulability", f"{summary['min_manipulability']}"),
             ("min board distance", f"{summary['min_board_distance_m']} m"),
         ]
-        for name, goal in summary["goals"].items():
-            rows.append((f"goal {name} <= {goal['max']}", "met" if goal["met"] else "NOT met"))
+        if summary["outcome"] == "normal_stop":  # the goals are the nominal mission's
+            for name, goal in summary["goals"].items():
+                rows.append((f"goal {name} <= {goal['max']}", "met" if goal["met"] else "NOT met"))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k.ljust(width)}  {v}" for k, v in rows)
