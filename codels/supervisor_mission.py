@@ -32,7 +32,7 @@ SAFE_HOLD_S = 1.0
 """How long the premature stop keeps commanding zero before the activity throws, s."""
 INPUT_PARAMETERS = ("force_n", "writing_speed_mps", "contact_speed_mps", "board_uncertainty_m",
                     "board_uncertainty_rad")
-"""GoAndWrite inputs that override the mission file's parameters of the same name."""
+"""GoAndWrite inputs that override the mission file's parameters of the same name (when it has them)."""
 
 
 def mission_path(name: str) -> Path:
@@ -45,7 +45,7 @@ def mission_path(name: str) -> Path:
 def _mission(input):
     try:
         mission = load(mission_path(input.mission_file))
-        return mission.with_parameters({k: getattr(input, k) for k in INPUT_PARAMETERS})
+        return mission.with_parameters({k: getattr(input, k) for k in INPUT_PARAMETERS if k in mission.parameters})
     except MissionError as e:
         raise Throw("bad_mission", reason=str(e)) from None
 

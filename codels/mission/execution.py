@@ -105,7 +105,6 @@ class MissionRun:
     outcome: str = "running"
     reason: str = ""
     strokes_written: int = 0
-    last_signals: dict = field(default_factory=dict)
 
     @property
     def mode_decl(self) -> Mode:
@@ -148,7 +147,7 @@ def step(schemes: Schemes, run: MissionRun, sense: Sense) -> tuple[MissionRun, O
     except SchemeFault as fault:
         return _premature(run, sense, monitor.scheme_fault_reason(fault.name, fault.detail))
     signals = _signals(run, sense, scheme_step)
-    run = dataclasses.replace(run, last_signals=signals, scheme_plan=scheme_step.plan)  # the scheme's memory
+    run = dataclasses.replace(run, scheme_plan=scheme_step.plan)  # the scheme's memory
     quantities = run.plan.values()
     anomaly = monitor.rule_fired(run.mission, run.mode, signals, quantities)
     if anomaly:

@@ -152,3 +152,12 @@ def test_integral_action_removes_most_of_the_force_error_a_turned_board_leaves(s
     without = fly(schemes, mission.with_parameters({"force_integral_per_s": 0.0}), turned)
     assert with_integral.run.outcome == without.run.outcome == "normal_stop"
     assert writing_force_rms_n(with_integral) < 0.6 * writing_force_rms_n(without)
+
+
+def test_a_different_mission_is_a_different_file(schemes):
+    touch = load(FILE.with_name("touch.toml"))
+    r = fly(schemes, touch, Board.from_pose(2.03, 0.0, 0.0))
+    assert r.run.outcome == "normal_stop"
+    assert [h.source for h in r.run.history] == ["INIT", "MOVE", "PREPARE", "PRESS", "RELEASE"]
+    assert r.run.board.signed_distance_m(np.array([2.03, 0.0, 1.2])) == pytest.approx(0.0, abs=1e-3)  # found
+    assert r.run.strokes_written == 0 and max(r.forces_n) < 1.3 * F_STAR
