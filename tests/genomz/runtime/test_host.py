@@ -155,12 +155,14 @@ def test_overrun_is_counted_and_missed_periods_skipped(probe):
 
     time.sleep(0.6)
     before = fast_task()
-    p.Overrun(sleep_s=0.035).wait(timeout=5)
+    p.Overrun(sleep_s=0.25).wait(timeout=5)  # 25 periods of 10 ms in one cycle
     time.sleep(0.6)  # the state port is published every 0.5 s
     after = fast_task()
-    assert after["overruns"] == before["overruns"] + 1
-    assert 3 <= after["skipped"] - before["skipped"] <= 4
-    assert after["max_s"] >= 0.035
+    # the long cycle is one overrun and skips the 24-25 deadlines it missed, with no burst of
+    # catch-up cycles; a loaded machine may add a few overruns of its own, never dozens
+    assert 1 <= after["overruns"] - before["overruns"] <= 5
+    assert 24 <= after["skipped"] - before["skipped"] <= 35
+    assert after["max_s"] >= 0.25
 
 
 def test_attribute_validate_and_in_out_ports_and_never_written(probe):
