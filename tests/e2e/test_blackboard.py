@@ -2,7 +2,7 @@
 as a subprocess (the twin in lockstep, four components in their own processes, recording, the
 report), its ``summary.json`` checked against issue 9's figures. A shorter message keeps the
 nominal run short; every launch runs in its own namespace and folder, and is stopped by pid
-(SIGINT: the launcher stops its children) if a test gives up on it."""
+(SIGINT, SIGTERM: the launcher stops its children) if a test gives up on it."""
 
 from __future__ import annotations
 
@@ -49,8 +49,9 @@ class Launch:
             raise AssertionError(f"the launch did not end in {timeout_s} s\n{self.output()[-3000:]}") from None
 
     def stop(self) -> None:
-        """SIGINT (the launcher stops everything it started), then SIGKILL."""
-        for sig in (signal.SIGINT, signal.SIGKILL):
+        """SIGINT, then SIGTERM (the launcher stops everything it started), then SIGKILL (its
+        children then get SIGTERM from the kernel: PR_SET_PDEATHSIG)."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             if self.proc.poll() is not None:
                 break
             self.proc.send_signal(sig)
