@@ -61,7 +61,7 @@ def launch(folder: Path, name: str, overrides: list[str], kill: tuple[str, float
                 _kill_later(proc, run_dir, folder / f"{name}.out", *kill)
             code = proc.wait(1800)
         except BaseException:
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signal.SIGTERM)  # the launcher stops everything it started
             proc.wait(60)
             raise
     try:
