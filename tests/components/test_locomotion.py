@@ -98,11 +98,14 @@ def test_stop_interrupts_drive_and_holds_the_wheels(platform):
     d.run_ticks(100)
     stopping = threading.Thread(target=d["locomotion"].Stop)  # returns once Drive ended: ticks needed
     stopping.start()
-    d.run_ticks(10)
+    for _ in range(400):  # tick until Stop returned, however late its request arrives on a busy machine
+        d.run_ticks(1)
+        if not stopping.is_alive():
+            break
     stopping.join(5)
     with pytest.raises(genomz.Interrupted):
         rq.wait(timeout=5)
-    d.run_ticks(10)
+    d.run_ticks(40)  # 200 ms: braking from 0.3 m/s takes about 110 ms
     before = np.array(latest(d, "twin", "truth")["base"])
     d.run_ticks(40)
     assert np.allclose(latest(d, "twin", "truth")["base"], before, atol=1e-4)
