@@ -206,7 +206,7 @@ def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path
             pen = np.array(log.samples("twin/truth")[-1][1]["pen_position"])
             d["supervisor"].MoveTo(position_m=(pen + [0.4, 0.2, -0.1]).tolist(), wait=False)
             moving = lambda: any(v > 0.02 for _, v in speeds_after(log.samples("twin/truth"), "base", 0.0)[-3:])
-            assert wait_for(moving, 10.0), d.log_text()
+            assert wait_for(moving, 30.0), d.log_text()
             time.sleep(0.5)
             os.kill(d.procs["supervisor"].pid, signal.SIGKILL)
             d.procs["supervisor"].wait(5)

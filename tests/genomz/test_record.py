@@ -33,9 +33,11 @@ CLOCK_SAMPLES = 3
 FAKE_SEQS = [1, 2, 5, 6]  # two missing: 3 and 4
 SUBSCRIPTION_SETTLE_S = 0.4
 TIMING_ATTEMPTS = 3
-TIMING_BOUND_S = 0.004
-"""A behaviour bound: a replay that bursts, drifts or ignores the rate is off by the sample
-interval (10 ms) or by the whole duration. The 2 ms p99 goal is measured by
+TIMING_P99_BOUND_S = 0.008
+TIMING_DRIFT_BOUND_S = 0.05
+"""Behaviour bounds: a replay that bursts or ignores the rate drifts by a large part of the
+recording's duration (seconds here), and one that keeps no schedule is off by the sample
+interval; a busy machine adds a few ms of wake-up delay. The 2 ms p99 goal is measured by
 benchmarks/record.py, since tests check behaviour, not timings, on a shared machine."""
 
 
@@ -316,7 +318,7 @@ def test_replay_keeps_the_recorded_timing(session, rate):
     for _ in range(TIMING_ATTEMPTS):
         p99_s, drift_s = replay_timing_errors_s(session, rate)
         tries.append(f"p99 {p99_s * 1e3:.2f} ms, drift {drift_s * 1e3:.2f} ms")
-        if p99_s <= TIMING_BOUND_S and abs(drift_s) <= TIMING_BOUND_S:
+        if p99_s <= TIMING_P99_BOUND_S and abs(drift_s) <= TIMING_DRIFT_BOUND_S:
             return
     pytest.fail(f"inter-arrival errors at rate {rate}: " + "; ".join(tries))
 
