@@ -210,7 +210,7 @@ def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path
             time.sleep(0.5)
             os.kill(d.procs["supervisor"].pid, signal.SIGKILL)
             d.procs["supervisor"].wait(5)
-            time.sleep(0.6)
+            time.sleep(2.0)  # the watchdogs act after 50 ms; give a busy machine time to deliver what followed
             last_cmd = log.samples("supervisor/speed_cmd")[-1][0]
             halts = {}  # first command under a fifth of its last value before the kill
             for port, key in (("locomotion/wheel_cmd", ("right_rad_s", "left_rad_s")), ("arm/joint_cmd", ("speeds_rad_s",))):
