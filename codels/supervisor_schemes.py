@@ -179,6 +179,9 @@ class SchemeGains:
     free: Gains = field(default_factory=lambda: Gains(W_reg=4.0 * np.eye(6), ascent=100.0, platform_cost=1.0))
     approach: Gains = field(default_factory=lambda: Gains(W_reg=4.0 * np.eye(6), ascent=10.0, platform_cost=10.0))
     writing: Gains = field(default_factory=lambda: Gains(W_regs=4.0 * np.eye(6), ascent=5.0, platform_cost=100.0))
+    near: Gains = field(default_factory=lambda: Gains(W_reg=4.0 * np.eye(6), ascent=1.0, platform_cost=100.0))
+    """Free moves with the base weighted as while writing (short moves near the board: between
+    strokes, every base motion is odometry drift that misplaces the next stroke)."""
 
 
 def _wheel_rate_limit_radps(urdf_path) -> float:
@@ -198,6 +201,7 @@ class Schemes:
         self.free = OperationalController(self.robot, self.gains.free)
         self.approach = OperationalController(self.robot, self.gains.approach)
         self.writing = OperationalController(self.robot, self.gains.writing)
+        self.near = OperationalController(self.robot, self.gains.near)
         wheel = _wheel_rate_limit_radps(default_urdf_path())
         self.u_limits = np.concatenate(([wheel, wheel], self.robot.model.velocityLimit[3:]))
 
@@ -243,7 +247,9 @@ class MoveToPlan:
     """An unconstrained move along ``trajectory``; reached within ``tolerance_m`` and
     ``tolerance_rad`` of its goal, else ``not_reached`` once ``settle_s`` past its end.
     ``contact_guard_n``: a force above it is an ``unexpected_contact`` (None: no guard);
-    ``release_threshold_n``: at the goal, a normal force above it is ``still_in_contact``."""
+    ``release_threshold_n``: at the goal, a normal force above it is ``still_in_contact``;
+    ``controller``: which of :class:`Schemes`' controllers runs it (``free``, or ``near``: the
+    base weighted to stay still)."""
 
     scheme: str
     board: Board
@@ -254,6 +260,7 @@ class MoveToPlan:
     redundancy: bool
     contact_guard_n: float | None = None
     release_threshold_n: float | None = None
+    controller: str = "free"
 
 
 def plan_move_to(sense: Sense, goal: np.ndarray, board: Board, *, max_speed_mps: float = 0.2,
@@ -302,7 +309,7 @@ def move_to_step(schemes: Schemes, plan: MoveToPlan, sense: Sense) -> Step:
         raise SchemeFault("not_reached", error_m=float(np.linalg.norm(error[:3])),
                           error_rad=float(np.linalg.norm(error[3:])))
     potential = functools.partial(manipulability, schemes.robot) if plan.redundancy else None
-    u = schemes.free.kinematic_step(sense.kin, xi_desired, xi_dot_desired, potential)
+    u = getattr(schemes, plan.controller).kinematic_step(sense.kin, xi_desired, xi_dot_desired, potential)
     return Step(plan.scheme, schemes.saturate(u), xi_desired, NO_FORCE, False, plan)
 
 

@@ -9,8 +9,8 @@ A mission file (``deploy/missions/blackboard.toml``) declares, and :func:`load` 
   ``{ scale = k, of = "parameter", plus = c }`` (``k * parameter + c``);
 - ``[mode.NAME]``: a control scheme of the supervisor (``hold``, ``move_to``, ``approach``,
   ``track``, ``lift``) with its set-points (names of quantities), its use of the redundancy
-  (``manipulability``, ``impact``, ``board_distance`` or ``none``), or ``final = "normal_stop"`` |
-  ``"premature_stop"`` for the end modes;
+  (``manipulability``, ``impact``, ``board_distance`` or ``none``; a free move's ``platform``:
+  ``free`` or ``still``), or ``final = "normal_stop"`` | ``"premature_stop"`` for the end modes;
 - ``[event.NAME]``: a signal (:data:`SIGNALS`) ``above`` or ``below`` a quantity;
 - ``[[transition]]``: ``from`` a mode ``to`` another ``when`` all its events hold; the first
   listed transition of a mode that fires wins. ``windowed``: the planner gives it a time window
@@ -79,7 +79,11 @@ PLANNED: dict[str, str] = {
 
 OUTCOMES = ("normal_stop", "premature_stop")
 MODE_KEYS = ("doc", "task", "scheme", "redundancy", "final", "target", "standoff", "speed", "force",
-             "duration", "distance", "force_integral", "wait_for_sensors", "measure_force_offset", "advance_stroke")
+             "duration", "distance", "force_integral", "platform", "wait_for_sensors", "measure_force_offset",
+             "advance_stroke")
+PLATFORM = ("free", "still")
+"""How a free move (move_to, lift) uses the platform: as cheaply as the arm, or weighted to stay
+still (as while writing)."""
 OPTIONAL_SETPOINTS = {"track": ("force_integral",)}
 """Set-points a scheme may take: ``force_integral`` (1/s), integral action on the force."""
 TOP_KEYS = ("name", "doc", "initial", "parameters", "thresholds", "mode", "event", "transition", "monitor")
@@ -108,6 +112,7 @@ class Mode:
     wait_for_sensors: bool = False
     measure_force_offset: bool = False
     advance_stroke: bool = False
+    platform: str = "free"
 
     @property
     def potential(self) -> str | None:
@@ -375,7 +380,10 @@ class _Validator:
                             + (f"the {SCHEMES[scheme]} potential or none" if SCHEMES[scheme] else "no potential")
                             + f", not {redundancy!r}")
         setpoints = self.setpoints(t, where, scheme)
-        return Mode(name, scheme, redundancy, None, setpoints, **common, **flags)
+        platform = self.one_of(t.get("platform", "free"), where + "platform", PLATFORM, "platform use")
+        if platform != "free" and scheme not in ("move_to", "lift"):
+            raise self.fail(where + "platform", f"only move_to and lift modes choose how they use the platform")
+        return Mode(name, scheme, redundancy, None, setpoints, **common, **flags, platform=platform)
 
     def setpoints(self, t: dict, where: str, scheme: str) -> dict[str, Any]:
         needed = list(SETPOINTS[scheme])

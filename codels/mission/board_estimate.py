@@ -9,6 +9,11 @@ implies) give a least-squares estimate of ``(delta, theta)`` with a Gaussian pri
 The force's direction is not used for the yaw: under friction (static, or sliding at an angle)
 it deviates from the normal by up to ``atan(mu)``, more than the prior's 5 degrees.
 
+Where the board's own coordinates start is set by an anchor: the first contact point keeps the
+board coordinates it was touched at (the first stroke's start) whatever the refits, so the
+strokes written after a refit stay in place with the first one (a yaw refit about the prior
+board's centre would otherwise move them by the offset times the yaw error).
+
 Uncertainties are bounds (3 sigma): before any contact ``offset_bound_m + |a| tan(yaw_bound)``;
 after, the point error at the points' mean plus the yaw bound the points' spread allows times the
 distance from them. The planner turns them into standoffs and time windows.
@@ -37,6 +42,8 @@ class BoardEstimate:
     yaw_bound_rad: float
     point_error_m: float
     sums: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    anchor_m: tuple[float, float, float] | None = None
+    anchor_ab_m: tuple[float, float] | None = None
 
     @property
     def contacts(self) -> float:
@@ -59,6 +66,13 @@ class BoardEstimate:
             sums += weight * np.array([1.0, a, a * a, x, a * x])
         return dataclasses.replace(self, sums=tuple(float(s) for s in sums))
 
+    def anchored(self, point_m: np.ndarray, ab_m: np.ndarray) -> "BoardEstimate":
+        """The estimate whose board puts the surface point ``point_m`` at board coordinates
+        ``ab_m`` (the first anchor stays: later calls return the estimate unchanged)."""
+        if self.anchor_m is not None:
+            return self
+        return dataclasses.replace(self, anchor_m=tuple(map(float, point_m)), anchor_ab_m=tuple(map(float, ab_m)))
+
     def fit(self) -> tuple[float, float]:
         """``(delta, theta)``: normal offset (m) and yaw change (rad) from the prior board."""
         w, sa, saa, sx, sax = self.sums
@@ -77,7 +91,11 @@ class BoardEstimate:
         n0, y0 = self.prior.normal, self.prior.rotation[:, 1]
         normal = n0 - theta * y0
         normal[2] = 0.0
-        return Board(self.prior.point_m + delta * n0, normal)
+        fitted = Board(self.prior.point_m + delta * n0, normal)
+        if self.anchor_m is None:
+            return fitted
+        origin = np.array(self.anchor_m) - fitted.rotation[:, 1:] @ np.array(self.anchor_ab_m)
+        return Board(origin - fitted.signed_distance_m(origin) * fitted.normal, fitted.normal)
 
     def yaw_bound(self) -> float:
         """How far the believed board's yaw may be from the true one, rad."""

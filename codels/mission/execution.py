@@ -47,6 +47,8 @@ SPEED_WINDOW_S = 0.05
 TRACE_PERIOD_S = 0.1
 """While writing, a surface point is kept this often (for the board estimate)."""
 MAX_LEAD_IN_M = 0.02
+CONTROLLERS = {"free": "free", "still": "near"}
+"""A mode's platform use -> the controller of :class:`~codels.supervisor_schemes.Schemes`."""
 POSITION_TOLERANCE_M = 1e-3
 
 
@@ -291,6 +293,7 @@ def _scheme_plan(run: MissionRun, inst: Instance, sense: Sense) -> tuple[Any, An
         p = plan_move_to(sense, inst.goal, board, max_speed_mps=setpoint(mode, "speed", q),
                          max_rate_radps=MAX_RATE_RADPS, tolerance_m=POSITION_TOLERANCE_M,
                          redundancy=redundancy, contact_guard_n=None)
+        p = dataclasses.replace(p, controller=CONTROLLERS[mode.platform])
         return p, p.trajectory
     if mode.scheme == "approach":
         speed = setpoint(mode, "speed", q)
@@ -303,6 +306,7 @@ def _scheme_plan(run: MissionRun, inst: Instance, sense: Sense) -> tuple[Any, An
         return _track_plan(mode, inst, sense, board, q, redundancy)
     p = plan_lift(sense, board, distance_m=setpoint(mode, "distance", q), speed_mps=setpoint(mode, "speed", q),
                   release_threshold_n=None, tolerance_m=POSITION_TOLERANCE_M)
+    p = dataclasses.replace(p, controller=CONTROLLERS[mode.platform])
     return p, p.trajectory
 
 
@@ -341,6 +345,8 @@ def _take(schemes: Schemes, run: MissionRun, sense: Sense, t: Transition) -> tup
     points = run.points
     if leaving.scheme == "approach" and sense.wrench is not None:
         points = (_surface_point(run, sense, float(run.board.contact_wrench(sense.wrench)[0])),)
+        if t.update_board:  # the first contact anchors the board's coordinates where it touched
+            estimate = estimate.anchored(points[0], run.board.coordinates(points[0]))
     if t.update_board and points:
         points = np.array(points)
         estimate = estimate.with_points(decimated(points, TRACE_POINTS_PER_STROKE) if len(points) > 1 else points)

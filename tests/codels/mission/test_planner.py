@@ -117,3 +117,14 @@ def test_one_contact_point_fixes_the_offset_not_the_yaw():
     assert e.normal_bound_m(0.05) == pytest.approx(POINT_ERROR_M)
     assert e.normal_bound_m(0.15) == pytest.approx(POINT_ERROR_M + 0.10 * np.tan(YAW_BOUND_RAD))
     assert estimate().normal_bound_m(0.0) == OFFSET_BOUND_M
+
+
+def test_the_first_contact_keeps_its_board_coordinates_through_the_refits():
+    true = Board.from_pose(2.04, 0.0, np.radians(4.0))
+    first = true.to_world(np.array([[0.08, 0.02]]))[0]
+    touched_at = BOARD.coordinates(first)  # where the believed board put it when touched
+    e = estimate().anchored(first, touched_at).with_points(first[None])
+    e = e.with_points(true.to_world(np.array([[a, 0.0] for a in np.linspace(-0.08, 0.08, 9)])))
+    assert e.board().normal @ true.normal == pytest.approx(1.0, abs=1e-5)
+    np.testing.assert_allclose(e.board().coordinates(first), touched_at, atol=1e-9)
+    assert e.anchored(true.point_m, np.zeros(2)).anchor_m == e.anchor_m  # the first anchor stays
