@@ -47,6 +47,7 @@ def run_chain(tmp_path, ns: str) -> tuple[list[bytes], list[bytes], list[int]]:
             rq_source.wait(timeout=10)
             seen = rq_sink.wait(timeout=10)["seen"]
             master.stop()
+            time.sleep(0.5)  # let the last samples, still travelling on a busy machine, arrive
             for s in subs:
                 s.undeclare()
             source.kill()
