@@ -192,6 +192,25 @@ def speeds_after(samples: list[tuple[float, dict]], key: str, t0: float) -> list
     return out
 
 
+def start_once_sensing(proxy: genomz.ComponentProxy, service: str, timeout_s: float = 10.0,
+                       **inputs) -> genomz.Request:
+    """Start an activity of a realtime supervisor, again while it throws ``no_data`` or
+    ``stale_data``: right after start-up its first sensor samples may still be on their way."""
+    end = time.monotonic() + timeout_s
+    while True:
+        request = getattr(proxy, service)(**inputs, wait=False)
+        try:
+            request.wait(timeout=0.3)
+        except TimeoutError:
+            return request  # running
+        except genomz.RemoteError as e:
+            if e.name not in ("supervisor::no_data", "supervisor::stale_data") or time.monotonic() > end:
+                raise
+            time.sleep(0.1)
+            continue
+        return request
+
+
 def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path):
     """Realtime (a dead participant would stall lockstep): the locomotion and arm watchdogs halt
     their actuators 50 ms after the last command of a killed supervisor; measured on the truth."""
@@ -204,9 +223,9 @@ def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path
         try:
             assert wait_for(lambda: len(log.samples("twin/truth")) > 10, 10.0)
             pen = np.array(log.samples("twin/truth")[-1][1]["pen_position"])
-            d["supervisor"].MoveTo(position_m=(pen + [0.4, 0.2, -0.1]).tolist(), wait=False)
+            move = start_once_sensing(d["supervisor"], "MoveTo", position_m=(pen + [0.4, 0.2, -0.1]).tolist())
             moving = lambda: any(v > 0.02 for _, v in speeds_after(log.samples("twin/truth"), "base", 0.0)[-3:])
-            assert wait_for(moving, 30.0), d.log_text()
+            assert wait_for(moving, 30.0), f"MoveTo {move.poll()}\n{d.log_text()}"
             time.sleep(0.5)
             os.kill(d.procs["supervisor"].pid, signal.SIGKILL)
             d.procs["supervisor"].wait(5)
