@@ -115,9 +115,15 @@ class Launcher:
             self._say("interrupted: stopping")
             code = EXIT_INTERRUPTED
         finally:
-            self._shutdown()
-            signal.signal(signal.SIGTERM, previous)
-        self._write_summary(code)
+            # a Ctrl-C now (a second one, or the first one racing the run's own end) must not
+            # cut the shutdown short nor lose the summary: the shutdown escalates by itself
+            previous_int = signal.signal(signal.SIGINT, lambda *_: self._say("stopping already"))
+            try:
+                self._shutdown()
+                self._write_summary(code)
+            finally:
+                signal.signal(signal.SIGTERM, previous)
+                signal.signal(signal.SIGINT, previous_int)
         self._run_report()
         return code
 
@@ -162,7 +168,7 @@ class Launcher:
 
     def _prepare(self, spec: ProcessSpec) -> Running:
         plan = ProcessPlan(
-            name=spec.name, ns=self.d.namespace, clock=self.d.clock,
+            name=spec.name, ns=self.d.namespace, clock=self.d.clock, realtime_priority=self.d.realtime_priority,
             zenoh=dataclasses.asdict(self._settings_for(spec)),
             components=[ComponentPlan(spec=c.spec, base=str(self.d.base.resolve()), params=c.params,
                                       connections=c.connections, drivers=c.drivers)
@@ -245,8 +251,7 @@ class Launcher:
             rows.append((r.spec.name, str(r.proc.pid if r.proc else "-"), r.spec.host,
                          ", ".join(r.spec.components), f"{r.spec.restart} (max {r.spec.max_restarts})"))
         widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
-        clock = f"lockstep at {self.d.rate_hz:g} Hz" if self.d.clock == "lockstep" else "realtime"
-        self._say(f"deployment {self.d.file.name}: namespace {self.d.namespace}, clock {clock}, "
+        self._say(f"deployment {self.d.file.name}: namespace {self.d.namespace}, clock {self.d.clock_text()}, "
                   f"{'router' if self.d.zenoh.router else 'peers on loopback'}; logs in {self.run_dir}")
         for row in rows:
             self._say("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)))
