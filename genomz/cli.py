@@ -420,7 +420,12 @@ def _run(args: argparse.Namespace) -> int:
     except DeclarationError as e:
         print(f"genomz run: {e}", file=sys.stderr)
         return 2
-    host = ComponentHost(comp, ns=args.ns).start()
+    try:
+        host = ComponentHost(comp, ns=args.ns, realtime_priority=args.priority)
+    except ValueError as e:
+        print(f"genomz run: --priority: {e}", file=sys.stderr)
+        return 2
+    host.start()
     signal.signal(signal.SIGTERM, lambda *_: host.shutdown())
     print(f"{comp.name} running in namespace {host.ns}", file=sys.stderr, flush=True)
     try:
@@ -711,6 +716,8 @@ def _add_port_target(p: argparse.ArgumentParser) -> None:
 def _add_own_verbs(sub: Any) -> None:
     run = sub.add_parser("run", help="host one component in this process")
     run.add_argument("spec", help="components/demo.py, or a module name such as components.demo")
+    run.add_argument("--priority", type=int, metavar="N",
+                     help="run the periodic exec tasks on SCHED_FIFO at priority N (1-99)")
     run.set_defaults(func=_run)
 
     ls = sub.add_parser("list", help="live components, their services and ports")

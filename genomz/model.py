@@ -399,6 +399,7 @@ STATE_PORT = Port.out("genom_state", Struct(
         skipped=Field(Int(), doc="periods skipped after overruns (never run late)"),
         lateness_p50_s=Float(), lateness_p99_s=Float(), lateness_max_s=Float(),
         running=Field(Array(Str()), doc="activities running in this task"),
+        scheduling=Field(Str(), doc="the task thread's scheduler: other, fifo:N, or other (fifo:N refused: why)"),
     )),
     activities=Array(Struct(id=Int(), service=Str(), state=Str(), status=Str())),
 ), doc="Per task: codel durations, overruns, start lateness, running activities; the interface digest.")

@@ -23,8 +23,9 @@ def unique_ns(prefix: str) -> str:
     return f"{prefix}_{os.getpid()}_{uuid.uuid4().hex[:6]}"
 
 
-def start_host(spec: str, ns: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "genomz.cli", "run", spec, "--ns", ns],
+def start_host(spec: str, ns: str, *options: str) -> subprocess.Popen:
+    """``genomz run spec`` in its own process; ``options`` go on its command line."""
+    return subprocess.Popen([sys.executable, "-m", "genomz.cli", "run", spec, "--ns", ns, *options],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -46,9 +47,11 @@ def stop_host(proc: subprocess.Popen, client: genomz.Client | None, name: str) -
 
 
 @contextmanager
-def hosted(spec: str, name: str, ns: str) -> Iterator[tuple[genomz.Client, genomz.ComponentProxy, subprocess.Popen]]:
-    """Host ``spec`` in its own process and yield a connected client and proxy."""
-    proc = start_host(spec, ns)
+def hosted(spec: str, name: str, ns: str,
+           *options: str) -> Iterator[tuple[genomz.Client, genomz.ComponentProxy, subprocess.Popen]]:
+    """Host ``spec`` in its own process (``options``: more ``genomz run`` options) and yield a
+    connected client and proxy."""
+    proc = start_host(spec, ns, *options)
     client = genomz.connect(ns=ns)
     try:
         try:

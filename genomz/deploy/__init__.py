@@ -24,8 +24,7 @@ def _check(args: argparse.Namespace) -> int:
     if d is None:
         return 2
     procs = ", ".join(f"{p.name}[{' '.join(p.components)}]" for p in d.start_order())
-    clock = f"lockstep {d.rate_hz:g} Hz" if d.clock == "lockstep" else "realtime"
-    print(f"{args.file}: ok — namespace {d.namespace}, clock {clock}, processes {procs}"
+    print(f"{args.file}: ok — namespace {d.namespace}, clock {d.clock_text()}, processes {procs}"
           + (f", mission {d.mission.call}" if d.mission else ""))
     return 0
 

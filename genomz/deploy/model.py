@@ -18,6 +18,7 @@ from typing import Any, Mapping
 from genomz.model import Component, DeclarationError
 from genomz.runtime.drivers import driver_choices
 from genomz.runtime.loader import load_component
+from genomz.runtime.scheduling import check_priority
 from genomz.types import ValidationError
 
 __all__ = [
@@ -101,10 +102,18 @@ class Deployment:
     record: RecordSpec | None
     report: str | None = None
     """A module whose ``report(run_dir, deployment, outcome)`` runs after the deployment stopped."""
+    realtime_priority: int | None = None
+    """``clock.priority``: SCHED_FIFO priority of every periodic exec task (realtime clock)."""
 
     @property
     def base(self) -> Path:
         return self.file.parent
+
+    def clock_text(self) -> str:
+        """The clock in words: ``lockstep at 200 Hz``, ``realtime``, ``realtime (SCHED_FIFO 20)``."""
+        if self.clock == "lockstep":
+            return f"lockstep at {self.rate_hz:g} Hz"
+        return "realtime" + (f" (SCHED_FIFO {self.realtime_priority})" if self.realtime_priority else "")
 
     def process_of(self, component: str) -> ProcessSpec:
         return next(p for p in self.processes if component in p.components)
@@ -260,19 +269,19 @@ def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
     ns = r.get(raw, [], "namespace", str, "h2bis")
     if not re.fullmatch(r"[A-Za-z0-9_\-]+", ns):
         raise r.fail(["namespace"], "expected letters, digits, - and _ only")
-    clock, rate, pace = _clock(raw, r)
+    clock, rate, pace, priority = _clock(raw, r)
     components = _components(raw, r, file.parent)
     processes = _processes(raw, r, components)
     zenoh = _zenoh(raw, r)
     mission = _mission(raw, r, components)
     record = _record(raw, r)
     return Deployment(file, text, ns, clock, rate, pace, zenoh, processes, components, mission, record,
-                      _report(raw, r))
+                      _report(raw, r), priority)
 
 
-def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None]:
+def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int | None]:
     c = r.get(raw, [], "clock", dict, {"mode": "realtime"})
-    r.known(c, ["clock"], ("mode", "rate_hz", "pace"))
+    r.known(c, ["clock"], ("mode", "rate_hz", "pace", "priority"))
     mode = r.get(c, ["clock"], "mode", str, "realtime")
     if mode not in ("realtime", "lockstep"):
         raise r.fail(["clock", "mode"], f"expected realtime or lockstep, got {mode!r}")
@@ -282,7 +291,14 @@ def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None]:
     pace = r.get(c, ["clock"], "pace", float, None)
     if pace is not None and pace <= 0:
         raise r.fail(["clock", "pace"], f"expected a positive speed-up, got {pace}")
-    return mode, rate, pace
+    priority = r.get(c, ["clock"], "priority", int, None)
+    if priority is not None and mode != "realtime":
+        raise r.fail(["clock", "priority"], "a SCHED_FIFO priority is for mode = \"realtime\" (lockstep keeps no deadlines)")
+    try:
+        check_priority(priority)
+    except ValueError as e:
+        raise r.fail(["clock", "priority"], str(e)) from None
+    return mode, rate, pace, priority
 
 
 def _components(raw: dict, r: _Reader, base: Path) -> dict[str, ComponentSpec]:

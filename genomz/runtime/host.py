@@ -27,6 +27,7 @@ from genomz.runtime.codels import CodelCaller, IdsStore
 from genomz.runtime.drivers import build_drivers, close_drivers, driver_choices
 from genomz.runtime.lockstep import LockstepClock
 from genomz.runtime.ports import InPort, OutPort
+from genomz.runtime.scheduling import check_priority
 from genomz.runtime.task import ExecTask
 from genomz.transport import (
     RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session, pack_sample,
@@ -50,6 +51,8 @@ class ComponentHost:
     ``params`` sets initial ids values; ``connections`` maps in ports to ``COMP/PORT`` sources
     (default: the port's declared ``source``). ``clock`` is ``"realtime"`` (the default),
     ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`), or a clock.
+    ``realtime_priority`` (1-99, realtime clock only) puts the periodic exec tasks on SCHED_FIFO
+    (:mod:`genomz.runtime.scheduling`).
     """
 
     def __init__(self, component: Component, ns: str | None = None,
@@ -58,8 +61,11 @@ class ComponentHost:
                  settings: ZenohSettings | None = None, clock: Clock | str | None = None,
                  session: zenoh.Session | None = None,
                  log: Callable[[str], None] | None = None,
-                 drivers: Mapping[str, Any] | None = None):
+                 drivers: Mapping[str, Any] | None = None, realtime_priority: int | None = None):
         self.component = component.check()
+        self._priority = check_priority(realtime_priority)
+        if self._priority is not None and clock not in (None, "realtime"):
+            raise ValueError("realtime_priority is for the realtime clock (lockstep needs no deadlines kept)")
         self.ns = ns or default_ns()
         self._clock_choice = clock
         self._settings = settings
@@ -100,7 +106,8 @@ class ComponentHost:
         self.tasks = {t.name: ExecTask(t, self.clock, self._caller(t.start, f"task {t.name} start"),
                                        self._caller(t.stop, f"task {t.name} stop"),
                                        self._on_finished, self._log,
-                                       self._caller(t.cycle, f"task {t.name} cycle"))
+                                       self._caller(t.cycle, f"task {t.name} cycle"),
+                                       self._priority if t.period_s is not None else None)
                       for t in c.tasks}
         self._plans = {s.name: _plan(c, s, self._caller) for s in c.services}
         if lockstep:

@@ -38,6 +38,8 @@ class ProcessPlan:
     name: str
     ns: str
     clock: str = "realtime"
+    realtime_priority: int | None = None
+    """SCHED_FIFO priority of the periodic exec tasks (realtime clock), None: the normal scheduler."""
     zenoh: dict[str, Any] = field(default_factory=dict)
     components: list[ComponentPlan] = field(default_factory=list)
 
@@ -67,6 +69,7 @@ def run_plan(plan: ProcessPlan) -> int:
             comp = load_component(c.spec, Path(c.base))
             host = ComponentHost(comp, ns=plan.ns, params=c.params, connections=c.connections,
                                  drivers=c.drivers, clock=plan.clock, session=session,
+                                 realtime_priority=plan.realtime_priority,
                                  log=_log(plan.name, comp.name))
             hosts.append(host.start())
             print(f"[{plan.name}] {comp.name} up ({plan.clock})", file=sys.stderr, flush=True)

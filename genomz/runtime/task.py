@@ -22,6 +22,7 @@ from genomz.model import Task
 from genomz.runtime.activity import ActivityInstance, exception_reply
 from genomz.runtime.clock import Clock
 from genomz.runtime.codels import CodelCaller
+from genomz.runtime.scheduling import NORMAL, use_fifo
 
 __all__ = ["ExecTask", "LatenessHistogram"]
 
@@ -66,7 +67,8 @@ def first_deadline(now_s: float, period_s: float, phase_s: float) -> float:
 class ExecTask:
     def __init__(self, decl: Task, clock: Clock, start: CodelCaller | None,
                  stop: CodelCaller | None, on_finished: Callable[[ActivityInstance], None],
-                 on_error: Callable[[str], None], cycle: CodelCaller | None = None):
+                 on_error: Callable[[str], None], cycle: CodelCaller | None = None,
+                 priority: int | None = None):
         self.decl = decl
         self.name = decl.name
         self.clock = clock
@@ -81,6 +83,10 @@ class ExecTask:
         self._pending: list[ActivityInstance] = []
         self.running: list[ActivityInstance] = []
         self._stopping = threading.Event()
+        self._priority = priority
+        self.scheduling = NORMAL
+        """The scheduler the task's thread runs on (see :mod:`genomz.runtime.scheduling`)."""
+        self._scheduled = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"task-{decl.name}", daemon=True)
         self.cycles = 0
         self.last_s = self.max_s = self.total_s = 0.0
@@ -99,7 +105,9 @@ class ExecTask:
             return self._pending + self.running
 
     def start(self) -> None:
+        """Start the thread; return once it runs on its scheduler (so the first state is true)."""
         self._thread.start()
+        self._scheduled.wait(1.0)
 
     def request_stop(self) -> None:
         """Make the task leave its loop (it then ends its activities and runs its stop codel)."""
@@ -112,6 +120,10 @@ class ExecTask:
 
     # -- the task thread -------------------------------------------------------------------
     def _run(self) -> None:
+        self.scheduling = use_fifo(self._priority)
+        self._scheduled.set()
+        if self._priority is not None and self.scheduling.startswith(NORMAL):  # asked for, refused
+            self._on_error(f"task {self.name}: {self.scheduling}")
         if self._start_codel and not self._call_permanent(self._start_codel):
             return
         if self.decl.period_s is None:
@@ -216,5 +228,5 @@ class ExecTask:
             "mean_s": self.total_s / self.cycles if self.cycles else 0.0,
             "overruns": self.overruns, "skipped": self.skipped,
             "lateness_p50_s": self.lateness.quantile(0.5), "lateness_p99_s": self.lateness.quantile(0.99),
-            "lateness_max_s": self.lateness.max_s, "running": running,
+            "lateness_max_s": self.lateness.max_s, "running": running, "scheduling": self.scheduling,
         }

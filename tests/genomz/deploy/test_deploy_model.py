@@ -23,6 +23,8 @@ CASES = [
     ("duplicate_process.toml", "process.1.name", None, "duplicate process name 'p'"),
     ("duplicate_placement.toml", "process.1.components", None, "component 'demo' is already in process 'p'"),
     ("bad_rate.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got 0.0"),
+    ("bad_priority.toml", "clock.priority", "priority", "expected a SCHED_FIFO priority in [1, 99], got 100"),
+    ("lockstep_priority.toml", "clock.priority", "priority", 'a SCHED_FIFO priority is for mode = "realtime"'),
     ("bad_period.toml", "component.bad_period.spec", "spec", "period_s must be > 0"),
     ("unknown_driver.toml", "component.driven.drivers.motor", "drivers", "unknown driver 'warp' for motor (one of fake, noisy, stuck)"),
     ("cycle.toml", "process.0.after", 'after = ["b"]', "cycle in after: a -> b -> a"),
