@@ -107,14 +107,18 @@ def monte_carlo_overrides(i: int, seed: int) -> tuple[list[str], dict]:
             f"component.locomotion.params.wheel_radius_m={0.1 * (1 + radius_error):.6f}"], draw
 
 
-def monte_carlo(folder: Path, runs: int, seed: int, message: str) -> dict:
+def monte_carlo(folder: Path, runs: int, seed: int, message: str, resume: bool = False) -> dict:
+    """``resume``: a run whose folder already holds a summary is not launched again, its summary
+    is taken (same seed and message: lockstep makes each draw's run the same every time)."""
     rows = []
     for i in range(runs):
         overrides, draw = monte_carlo_overrides(i, seed)
-        s = launch(folder, f"mc{i:02d}", overrides + message_args(message))
+        kept = folder / f"mc{i:02d}" / "summary.json"
+        reuse = resume and kept.exists()
+        s = json.loads(kept.read_text()) if reuse else launch(folder, f"mc{i:02d}", overrides + message_args(message))
         rows.append({**draw, **{k: s.get(k) for k in ("outcome", "reason", "peak_force_over_fstar", "force_rms_error_n",
                                                        "path_error_rms_mm", "path_error_max_mm", "wall_over_sim")}})
-        print(f"  mc {i + 1}/{runs}: {rows[-1]}", file=sys.stderr, flush=True)
+        print(f"  mc {i + 1}/{runs}{' (kept)' if reuse else ''}: {rows[-1]}", file=sys.stderr, flush=True)
     ok = [r for r in rows if r["outcome"] == "normal_stop"]
 
     def stats(key):
@@ -215,6 +219,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--parts", default="nominal,mc,anomalies,ablation")
     parser.add_argument("--out", default=None, help="folder of the runs (default: a temporary one, kept)")
+    parser.add_argument("--resume", action="store_true",
+                        help="Monte Carlo: keep the runs --out already holds, launch the others")
     args = parser.parse_args()
     parts = set(args.parts.split(","))
     folder = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_mission_"))
@@ -225,7 +231,8 @@ def main() -> None:
         results["nominal"] = launch(folder, "nominal", message_args(args.message))
         results["nominal"].pop("transitions", None)
     if "mc" in parts:
-        results["monte_carlo"] = monte_carlo(folder, args.runs, args.seed, args.mc_message or args.message)
+        results["monte_carlo"] = monte_carlo(folder, args.runs, args.seed, args.mc_message or args.message,
+                                              resume=args.resume)
     if "anomalies" in parts:
         results["anomalies"] = anomalies(folder, args.anomaly_message)
     if "ablation" in parts:

@@ -105,6 +105,26 @@ def test_mission_exception_becomes_the_exit_code(tmp_path):
     assert_all_gone(summary(tmp_path / "run"))
 
 
+def test_sigterm_during_a_mission_stops_the_run_at_once_and_keeps_the_summary(tmp_path):
+    """A launcher in a shell's background has SIGINT ignored: SIGTERM is how it is stopped."""
+    path = write(tmp_path, "d.toml", TWO_PROCESSES.format(ns=f"launch_term_{os.getpid()}"))
+    proc = start_launch(path, tmp_path / "run", "--set", "component.demo.params.speed=0.01")  # a 20 s mission
+    assert wait_for((tmp_path / "run" / "status.json").exists, 30)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(10)  # the mission alone would take 20 s more
+    except subprocess.TimeoutExpired:
+        pass
+    stopped = proc.poll() is not None
+    out = stop_launch(proc)
+    assert stopped and proc.returncode == 130, out
+    assert "interrupted: stopping" in out and "mission done" not in out
+    s = summary(tmp_path / "run")
+    assert s["exit_code"] == 130 and s["mission"] is None
+    assert_all_gone(s)
+
+
 def test_a_component_that_never_comes_up_fails_the_launch_with_its_name(tmp_path):
     path = write(tmp_path, "d.toml", f"""
 namespace = "launch_never_{os.getpid()}"
