@@ -15,6 +15,12 @@ The master publishes tick ``k + 1`` once every participant reported tick ``k``. 
 same inputs then give the same port data, bit for bit, as fast as the CPUs allow. Within a
 tick, time does not advance: codels see ``now_s() == t_s``.
 
+Before tick 0 the master takes a census: it publishes tick -1, which every participant answers
+(as a resend of the report of the tick it is at) with the sequence numbers its out ports reached
+before ticking began. Tick 0 then pins every port fed by a participant at that census, like any
+other tick: without it, a reader at tick 0 saw whatever had arrived by then, and a writer's
+tick-0 sample, when it happened to be quick, made two runs differ.
+
 The master re-sends the current tick when a participant stays silent for a while (a subscriber
 declared late may have missed it); participants ignore ticks they have already run. A
 participant whose liveliness token goes away once ticking started (its process died) is dropped:
@@ -37,6 +43,8 @@ __all__ = ["LockstepClock", "ClockMaster", "done_key"]
 
 EPS_S = 1e-9
 """Deadlines are sums of periods: compare with this slack."""
+CENSUS_TICK = -1
+"""The tick the master publishes before tick 0: participants answer with their out seqs."""
 
 
 def done_key(ns: str, comp: str = "*") -> str:
@@ -265,6 +273,8 @@ class ClockMaster:
     def _run(self) -> None:
         if not self._wait_participants():
             return
+        if not self._publish_and_collect(CENSUS_TICK):
+            return
         with self._cond:
             self._ticking = True
         t0 = time.monotonic()
@@ -287,7 +297,8 @@ class ClockMaster:
                     time.sleep(ahead)
 
     def _publish_and_collect(self, tick: int) -> bool:
-        body = {"tick": tick, "t_s": tick * self.period_s, "seqs": dict(self._seqs)}
+        """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included)."""
+        body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
         data = pack_sample(body["t_s"], tick, body)
         self._pub.put(data)
         waited = 0.0
@@ -328,6 +339,6 @@ class ClockMaster:
         except (ValueError, KeyError, TypeError):
             return
         with self._cond:
-            if tick >= self.tick:
+            if tick >= self.tick or (tick == CENSUS_TICK and not self._ticking):
                 self._reports.setdefault(tick, {})[comp] = seqs
                 self._cond.notify_all()

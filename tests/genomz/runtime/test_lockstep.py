@@ -17,16 +17,17 @@ SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
 TICKS = 120  # at 200 Hz: 0.6 s of simulated time
 
 
-def start_process(tmp_path, ns: str, name: str, spec: str) -> subprocess.Popen:
-    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec)])
+def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None = None) -> subprocess.Popen:
+    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec, params=params or {})])
     path = tmp_path / f"{name}.json"
     path.write_text(plan.to_json())
     return subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)], cwd=ROOT)
 
 
-def run_chain(tmp_path, ns: str) -> tuple[list[bytes], list[bytes], list[int]]:
+def run_chain(tmp_path, ns: str, sink_params: dict | None = None) -> tuple[list[bytes], list[bytes], list[int]]:
     """Run source and sink in two lockstep processes for TICKS ticks; their raw port samples."""
-    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE),
+             start_process(tmp_path, ns, "p_sink", SINK, sink_params)]
     got: dict[str, list[bytes]] = {"source": [], "sink": []}
     lock = threading.Lock()
 
@@ -73,6 +74,12 @@ def test_a_reader_sees_the_value_of_the_previous_tick(tmp_path):
     _, _, seen = run_chain(tmp_path, unique_ns("lockstep_pin"))
     # sink runs every tick (5 ms), source every other tick (10 ms) from tick 0: at tick k the
     # sink sees what the source had written by the end of tick k-1, i.e. ceil(k/2) samples
+    assert seen == [(k + 1) // 2 for k in range(TICKS)]
+
+
+def test_at_tick_0_a_slow_reader_does_not_see_what_its_writer_wrote_during_tick_0(tmp_path):
+    """The census before tick 0 pins tick 0's reads like any other tick's."""
+    _, _, seen = run_chain(tmp_path, unique_ns("lockstep_t0"), {"first_read_delay_s": 0.2})
     assert seen == [(k + 1) // 2 for k in range(TICKS)]
 
 
