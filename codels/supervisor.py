@@ -95,10 +95,13 @@ def observe_sensors(ids, port, clock) -> None:
 
 
 def _fresh(ids, port, name: str, now_s: float) -> dict:
-    """The latest value of in port ``name``; ``no_data`` when none ever came, ``stale_data``
+    """The latest value of in port ``name``; ``no_data`` when none ever came, ``writer_lost``
+    when the component writing it is gone (known at once, from its liveliness), ``stale_data``
     when no new sample came for ``sensor_timeout_s`` (age -1: only one sample ever seen)."""
     if getattr(ids, f"{name}_seq") == NEVER_SEQ:
         raise SchemeFault("no_data", port=name)
+    if not getattr(port, name).writer_alive():
+        raise SchemeFault("writer_lost", port=name)
     seen_s = getattr(ids, f"{name}_seen_s")
     if not is_fresh(seen_s, now_s, ids.sensor_timeout_s):
         raise SchemeFault("stale_data", port=name, age_s=now_s - seen_s if seen_s > NEVER_S else -1.0)

@@ -88,7 +88,8 @@ def go_and_write_main(ids, port, local, output, clock) -> str:
     try:
         sense = read_sense(ids, port, clock, need_wrench=True)
     except SchemeFault as fault:
-        run, changed = execution.sensing_failed(run, now, fault.detail.get("port", "?"), fault.detail.get("age_s"))
+        run, changed = execution.sensing_failed(run, now, fault.detail.get("port", "?"), fault.detail.get("age_s"),
+                                                gone=fault.name == "writer_lost")
         write_zero_commands(port, now)
         return _after(ids, port, local, output, run, changed, now)
     try:

@@ -22,7 +22,7 @@ COMMANDS = ["port.speed_cmd", "port.joint_speed_cmd"]
 SCHEME_SERVICES = ("MoveTo", "Approach", "Track", "Lift", "GoAndWrite")
 FRESHNESS_IDS = [f"ids.{p}_{k}" for p in c.SENSOR_PORTS for k in ("seq", "seen_s")]
 SENSING_IDS = ["ids.sensor_timeout_s", "ids.force_gain_per_s", "ids.stiffness_estimate_n_per_m", *FRESHNESS_IDS]
-SENSOR_FAULTS = ["no_data", "stale_data"]
+SENSOR_FAULTS = ["no_data", "stale_data", "writer_lost"]
 
 pose7 = Field(Array(Float(), size=7), doc="pen-tip pose, world: x, y, z (m), quaternion qx, qy, qz, qw")
 TELEMETRY = {
@@ -221,6 +221,8 @@ component = Component(
     exceptions=[
         ExceptionDecl("no_data", doc="an in port was never written", port=str),
         ExceptionDecl("stale_data", doc="an in port is older than sensor_timeout_s", port=str, age_s=float),
+        ExceptionDecl("writer_lost", doc="the component writing an in port is gone (its liveliness token went away)",
+                      port=str),
         ExceptionDecl("bad_goal", doc="a goal that cannot be moved to", reason=str),
         ExceptionDecl("not_reached", doc="the goal was not reached in time", error_m=float, error_rad=float),
         ExceptionDecl("unexpected_contact", doc="force over contact_guard_n while moving in free space", force_n=float),

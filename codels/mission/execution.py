@@ -167,21 +167,22 @@ def step(schemes: Schemes, run: MissionRun, sense: Sense) -> tuple[MissionRun, O
     return _take(schemes, run, sense, transition)
 
 
-def sensing_failed(run: MissionRun, t_s: float, port: str, age_s: float | None) -> tuple[MissionRun, bool]:
+def sensing_failed(run: MissionRun, t_s: float, port: str, age_s: float | None,
+                   gone: bool = False) -> tuple[MissionRun, bool]:
     """A period whose sensors could not be read (``port`` never written: ``age_s`` None, or
-    stale). A mode that waits for its sensors waits, within its window; any other stops the
-    mission: a component is lost. Returns the run and whether it changed mode."""
+    stale, or its writer ``gone``). A mode that waits for its sensors waits, within its window;
+    any other stops the mission: a component is lost. Returns the run and whether it changed mode."""
     if run.finished:
         return run, False
     if not run.mode_decl.wait_for_sensors:
-        return _stopped(run, t_s, monitor.component_lost_reason(port, age_s)), True
+        return _stopped(run, t_s, monitor.component_lost_reason(port, age_s, gone)), True
     run = dataclasses.replace(run, sensed_since_s=None, offset_sum=np.zeros(6), offset_count=0)
     signals = {"time_in_mode_s": t_s - run.entered_s}
     transition = first_enabled(run.mission, run.mode, signals, run.plan.values())
     if transition is None:
         return run, False
     reason = monitor.transition_reason(run.mission, transition, signals, run.plan.values())
-    return _stopped(run, t_s, f"{reason}: {monitor.component_lost_reason(port, age_s)}", transition), True
+    return _stopped(run, t_s, f"{reason}: {monitor.component_lost_reason(port, age_s, gone)}", transition), True
 
 
 def interrupted(run: MissionRun, t_s: float) -> MissionRun:

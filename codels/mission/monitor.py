@@ -8,8 +8,8 @@ reason (pure functions).
 - a transition into the premature stop declared by the file, with its reason and the figures
   that made it fire (:func:`transition_reason`);
 - a control scheme that cannot go on (:func:`scheme_fault_reason`);
-- a component lost: one of the supervisor's in ports never written or gone stale, named by the
-  component that writes it (:func:`component_lost_reason`).
+- a component lost: one of the supervisor's in ports never written, gone stale, or its writer's
+  liveliness token gone, named by the component that writes it (:func:`component_lost_reason`).
 """
 
 from __future__ import annotations
@@ -76,10 +76,13 @@ def scheme_fault_reason(name: str, detail: Mapping[str, object]) -> str:
     return f"{name} ({shown})" if shown else name
 
 
-def component_lost_reason(port: str, age_s: float | None) -> str:
-    """A sensing fault as a lost component: ``component lost: arm (joint_state stale for 0.11 s)``."""
+def component_lost_reason(port: str, age_s: float | None, gone: bool = False) -> str:
+    """A sensing fault as a lost component: ``component lost: arm (joint_state stale for 0.11 s)``;
+    ``gone``: its writer's liveliness token went away."""
     component = PORT_SOURCES.get(port, port)
-    if age_s is None:
+    if gone:
+        why = f"its liveliness token is gone, {port} with it"
+    elif age_s is None:
         why = f"{port} never written"
     elif age_s < 0:
         why = f"{port}: no new sample since the first one"

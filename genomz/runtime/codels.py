@@ -81,6 +81,12 @@ class _PortView:
     def read(self) -> Sample | None:
         return self._port.read()
 
+    def writer_alive(self) -> bool:
+        """In ports: whether the writing component is alive (:meth:`InPort.writer_alive`)."""
+        if not isinstance(self._port, InPort):
+            raise AttributeError(f"port {self._port.decl.name} is an out port")
+        return self._port.writer_alive()
+
 
 def _split(names: tuple[str, ...], ns: str) -> frozenset:
     return frozenset(n.split(".", 1)[1] for n in names if n.startswith(ns + "."))

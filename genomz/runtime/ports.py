@@ -16,7 +16,7 @@ from typing import Any, Callable
 import zenoh
 
 from genomz.model import Port
-from genomz.transport import LOSSY, RELIABLE, pack_sample, port_key, unpack_sample
+from genomz.transport import LOSSY, RELIABLE, alive_key, pack_sample, port_key, unpack_sample
 
 __all__ = ["Sample", "OutPort", "InPort"]
 
@@ -95,6 +95,8 @@ class InPort:
         self._history: deque[Sample] = deque(maxlen=self.HISTORY)
         self._pinned: int | None = None
         self._subscriber: zenoh.Subscriber | None = None
+        self._liveliness: zenoh.Subscriber | None = None
+        self._writer_alive = True
         self._on_change = on_change
         self.remote: str | None = None
 
@@ -108,6 +110,9 @@ class InPort:
             self._history.clear()
             self.remote = f"{comp}/{port}"
         self._subscriber = self._session.declare_subscriber(key, self._on_sample)
+        self._writer_alive = True  # until its liveliness token is seen going
+        self._liveliness = self._session.liveliness().declare_subscriber(alive_key(self._ns, comp),
+                                                                         self._on_liveliness)
         for reply in self._session.get(key, timeout=1.0):
             if reply.ok is not None:
                 self._store(reply.ok.payload.to_bytes(), only_if_empty=True)
@@ -116,6 +121,20 @@ class InPort:
         if self._subscriber is not None:
             self._subscriber.undeclare()
             self._subscriber = None
+        if self._liveliness is not None:
+            self._liveliness.undeclare()
+            self._liveliness = None
+
+    def writer_alive(self) -> bool:
+        """False once the writing component's liveliness token went away (its process died or
+        its link broke), True again when it comes back: a dead writer is known at once, where
+        staleness takes a timeout. Without a connection, or before any news, True."""
+        return self._writer_alive
+
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        self._writer_alive = sample.kind != zenoh.SampleKind.DELETE
+        if self._on_change:
+            self._on_change()
 
     def read(self) -> Sample | None:
         """The latest sample (at most the pinned one under lockstep), or None."""

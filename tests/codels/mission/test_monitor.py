@@ -45,4 +45,6 @@ def test_a_premature_transition_gives_the_files_reason_and_its_figures(mission):
 def test_a_lost_port_names_the_component_behind_it():
     assert component_lost_reason("joint_state", 0.12) == "component lost: arm (joint_state stale for 0.12 s)"
     assert component_lost_reason("wrench", None) == "component lost: force (wrench never written)"
+    assert component_lost_reason("joint_state", None, gone=True) == \
+        "component lost: arm (its liveliness token is gone, joint_state with it)"
     assert component_lost_reason("odometry", -1.0).startswith("component lost: locomotion")
