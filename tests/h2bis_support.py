@@ -17,7 +17,7 @@ from typing import Any, Callable, Iterator
 import genomz
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
-from tests.support import ROOT, unique_ns
+from tests.support import ROOT, unique_ns, wait_for  # noqa: F401 (wait_for: for the H2bis tests)
 
 TWIN = "sim/twin_component.py"
 LOCOMOTION = "components/locomotion.py"
@@ -149,12 +149,3 @@ class PortLog:
     def close(self) -> None:
         for s in self._subs:
             s.undeclare()
-
-
-def wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0, every_s: float = 0.01) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(every_s)
-    return predicate()

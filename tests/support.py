@@ -6,16 +6,27 @@ import os
 import signal
 import subprocess
 import sys
+import time
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import genomz
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = str(ROOT / "tests" / "fixtures" / "components" / "probe.py")
 DEMO = "components/demo.py"
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0, every_s: float = 0.01) -> bool:
+    """Poll ``predicate`` until it holds (True) or ``timeout_s`` passed (its last value)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(every_s)
+    return predicate()
 
 
 def unique_ns(prefix: str) -> str:

@@ -13,7 +13,7 @@ import pytest
 from mcap.reader import make_reader
 
 import genomz
-from tests.support import ROOT
+from tests.support import ROOT, wait_for
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
 
@@ -55,14 +55,6 @@ def assert_all_gone(s: dict) -> None:
             with pytest.raises(ProcessLookupError):
                 os.kill(pid, 0)
 
-
-def wait_for(predicate, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.1)
-    return False
 
 
 TWO_PROCESSES = """

@@ -6,18 +6,9 @@ import time
 
 from genomz.model import Field, Port
 from genomz.runtime.ports import InPort
-from tests.support import DEMO, hosted, unique_ns
+from tests.support import DEMO, hosted, unique_ns, wait_for
 
 MOBILE = Port.in_("Mobile", {"position": Field(float), "speed": Field(float)})
-
-
-def wait_for(predicate, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
 
 
 def test_the_writer_s_death_is_known_from_its_liveliness_within_a_second():
