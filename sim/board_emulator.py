@@ -226,10 +226,10 @@ class BoardEmulator:
     def serve_until_stopped(self) -> None:
         """Answer requests and send delayed replies until :meth:`stop`."""
         while not self._stopping.is_set():
-            self._sock.settimeout(self._wait_s())
+            self._sock.settimeout(self._wait_s())  # 0 when a delayed reply is due: non-blocking
             try:
                 data, peer = self._sock.recvfrom(DATAGRAM_BUFFER_BYTES)
-            except TimeoutError:
+            except (TimeoutError, BlockingIOError):
                 data = None
             if data is not None:
                 self._handle(data, peer)

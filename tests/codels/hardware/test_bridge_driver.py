@@ -1,7 +1,10 @@
 """The bridge driver against the board emulator, over real UDP sockets on 127.0.0.1."""
 
+import heapq
+import itertools
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -69,12 +72,17 @@ def zero_command_pairs(requests: list) -> int:
                for a, b in zip(requests, requests[1:]))
 
 
+RECOVERY_CALLS = 200
+
+
 def recover(board: BoardEmulator, driver: BridgeDriver) -> list[object]:
-    """Stop injecting faults, let stragglers arrive, and call until a call succeeds."""
+    """Stop injecting faults, let stragglers arrive, and call until a call succeeds (a board
+    that never answers again fails the test rather than hanging it)."""
     board.fault_config = FaultConfig()
     time.sleep(0.05)
     outcomes = [attempt(driver.heartbeat)]
     while isinstance(outcomes[-1], BridgeFault):
+        assert len(outcomes) < RECOVERY_CALLS, f"no answer after {len(outcomes)} calls: {outcomes[-3:]}"
         outcomes.append(attempt(driver.heartbeat))
     return outcomes
 
@@ -244,3 +252,20 @@ def test_the_emulator_runs_as_a_standalone_process():
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=10) == 0
         process.stdout.close()
+
+
+def test_the_board_keeps_serving_when_a_delayed_reply_is_already_due_as_it_waits(make_link):
+    """A reply due by the time the serving loop computes its wait makes that wait 0, a
+    non-blocking read that finds nothing: the loop must go on (it died there, and every later
+    call timed out)."""
+    board, driver = make_link(reply_timeout_s=GENEROUS_TIMEOUT_S)
+    ticks = itertools.count()
+    board._clock = lambda: next(ticks) * 1e-3  # 1 ms per reading: not due when the loop sends,
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:  # due when it next waits
+        peer.bind(("127.0.0.1", 0))
+        peer.settimeout(2.0)
+        with board.lock:
+            heapq.heappush(board._pending, (board._clock() + 1.5e-3, 0, b"held back", peer.getsockname()))
+        assert peer.recv(64) == b"held back"
+    time.sleep(0.05)
+    assert board._thread.is_alive() and not isinstance(attempt(driver.heartbeat), BridgeFault)
