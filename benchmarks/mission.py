@@ -1,6 +1,11 @@
 """The mission "Go to the blackboard and write" on the twin, measured (issue 9). Not a test.
 
     .venv/bin/python benchmarks/mission.py [--runs 50] [--message LAAS] [--parts nominal,mc,anomalies,ablation]
+                                           [--out DIR [--resume]]
+
+A Monte Carlo series takes about a minute and a half per run here; one cut short is continued
+with the same ``--out`` and ``--resume`` (the runs already there are kept: in lockstep a draw's
+run is the same every time).
 
 Each run is ``genomz launch deploy/blackboard.toml`` with ``--set`` overrides, in its own folder
 under ``--out``; its ``summary.json`` gives the figures (codels/mission/figures.py).
