@@ -21,7 +21,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
 import zenoh
 
@@ -43,8 +43,6 @@ ALIVE_TIMEOUT_S = 30.0
 GRACE_S = 3.0
 BACKOFF_S = (0.5, 1.0, 2.0, 4.0)
 RECORDER_DRAIN_S = 0.3
-MISSION_POLL_S = 0.5
-"""How often a launcher waiting for its mission looks whether it was told to stop."""
 """Time given to the recorder for the messages still travelling to it when the run ends."""
 
 
@@ -323,7 +321,8 @@ class Launcher:
         try:
             reply = proxy.call(service, wait=False, **m.args)
             self._start_clock()  # in lockstep, the mission is queued before tick 0: same run every time
-            outcome = self._await(reply, m.timeout_s) if isinstance(reply, genomz.Request) else reply
+            outcome = (reply.wait(timeout=m.timeout_s, on_progress=self._raise_if_stopped)
+                       if isinstance(reply, genomz.Request) else reply)
         except RemoteError as e:
             self.mission_outcome = {"status": "error", "exception": e.name, "detail": e.detail}
             self._say(f"mission failed after {time.monotonic() - started:.1f} s: {e}")
@@ -336,19 +335,11 @@ class Launcher:
         self._say(f"mission done in {time.monotonic() - started:.1f} s: {outcome}")
         return EXIT_OK
 
-    def _await(self, request: genomz.Request, timeout_s: float | None) -> Any:
-        """The mission's outputs; a SIGTERM meanwhile stops the run as Ctrl-C does (a launcher
-        in the background of a shell, SIGINT ignored, is stopped that way)."""
-        end = None if timeout_s is None else time.monotonic() + timeout_s
-        while not self._stop.is_set():
-            slice_s = MISSION_POLL_S if end is None else min(MISSION_POLL_S, end - time.monotonic())
-            if slice_s <= 0:
-                raise TimeoutError(f"{request.service} still running after {timeout_s} s")
-            try:
-                return request.wait(timeout=slice_s)
-            except TimeoutError:
-                continue
-        raise KeyboardInterrupt
+    def _raise_if_stopped(self, _status: dict) -> None:
+        """While the mission runs: a SIGTERM stops the run as Ctrl-C does (a launcher in the
+        background of a shell has SIGINT ignored: SIGTERM is how it is stopped)."""
+        if self._stop.is_set():
+            raise KeyboardInterrupt
 
     def _wait_for_stop(self) -> int:
         self._start_clock()
