@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
 import sys
 import tempfile
@@ -77,7 +76,7 @@ def bare_loop(duration_s: float, priority: int | None) -> dict:
     """A 5 ms loop on the runtime's realtime clock, measured like an exec task (its stats())."""
     from genomz.runtime.clock import RealtimeClock
     from genomz.runtime.scheduling import use_fifo
-    from genomz.runtime.task import LatenessHistogram, first_deadline
+    from genomz.runtime.task import LatenessHistogram, first_deadline, missed_periods
 
     scheduling = use_fifo(priority)
     clock, lateness, overruns, cycles = RealtimeClock(), LatenessHistogram(), 0, 0
@@ -88,9 +87,10 @@ def bare_loop(duration_s: float, priority: int | None) -> dict:
         lateness.add(clock.now_s() - deadline)
         cycles += 1
         deadline += PERIOD_S
-        if clock.now_s() > deadline:
+        missed = missed_periods(deadline, PERIOD_S, clock.now_s())
+        if missed:
             overruns += 1
-            deadline += math.ceil((clock.now_s() - deadline) / PERIOD_S) * PERIOD_S
+            deadline += missed * PERIOD_S
     return {"scheduling": scheduling, "cycles": cycles, "lateness_p50_s": lateness.quantile(0.5),
             "lateness_p99_s": lateness.quantile(0.99), "lateness_max_s": lateness.max_s,
             "overruns": overruns, "mean_s": 0.0}

@@ -64,6 +64,12 @@ def first_deadline(now_s: float, period_s: float, phase_s: float) -> float:
     return k * period_s + phase_s
 
 
+def missed_periods(next_deadline_s: float, period_s: float, now_s: float) -> int:
+    """How many periods a cycle that ended at ``now_s`` overran ``next_deadline_s`` by (0: none);
+    the task skips them rather than run late."""
+    return math.ceil((now_s - next_deadline_s) / period_s) if now_s > next_deadline_s else 0
+
+
 class ExecTask:
     def __init__(self, decl: Task, clock: Clock, start: CodelCaller | None,
                  stop: CodelCaller | None, on_finished: Callable[[ActivityInstance], None],
@@ -144,10 +150,9 @@ class ExecTask:
             self._cycle(started)
             self.clock.cycle_done(self.name, deadline)
             deadline += period_s
-            now = self.clock.now_s()
-            if now > deadline:
+            missed = missed_periods(deadline, period_s, self.clock.now_s())
+            if missed:
                 self.overruns += 1
-                missed = math.ceil((now - deadline) / period_s)
                 self.skipped += missed
                 deadline += missed * period_s
 
