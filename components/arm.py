@@ -53,7 +53,7 @@ component = Component(
         Port.in_("arm_encoders", ARM_ENCODERS, source="twin", doc="read by the twin driver"),
         Port.out("joint_state", JOINT_STATE, doc="joint angles and speeds, every 5 ms"),
         Port.in_("joint_speed_cmd", JOINT_SPEED_CMD, source="supervisor",
-                 doc="joint speed command; no new sample for watchdog_s → stop"),
+                 doc="joint speed command; no new sample for watchdog_s, or its writer gone → stop"),
     ],
     drivers={"arm": Driver(ArmDriver, {"twin": twin_link.arm, "bridge": bridge.arm}, default="twin",
                            doc="joint servos and encoders")},

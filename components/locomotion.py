@@ -59,7 +59,7 @@ component = Component(
         Port.in_("wheel_encoders", WHEEL_ENCODERS, source="twin", doc="read by the twin driver"),
         Port.out("odometry", ODOMETRY, doc="odometry pose (world) and speeds, every 5 ms"),
         Port.in_("speed_cmd", SPEED_CMD, source="supervisor",
-                 doc="platform speed command; no new sample for watchdog_s → stop"),
+                 doc="platform speed command; no new sample for watchdog_s, or its writer gone → stop"),
     ],
     drivers={"platform": Driver(PlatformDriver, {"twin": twin_link.platform, "bridge": bridge.platform},
                                 default="twin", doc="wheel servos and encoders")},

@@ -212,8 +212,9 @@ def start_once_sensing(proxy: genomz.ComponentProxy, service: str, timeout_s: fl
 
 
 def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path):
-    """Realtime (a dead participant would stall lockstep): the locomotion and arm watchdogs halt
-    their actuators 50 ms after the last command of a killed supervisor; measured on the truth."""
+    """Realtime (a dead participant would stall lockstep): locomotion and arm halt their
+    actuators once the killed supervisor's liveliness token is gone (before their 50 ms
+    watchdogs would); measured on the truth."""
     world = {"seed": 9, "initial_arm_q_rad": NOMINAL_WRITING_Q_ARM.tolist()}
     hosted = {"twin": ComponentPlan(TWIN, drivers={"world": world}), "locomotion": ComponentPlan(LOCOMOTION),
               "arm": ComponentPlan(ARM), "supervisor": ComponentPlan(SUPERVISOR),
@@ -247,9 +248,9 @@ def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path
                   f"{halts['arm/joint_cmd'] * 1e3:.0f} ms after the last command arrived; truth: base slowed "
                   f"{slowed['base'] * 1e3:.0f} ms, pen {slowed['pen_position'] * 1e3:.0f} ms after it (the arm's "
                   f"hold loop then creeps the pen over 2 mm/s until {creep_s * 1e3:.0f} ms)")
-            # behaviour bounds (measured on a quiet machine: halts 52-59 ms, slowed 71-84 ms); without
-            # the watchdogs the commands never halt and the robot never slows
-            assert all(h <= 0.05 + 0.05 for h in halts.values())  # 50 ms, a loop, transport, a busy CPU
-            assert slowed["base"] <= 0.15 and slowed["pen_position"] <= 0.15
+            # behaviour bounds (measured on a quiet machine: halts 15-25 ms, slowed 35-51 ms); the
+            # watchdogs alone halt 50 ms and a loop after the last command, slowed 70-90 ms
+            assert all(h < 0.05 for h in halts.values())  # the token's loss, a loop, transport
+            assert slowed["base"] <= 0.1 and slowed["pen_position"] <= 0.1
         finally:
             log.close()
