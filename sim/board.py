@@ -11,6 +11,14 @@ contactDamping=c)`` (both must be given, or neither is used) turns the contact c
 a spring-damper, so that a pen pressed ``d`` metres into the surface feels ``k * d`` newtons at
 rest. The friction given here is the pen-on-board coefficient (the twin gives the pen a
 coefficient of 1, and PyBullet multiplies the two).
+
+The default damping, 50 N·s/m, is near-critical for the mass that actually moves against this
+spring, the pen tip (0.1 kg; the arm behind it is velocity-servoed): 2 sqrt(k m) = 63 N·s/m at
+1e4 N/m (damping ratio 0.8), 35 at 3e3 (1.4). The contact is a linear spring-damper
+(Kelvin-Voigt), which puts a step of ``c * v`` on the force at the instant of contact where a
+real surface starts from zero (Hunt-Crossley); an over-damped board (200 N·s/m, this twin's
+first default) adds 4 N of that step to every 2 cm/s impact, 0.8 f*, whatever the controller
+does.
 """
 
 from __future__ import annotations
@@ -33,7 +41,7 @@ class BoardParams:
     height_m: float = 1.0
     thickness_m: float = 0.05
     stiffness_n_per_m: float = 1e4
-    damping_n_s_per_m: float = 200.0
+    damping_n_s_per_m: float = 50.0
     friction: float = 0.3
 
     def normal_into_board(self) -> np.ndarray:

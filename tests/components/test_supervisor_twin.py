@@ -108,10 +108,10 @@ def test_move_to_reaches_its_pose_within_2_mm(session):
 
 
 def test_approach_stops_on_contact_with_a_bounded_peak(session):
-    """The true peak is about c v + ke v T: the board's damping (200 N s/m) times the contact
+    """The true peak is about c v + ke v T: the board's damping (50 N s/m) times the contact
     speed, plus its stiffness times the distance travelled while the contact goes through the
-    sensor pipeline (F/T sampling, force, supervisor, arm: T = 20-25 ms). At 2 cm/s that is
-    1.7-1.9 f*, over issue 8's 1.5 f*; at 1 cm/s 0.9 f*."""
+    sensor pipeline (F/T sampling, force, supervisor, arm, twin: a lockstep tick each, T = 20 ms).
+    At 2 cm/s that is 1 N + 4 N, 1.1 f*; at 1 cm/s 0.6 f*."""
     _, f = session
     fast, slow = f["impact_peak_n_at_0.02"], f["impact_peak_n_at_0.01"]
     c = f["fast_contact"]
@@ -119,8 +119,7 @@ def test_approach_stops_on_contact_with_a_bounded_peak(session):
           f"{c['contact_force_n']:.2f} N, true peak {fast:.2f} N = {fast / F_STAR:.2f} f*; "
           f"at 1 cm/s peak {slow:.2f} N = {slow / F_STAR:.2f} f*")
     assert c["contact_speed_mps"] == pytest.approx(0.02, rel=0.25)  # the last period: contact already slows it
-    assert fast < 200.0 * 0.02 + 1e4 * 0.02 * 0.03  # c v + ke v T with T = 30 ms: 2 f*
-    assert slow < 1.5 * F_STAR
+    assert fast < 1.5 * F_STAR and slow < fast
 
 
 def test_track_writes_the_stroke_at_f_star(session):
