@@ -47,6 +47,7 @@ sys.path.insert(0, str(ROOT))
 DEPLOYMENT = ROOT / "deploy" / "blackboard.toml"
 MISSION = ROOT / "deploy" / "missions" / "blackboard.toml"
 BELIEVED = (2.0, 0.0, 0.0)
+CORES = len(os.sched_getaffinity(0))
 POTENTIALS = {"manipulability": ("MOVE", "TRAVEL"), "impact": ("PREPARE", "PUT_DOWN"),
               "board_distance": ("PRESS", "WRITE")}
 ABLATION_METRIC = {"manipulability": ("min_manipulability_after_move", "higher"),
@@ -74,7 +75,21 @@ def launch(folder: Path, name: str, overrides: list[str], kill: tuple[str, float
     except (OSError, ValueError):
         summary = {"outcome": "no summary", "reason": (folder / f"{name}.out").read_text()[-500:]}
     summary["exit_code"], summary["launch_wall_s"] = code, round(time.monotonic() - started, 1)
+    summary.update(cpu_figures(run_dir, summary.get("sim_time_s")))
     return summary
+
+
+def cpu_figures(run_dir: Path, sim_time_s: float | None) -> dict:
+    """The CPU the run's processes used while the clock ran (launch.json), per process and in
+    all over the simulated time: the cores the deployment needs to keep up with real time. On
+    ``CORES`` cores the wall time cannot be under ``cpu_over_sim / CORES`` of the simulated."""
+    try:
+        cpu = json.loads((run_dir / "launch.json").read_text())["cpu_while_running"]["cpu_s"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    if not sim_time_s or any(v is None for v in cpu.values()):
+        return {"cpu_s": cpu}
+    return {"cpu_s": cpu, "cpu_over_sim": round(sum(cpu.values()) / sim_time_s, 3)}
 
 
 def _kill_later(proc: subprocess.Popen, run_dir: Path, log: Path, process: str, after_s: float) -> None:
@@ -193,6 +208,9 @@ def table(results: dict) -> str:
                  ("nominal", "force RMS error / f*", n["force_rms_error_over_fstar"], "<= 0.1"),
                  ("nominal", "path error RMS / max (mm)", f"{n['path_error_rms_mm']} / {n['path_error_max_mm']}", "RMS <= 2"),
                  ("nominal", "sim / wall time (s)", f"{n['sim_time_s']} / {n['wall_time_s']}", "wall <= sim / 3"),
+                 ("nominal", f"CPU of all processes / sim time (cores: {CORES})", n.get("cpu_over_sim", "-"),
+                  f"<= {CORES / 3:.2f} for wall <= sim / 3"),
+                 ("nominal", "  of which, by process", _by_process(n), ""),
                  ("nominal", "min manipulability, board distance (m)",
                   f"{n['min_manipulability']}, {n['min_board_distance_m']}", "")]
     mc = results.get("monte_carlo")
@@ -209,6 +227,13 @@ def table(results: dict) -> str:
                      f"{a['better']} with it: {'yes' if a['improves'] else 'no'}"))
     widths = [min(max(len(str(r[i])) for r in rows), 90) for i in range(4)]
     return "\n".join("  ".join(str(c)[:90].ljust(w) for c, w in zip(r, widths)) for r in rows)
+
+
+def _by_process(n: dict) -> str:
+    cpu, sim_s = n.get("cpu_s") or {}, n.get("sim_time_s")
+    if not sim_s or not cpu or any(v is None for v in cpu.values()):
+        return "-"
+    return ", ".join(f"{k} {v / sim_s:.2f}" for k, v in sorted(cpu.items(), key=lambda kv: -kv[1]))
 
 
 def _pair(stats: dict | None) -> str:

@@ -50,6 +50,16 @@ class LaunchError(RuntimeError):
     pass
 
 
+def cpu_time_s(pid: int) -> float | None:
+    """User + system CPU time a live process has used so far, all its threads, s (Linux
+    ``/proc``; None elsewhere, or once it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _die_with_parent() -> None:
     """In the child, before exec: receive SIGTERM when the launcher dies (Linux)."""
     try:
@@ -92,6 +102,8 @@ class Launcher:
         self.recorder: subprocess.Popen | None = None
         self.router_port: int | None = None
         self.mission_outcome: dict | None = None
+        self._cpu_marks: list[tuple[float, dict[str, tuple[int, float | None]]]] = []
+        """(wall time, each process's (pid, CPU time)) when the clock started and when the run stopped."""
 
     # -- the whole run ------------------------------------------------------------------
     def run(self) -> int:
@@ -304,7 +316,28 @@ class Launcher:
                 self.recorder.wait()
         self.recorder_log.close()
 
+    def _mark_cpu(self) -> None:
+        pids = {n: r.proc.pid for n, r in self.running.items() if r.proc is not None}
+        if self.recorder is not None:
+            pids["recorder"] = self.recorder.pid
+        pids["launcher"] = os.getpid()  # the router and the clock master
+        self._cpu_marks.append((time.monotonic(), {n: (pid, cpu_time_s(pid)) for n, pid in pids.items()}))
+
+    def _cpu_while_running(self) -> dict | None:
+        """CPU seconds each process used between the clock's start and the run's stop (None for
+        a process restarted in between), and the wall time between the two."""
+        if len(self._cpu_marks) != 2:
+            return None
+        (t0, start), (t1, end) = self._cpu_marks
+
+        def used(name: str) -> float | None:
+            (pid0, cpu0), (pid1, cpu1) = start.get(name, (None, None)), end[name]
+            return round(cpu1 - cpu0, 3) if pid0 == pid1 and None not in (cpu0, cpu1) else None
+
+        return {"wall_s": round(t1 - t0, 3), "cpu_s": {n: used(n) for n in end}}
+
     def _start_clock(self) -> None:
+        self._mark_cpu()
         if self.d.clock != "lockstep":
             return
         assert self.client is not None and self.d.rate_hz
@@ -352,6 +385,8 @@ class Launcher:
 
     # -- shutdown --------------------------------------------------------------------------
     def _shutdown(self) -> None:
+        if len(self._cpu_marks) == 1:
+            self._mark_cpu()
         self._stop.set()
         if self.master is not None:
             self.master.stop()
@@ -402,6 +437,7 @@ class Launcher:
                               "last_exit": r.proc.returncode if r.proc else None}
                           for n, r in self.running.items()},
             "ticks": self.master.tick if self.master else None,
+            "cpu_while_running": self._cpu_while_running(),
         }
         path = self.run_dir / "launch.json"
         path.write_text(json.dumps(summary, indent=1, default=str))

@@ -87,6 +87,25 @@ def test_up_mission_down_in_after_order_with_nothing_left(tmp_path):
     assert s["processes"]["second"]["started"][0] >= s["processes"]["first"]["alive_at"]
     assert_all_gone(s)
     assert (tmp_path / "run" / "first.log").read_text().strip()
+    cpu = s["cpu_while_running"]
+    assert set(cpu["cpu_s"]) == {"first", "second", "launcher"} and cpu["wall_s"] > 0.0
+    assert all(0.0 <= used <= 2 * cpu["wall_s"] + 0.1 for used in cpu["cpu_s"].values())
+
+
+def test_cpu_time_counts_what_a_process_burnt_and_nothing_once_it_is_gone():
+    from genomz.deploy.launch import cpu_time_s
+
+    busy = subprocess.Popen([sys.executable, "-c", "import time\nend = time.process_time() + 0.5\n"
+                             "while time.process_time() < end: pass\ntime.sleep(30)"])
+    try:
+        assert wait_for(lambda: (cpu_time_s(busy.pid) or 0.0) >= 0.5, 20.0)
+        burnt = cpu_time_s(busy.pid)
+        time.sleep(0.3)
+        assert cpu_time_s(busy.pid) - burnt < 0.05  # asleep now: no more CPU
+    finally:
+        busy.kill()
+        busy.wait()
+    assert cpu_time_s(busy.pid) is None
 
 
 def test_mission_exception_becomes_the_exit_code(tmp_path):
