@@ -21,7 +21,10 @@ under ``--out``; its ``summary.json`` gives the figures (codels/mission/figures.
     variant), against all on, with its own metric: the manipulability (minimum after the first
     move: the configuration the move leaves for the contacts and the writing), the impact peak
     (mean over the contacts of the force's peak in the first 50 ms), the board distance (minimum
-    while writing).
+    while writing). The impact potential has a second metric, the impulse of the paper's model
+    [19] at each contact, ``v / (n^T C n)`` (N·s, restitution 0) with the measured contact speed
+    and configuration: the twin's joints are velocity-servoed constraints, rigid at these
+    forces, so its measured peak is the board's c v + k v T and does not see the arm's inertia.
 
 Prints one table; its last line is one JSON object with every figure.
 """
@@ -50,8 +53,9 @@ BELIEVED = (2.0, 0.0, 0.0)
 CORES = len(os.sched_getaffinity(0))
 POTENTIALS = {"manipulability": ("MOVE", "TRAVEL"), "impact": ("PREPARE", "PUT_DOWN"),
               "board_distance": ("PRESS", "WRITE")}
-ABLATION_METRIC = {"manipulability": ("min_manipulability_after_move", "higher"),
-                   "impact": ("impact_peak_n", "lower"), "board_distance": ("min_board_distance_writing_m", "higher")}
+ABLATION_METRICS = {"manipulability": [("min_manipulability_after_move", "higher")],
+                    "impact": [("impact_peak_n", "lower"), ("impact_impulse_model_n_s", "lower")],
+                    "board_distance": [("min_board_distance_writing_m", "higher")]}
 
 
 def launch(folder: Path, name: str, overrides: list[str], kill: tuple[str, float] | None = None) -> dict:
@@ -76,6 +80,10 @@ def launch(folder: Path, name: str, overrides: list[str], kill: tuple[str, float
         summary = {"outcome": "no summary", "reason": (folder / f"{name}.out").read_text()[-500:]}
     summary["exit_code"], summary["launch_wall_s"] = code, round(time.monotonic() - started, 1)
     summary.update(cpu_figures(run_dir, summary.get("sim_time_s")))
+    contacts = summary.get("contacts") or []
+    if contacts and all(c.get("impact_potential") for c in contacts):
+        summary["impact_impulse_model_n_s"] = round(
+            statistics.mean(c["speed_mps"] / c["impact_potential"] for c in contacts), 5)
     return summary
 
 
@@ -187,14 +195,15 @@ def mission_without(potential: str, folder: Path) -> Path:
 
 def ablation(folder: Path, message: str, baseline: dict) -> dict:
     out = {}
-    for potential, (metric, better) in ABLATION_METRIC.items():
+    for potential, metrics in ABLATION_METRICS.items():
         s = launch(folder, f"without_{potential}",
                    message_args(message) + [f"mission.args.mission_file={mission_without(potential, folder)}"])
-        on, off = baseline.get(metric), s.get(metric)
-        improves = None if on is None or off is None else (on > off if better == "higher" else on < off)
-        out[potential] = {"metric": metric, "better": better, "on": on, "off": off, "improves": improves,
-                          "outcome_off": s.get("outcome")}
-        print(f"  ablation {potential}: {out[potential]}", file=sys.stderr, flush=True)
+        for metric, better in metrics:
+            on, off = baseline.get(metric), s.get(metric)
+            improves = None if on is None or off is None else (on > off if better == "higher" else on < off)
+            out[f"{potential}: {metric}"] = {"better": better, "on": on, "off": off, "improves": improves,
+                                             "outcome_off": s.get("outcome")}
+            print(f"  ablation {potential}: {metric} {out[f'{potential}: {metric}']}", file=sys.stderr, flush=True)
     return out
 
 
@@ -223,10 +232,10 @@ def table(results: dict) -> str:
         rows.append(("anomaly", name, f"{a['outcome']}, peak {a['peak_force_over_fstar']} f*: {a['reason']}",
                      "premature_stop, <= 3 f*"))
     for name, a in (results.get("ablation") or {}).items():
-        rows.append(("ablation", f"{name}: {a['metric']}", f"on {a['on']} / off {a['off']}",
+        rows.append(("ablation", name, f"on {a['on']} / off {a['off']}",
                      f"{a['better']} with it: {'yes' if a['improves'] else 'no'}"))
-    widths = [min(max(len(str(r[i])) for r in rows), 90) for i in range(4)]
-    return "\n".join("  ".join(str(c)[:90].ljust(w) for c, w in zip(r, widths)) for r in rows)
+    widths = [min(max(len(str(r[i])) for r in rows), 110) for i in range(4)]
+    return "\n".join("  ".join(str(c)[:110].ljust(w) for c, w in zip(r, widths)) for r in rows)
 
 
 def _by_process(n: dict) -> str:
