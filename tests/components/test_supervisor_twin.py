@@ -247,11 +247,13 @@ def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path
                   f"{halts['arm/joint_cmd'] * 1e3:.0f} ms after the last command arrived; truth: base slowed "
                   f"{slowed['base'] * 1e3:.0f} ms, pen {slowed['pen_position'] * 1e3:.0f} ms after it (the arm's "
                   f"hold loop then creeps the pen over 2 mm/s until {creep_s * 1e3:.0f} ms)")
-            # behaviour bounds, loose for a busy CPU: measured on a quiet machine halts 15-25 ms,
-            # slowed 35-51 ms; with both cores loaded 36-48 and 61-65 ms. (The watchdogs alone:
-            # halts 50 ms and a loop, slowed 70-90 ms; test_commander_lost.py shows the liveliness
-            # halt without timing.) Without either the commands never halt, the robot never slows
-            assert all(h <= 0.1 for h in halts.values())
-            assert slowed["base"] <= 0.15 and slowed["pen_position"] <= 0.15
+            # behaviour, not timing (the figures are printed): without the liveliness halt and the
+            # watchdogs the commands never halt and the robot never slows. Measured on a quiet
+            # machine: halts 15-25 ms, slowed 35-51 ms; both cores loaded: 36-48 and 61-65 ms, and
+            # once 169 ms (a starved process: arrival times here are wall clock). The watchdogs
+            # alone: halts 50 ms and a loop. test_commander_lost.py shows the liveliness halt
+            # without timing.
+            assert all(h <= 0.3 for h in halts.values())
+            assert slowed["base"] <= 0.4 and slowed["pen_position"] <= 0.4
         finally:
             log.close()
