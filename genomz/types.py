@@ -4,6 +4,10 @@ A type validates a Python value into its wire form (plain lists, dicts, floats, 
 strings, ``None``), which MessagePack encodes, and describes itself as JSON Schema. Validation
 errors name the offending field with a dotted path (``pose.x``, ``q[3]``) and the reason.
 
+Each type compiles its check once, on first use, into a closure over its bounds and over its
+members' own checks: a request or a port write then runs those closures and never walks the
+declaration again.
+
 Declarations may use the Python builtins ``float``, ``int``, ``bool`` and ``str`` as
 shorthands; :func:`as_type` turns them (and nested dicts, which become structs) into types.
 """
@@ -11,8 +15,10 @@ shorthands; :func:`as_type` turns them (and nested dicts, which become structs) 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from functools import cached_property
+from typing import Any, Callable, Mapping, Sequence
 
 import msgpack
 
@@ -45,6 +51,18 @@ def _join(path: str, name: str) -> str:
     return f"{path}.{name}" if path else name
 
 
+class _FieldError(ValidationError):
+    """A struct's refusal of one of its own fields (unknown or missing): ``path`` is the key."""
+
+
+def _rerooted(base: str, e: ValidationError) -> ValidationError:
+    """``e`` from a compiled check, at ``base``: a struct's own field error joins its key with a
+    dot whatever the key holds (``""`` and ``"[0]"`` are keys too), any other nests."""
+    if isinstance(e, _FieldError):
+        return ValidationError(_join(base, e.path), e.reason)
+    return _nested(base, e)
+
+
 def _nested(base: str, e: ValidationError) -> ValidationError:
     """``e`` raised by a member validated with an empty path, re-rooted at ``base``.
 
@@ -55,11 +73,11 @@ def _nested(base: str, e: ValidationError) -> ValidationError:
     return ValidationError(path, e.reason)
 
 
-def _within(value: Any, minimum: Any, maximum: Any, path: str) -> Any:
+def _within(value: Any, minimum: Any, maximum: Any) -> Any:
     if minimum is not None and value < minimum:
-        raise ValidationError(path, f"{value} is below the minimum {minimum}")
+        raise ValidationError("", f"{value} is below the minimum {minimum}")
     if maximum is not None and value > maximum:
-        raise ValidationError(path, f"{value} is above the maximum {maximum}")
+        raise ValidationError("", f"{value} is above the maximum {maximum}")
     return value
 
 
@@ -72,16 +90,36 @@ def _bounded_schema(kind: str, minimum: Any, maximum: Any) -> dict:
     return s
 
 
+Check = Callable[[Any], Any]
+"""A compiled check: a value's wire form, or :class:`ValidationError` with a path relative to it."""
+
+
 class Type:
     """Base of all interface types."""
 
     def validate(self, value: Any, path: str = "") -> Any:
         """Return ``value`` in wire form, or raise :class:`ValidationError`."""
+        try:
+            return self._check(value)
+        except ValidationError as e:
+            raise _rerooted(path, e) from None
+
+    @cached_property
+    def _check(self) -> Check:
+        return self._compile()
+
+    def _compile(self) -> Check:
+        """This type's check, built once."""
         raise NotImplementedError
 
     def default(self) -> Any:
         """The value a fresh field of this type holds."""
         raise NotImplementedError
+
+    @cached_property
+    def fresh_default(self) -> Callable[[], Any]:
+        """A function returning a new copy of :meth:`default` at each call (built once)."""
+        return _copier(self.default())
 
     def schema(self) -> dict:
         """This type as a JSON Schema (draft 2020-12) fragment."""
@@ -100,20 +138,20 @@ class Float(Type):
     maximum: float | None = None
     allow_nan: bool = False
 
-    def validate(self, value: Any, path: str = "") -> float:
-        if isinstance(value, bool) or type(value).__name__ == "bool_":
-            raise ValidationError(path, f"expected a number, got {_kind(value)}")
-        if not isinstance(value, (int, float)):
-            if hasattr(value, "__float__") and not isinstance(value, (str, bytes)):
-                value = float(value)  # numpy scalars
-            else:
-                raise ValidationError(path, f"expected a number, got {_kind(value)}")
-        value = float(value)
-        if not math.isfinite(value):
-            if not self.allow_nan:
-                raise ValidationError(path, f"expected a finite number, got {value}")
-            return value
-        return _within(value, self.minimum, self.maximum, path)
+    def _compile(self) -> Check:
+        minimum, maximum, allow_nan = self.minimum, self.maximum, self.allow_nan
+        bounded = minimum is not None or maximum is not None
+        isfinite = math.isfinite
+
+        def check(value: Any) -> float:
+            if type(value) is not float:
+                value = _as_float(value)
+            if not isfinite(value):
+                if not allow_nan:
+                    raise ValidationError("", f"expected a finite number, got {value}")
+                return value
+            return _within(value, minimum, maximum) if bounded else value
+        return check
 
     def default(self) -> float:
         if self.minimum is not None and self.minimum > 0:
@@ -134,21 +172,17 @@ class Int(Type):
     minimum: int | None = None
     maximum: int | None = None
 
-    def validate(self, value: Any, path: str = "") -> int:
-        if isinstance(value, bool):
-            raise ValidationError(path, "expected an integer, got a bool")
-        if isinstance(value, float):
-            if not value.is_integer():
-                raise ValidationError(path, f"expected an integer, got {value}")
-            value = int(value)
-        elif not isinstance(value, int):
-            if hasattr(value, "__index__"):
-                value = int(value.__index__())  # numpy integers
-            else:
-                raise ValidationError(path, f"expected an integer, got {_kind(value)}")
-        if not -(2**63) <= value < 2**64:
-            raise ValidationError(path, f"{value} does not fit in 64 bits")
-        return _within(value, self.minimum, self.maximum, path)
+    def _compile(self) -> Check:
+        minimum, maximum = self.minimum, self.maximum
+        bounded = minimum is not None or maximum is not None
+
+        def check(value: Any) -> int:
+            if type(value) is not int:
+                value = _as_int(value)
+            if not _INT_MIN <= value < _INT_END:
+                raise ValidationError("", f"{value} does not fit in 64 bits")
+            return _within(value, minimum, maximum) if bounded else value
+        return check
 
     def default(self) -> int:
         return self.minimum if self.minimum is not None and self.minimum > 0 else 0
@@ -162,12 +196,14 @@ class Int(Type):
 
 @dataclass(frozen=True)
 class Bool(Type):
-    def validate(self, value: Any, path: str = "") -> bool:
-        if not isinstance(value, bool):
-            if type(value).__name__ == "bool_":  # numpy.bool_
-                return bool(value)
-            raise ValidationError(path, f"expected true or false, got {_kind(value)}")
-        return value
+    def _compile(self) -> Check:
+        def check(value: Any) -> bool:
+            if not isinstance(value, bool):
+                if type(value).__name__ == "bool_":  # numpy.bool_
+                    return bool(value)
+                raise ValidationError("", f"expected true or false, got {_kind(value)}")
+            return value
+        return check
 
     def default(self) -> bool:
         return False
@@ -183,12 +219,16 @@ class Bool(Type):
 class Str(Type):
     max_length: int | None = None
 
-    def validate(self, value: Any, path: str = "") -> str:
-        if not isinstance(value, str):
-            raise ValidationError(path, f"expected a string, got {_kind(value)}")
-        if self.max_length is not None and len(value) > self.max_length:
-            raise ValidationError(path, f"longer than {self.max_length} characters")
-        return value
+    def _compile(self) -> Check:
+        max_length = self.max_length
+
+        def check(value: Any) -> str:
+            if not isinstance(value, str):
+                raise ValidationError("", f"expected a string, got {_kind(value)}")
+            if max_length is not None and len(value) > max_length:
+                raise ValidationError("", f"longer than {max_length} characters")
+            return value
+        return check
 
     def default(self) -> str:
         return ""
@@ -214,10 +254,14 @@ class Enum(Type):
             raise ValueError("an enum needs at least one value")
         object.__setattr__(self, "values", tuple(values))
 
-    def validate(self, value: Any, path: str = "") -> str:
-        if value not in self.values:
-            raise ValidationError(path, f"expected one of {', '.join(self.values)}, got {value!r}")
-        return value
+    def _compile(self) -> Check:
+        values = self.values
+
+        def check(value: Any) -> str:
+            if value not in values:
+                raise ValidationError("", f"expected one of {', '.join(values)}, got {value!r}")
+            return value
+        return check
 
     def default(self) -> str:
         return self.values[0]
@@ -239,28 +283,30 @@ class Array(Type):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "item", as_type(self.item))
-        object.__setattr__(self, "_plain_floats", self.item == Float())
 
-    def validate(self, value: Any, path: str = "") -> list:
-        if type(value) not in (list, tuple):
-            if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-                value = value.tolist()  # numpy arrays
-            if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
-                raise ValidationError(path, f"expected an array, got {_kind(value)}")
-        if self.size is not None and len(value) != self.size:
-            raise ValidationError(path, f"expected {self.size} elements, got {len(value)}")
-        if self.max_size is not None and len(value) > self.max_size:
-            raise ValidationError(path, f"expected at most {self.max_size} elements, got {len(value)}")
-        if self._plain_floats and all(type(v) is float for v in value) and math.isfinite(sum(value)):
-            return list(value)  # fast path: finite floats (a non-finite sum falls through to the checks)
-        out = []
-        validate = self.item.validate
-        for i, v in enumerate(value):
-            try:
-                out.append(validate(v))
-            except ValidationError as e:
-                raise _nested(f"{path}[{i}]", e) from None
-        return out
+    def _compile(self) -> Check:
+        size, max_size = self.size, self.max_size
+        plain_floats = self.item == Float()
+        item = self.item._check
+        isfinite = math.isfinite
+
+        def check(value: Any) -> list:
+            if type(value) is not list and type(value) is not tuple:
+                value = _as_sequence(value)
+            if size is not None and len(value) != size:
+                raise ValidationError("", f"expected {size} elements, got {len(value)}")
+            if max_size is not None and len(value) > max_size:
+                raise ValidationError("", f"expected at most {max_size} elements, got {len(value)}")
+            if plain_floats and set(map(type, value)) <= _FLOAT_TYPE and isfinite(sum(value)):
+                return list(value)  # fast path: finite floats (a non-finite sum falls through to the checks)
+            out = []
+            for i, v in enumerate(value):
+                try:
+                    out.append(item(v))
+                except ValidationError as e:
+                    raise _nested(f"[{i}]", e) from None
+            return out
+        return check
 
     def default(self) -> list:
         return [self.item.default() for _ in range(self.size or 0)]
@@ -310,24 +356,31 @@ class Struct(Type):
         merged = dict(fields or {}, **kw)
         object.__setattr__(self, "fields", {n: _as_field(f) for n, f in merged.items()})
 
-    def validate(self, value: Any, path: str = "") -> dict:
-        if type(value) is not dict and not isinstance(value, Mapping):
-            raise ValidationError(path, f"expected a struct {{{', '.join(self.fields)}}}, got {_kind(value)}")
-        extra = [k for k in value if k not in self.fields]
-        if extra:
-            raise ValidationError(_join(path, str(extra[0])), f"unknown field (known: {', '.join(self.fields) or 'none'})")
-        out = {}
-        for name, f in self.fields.items():
-            if name in value:
-                try:
-                    out[name] = f.type.validate(value[name])
-                except ValidationError as e:
-                    raise _nested(_join(path, name), e) from None
-            elif f.required:
-                raise ValidationError(_join(path, name), f"missing (expected {f.type.describe()})")
-            else:
-                out[name] = _copy(f.default)
-        return out
+    def _compile(self) -> Check:
+        names = ", ".join(self.fields)
+        known = frozenset(self.fields)
+        members = [(name, f.type._check, None if f.required else _copier(f.default), f.type.describe())
+                   for name, f in self.fields.items()]
+
+        def check(value: Any) -> dict:
+            if type(value) is not dict and not isinstance(value, Mapping):
+                raise ValidationError("", f"expected a struct {{{names}}}, got {_kind(value)}")
+            if not known.issuperset(value):
+                extra = next(k for k in value if k not in known)
+                raise _FieldError(str(extra), f"unknown field (known: {names or 'none'})")
+            out = {}
+            for name, check_member, fresh_default, described in members:
+                if name in value:
+                    try:
+                        out[name] = check_member(value[name])
+                    except ValidationError as e:
+                        raise _nested(name, e) from None
+                elif fresh_default is None:
+                    raise _FieldError(name, f"missing (expected {described})")
+                else:
+                    out[name] = fresh_default()
+            return out
+        return check
 
     def default(self) -> dict:
         return {n: f.initial() for n, f in self.fields.items()}
@@ -361,8 +414,9 @@ class Optional(Type):
     def __post_init__(self) -> None:
         object.__setattr__(self, "item", as_type(self.item))
 
-    def validate(self, value: Any, path: str = "") -> Any:
-        return None if value is None else self.item.validate(value, path)
+    def _compile(self) -> Check:
+        item = self.item._check
+        return lambda value: None if value is None else item(value)
 
     def default(self) -> None:
         return None
@@ -382,8 +436,8 @@ class Opaque(Type):
 
     what: str = "object"
 
-    def validate(self, value: Any, path: str = "") -> Any:
-        return value
+    def _compile(self) -> Check:
+        return lambda value: value
 
     def default(self) -> None:
         return None
@@ -432,6 +486,67 @@ def _copy(v: Any) -> Any:
     return v
 
 
+def _copier(v: Any) -> Callable[[], Any]:
+    """A function returning a new copy of ``v`` at each call: what :func:`_copy` does, with the
+    walk of ``v``'s shape done once."""
+    if isinstance(v, list):
+        if any(isinstance(x, (list, dict)) for x in v):
+            items = [_copier(x) for x in v]
+            return lambda: [copy() for copy in items]
+        return lambda: list(v)  # flat: a shallow copy is a full one
+    if isinstance(v, dict):
+        nested = [(k, _copier(x)) for k, x in v.items() if isinstance(x, (list, dict))]
+
+        def copy_dict() -> dict:
+            out = dict(v)  # every key, in order: the nested values are replaced by copies below
+            for k, copy in nested:
+                out[k] = copy()
+            return out
+        return copy_dict
+    return lambda: v
+
+
+_INT_MIN, _INT_END = -(2**63), 2**64
+"""MessagePack integers: signed or unsigned 64 bits."""
+_FLOAT_TYPE = {float}
+
+
+def _as_float(value: Any) -> float:
+    """A value that is not exactly a float as one, or the refusal."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        raise ValidationError("", f"expected a number, got {_kind(value)}")
+    if not isinstance(value, (int, float)):
+        if hasattr(value, "__float__") and not isinstance(value, (str, bytes)):
+            value = float(value)  # numpy scalars
+        else:
+            raise ValidationError("", f"expected a number, got {_kind(value)}")
+    return float(value)
+
+
+def _as_int(value: Any) -> int:
+    """A value that is not exactly an int as one, or the refusal."""
+    if isinstance(value, bool):
+        raise ValidationError("", "expected an integer, got a bool")
+    if isinstance(value, float):
+        if not value.is_integer():
+            raise ValidationError("", f"expected an integer, got {value}")
+        return int(value)
+    if isinstance(value, int):
+        return value
+    if hasattr(value, "__index__"):
+        return int(value.__index__())  # numpy integers
+    raise ValidationError("", f"expected an integer, got {_kind(value)}")
+
+
+def _as_sequence(value: Any) -> Sequence:
+    """A value that is not a list or tuple as a sequence (numpy arrays), or the refusal."""
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        value = value.tolist()  # numpy arrays
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise ValidationError("", f"expected an array, got {_kind(value)}")
+    return value
+
+
 def _kind(v: Any) -> str:
     if v is None:
         return "null"
@@ -448,9 +563,17 @@ def _kind(v: Any) -> str:
     return type(v).__name__
 
 
+_packers = threading.local()
+"""One MessagePack packer per thread, made once: ``packb`` would build one per value."""
+
+
 def encode(value: Any) -> bytes:
     """MessagePack bytes of a wire-form value."""
-    return msgpack.packb(value, use_bin_type=True)
+    try:
+        pack = _packers.pack
+    except AttributeError:
+        pack = _packers.pack = msgpack.Packer(use_bin_type=True).pack
+    return pack(value)
 
 
 def decode(data: bytes) -> Any:

@@ -110,3 +110,23 @@ def test_messagepack_round_trip_and_garbage():
     assert decode(encode(value)) == value
     with pytest.raises(ValueError, match="not MessagePack"):
         decode(b"\xc1\xff\x00")
+
+
+def test_defaults_are_fresh_copies_at_every_use():
+    t = Struct(tags=Field(Array(str), []), pose=Field(Struct(q=Array(float, size=2)), {"q": [1.0, 2.0]}))
+    first = t.validate({})
+    first["tags"].append("a")
+    first["pose"]["q"][0] = 9.0
+    assert t.validate({}) == {"tags": [], "pose": {"q": [1.0, 2.0]}}
+    fresh = t.fresh_default()
+    fresh["pose"]["q"].append(3.0)
+    assert t.fresh_default() == {"tags": [], "pose": {"q": [1.0, 2.0]}} == t.default()
+
+
+def test_struct_refusals_name_an_unknown_field_first_and_paths_nest_through_arrays():
+    t = Struct(a=float, b=Struct(c=int))
+    assert refused(t, {"a": "bad", "z": 1}).path == "x.z"
+    assert refused(t, {"[0]": 1}).path == "x.[0]"  # a key, joined as one
+    assert refused(t, {"a": 1.0}).path == "x.b"
+    assert refused(Array(Struct(a=float)), [{"a": 1}, {"a": "no"}]).path == "x[1].a"
+    assert refused(Optional(Struct(a=float)), {"z": 1}).path == "x.z"
