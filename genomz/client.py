@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import threading
 import time
+from functools import partial
 from typing import Any, Callable, Iterator
 
 import zenoh
@@ -147,11 +148,14 @@ class ComponentProxy:
         self.name = name
         self.interface = interface
         self.services = {s["name"]: s for s in interface["services"]}
+        self._input_names = {name: list(s["inputs"]["properties"]) for name, s in self.services.items()}
 
     def __getattr__(self, service: str) -> Callable[..., Any]:
         if service.startswith("_") or service not in self.__dict__.get("services", {}):
             raise AttributeError(f"{self.name} has no service {service!r}")
-        return lambda *args, **kw: self.call(service, *args, **kw)
+        method = partial(self.call, service)
+        setattr(self, service, method)  # found without __getattr__ from now on
+        return method
 
     def __dir__(self) -> list[str]:
         return sorted(set(super().__dir__()) | set(self.services))
@@ -161,10 +165,9 @@ class ComponentProxy:
         """Call ``service``: an attribute or function returns its outputs (a dict, or None
         when it has none); an activity returns a :class:`Request`, already waited for unless
         ``wait=False``. Positional arguments follow the declaration order of the inputs."""
-        decl = self.services.get(service)
-        if decl is None:
+        names = self._input_names.get(service)
+        if names is None:
             raise RemoteError("genomz::unknown_service", {"service": service, "known": list(self.services)})
-        names = list(decl["inputs"]["properties"])
         if len(args) > len(names):
             raise TypeError(f"{self.name}.{service} takes {len(names)} inputs, got {len(args)}")
         for n, v in zip(names, args):
@@ -187,8 +190,9 @@ class ComponentProxy:
         selector = f"{key}?{parameters}" if parameters else key
         for reply in self._client.session.get(selector, payload=payload, timeout=timeout,
                                               congestion_control=RELIABLE, express=True):
-            if reply.ok is not None:
-                return decode(reply.ok.payload.to_bytes())
+            ok = reply.ok  # one conversion: each read of it builds a new object
+            if ok is not None:
+                return decode(ok.payload.to_bytes())
         raise NoAnswer(self._client._no_component(self.name))
 
     def request(self, rq_id: int) -> "Request":

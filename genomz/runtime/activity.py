@@ -37,11 +37,13 @@ class ActivityInstance:
 
     def __init__(self, rq_id: int, service: Activity, input: Mapping[str, Any],
                  callers: Mapping[str, CodelCaller], qualify: Callable[[Throw], dict],
-                 now_s: float):
+                 now_s: float, outputs: Struct):
         self.id = rq_id
         self.service = service
         self.input = dict(input)
-        self.output: dict[str, Any] = {n: f.initial() for n, f in service.outputs.items()}
+        self._outputs = outputs
+        """The service's output struct: its defaults start the output, its check ends it."""
+        self.output: dict[str, Any] = outputs.fresh_default()
         self.local: dict[str, Any] = {n: f.initial() for n, f in service.locals.items()}
         self.state = START
         self.status = "sent"
@@ -111,7 +113,7 @@ class ActivityInstance:
 
     def _finish_output(self) -> dict:
         try:
-            return done_reply(Struct(self.service.outputs).validate(self.output, "output"))
+            return done_reply(self._outputs.validate(self.output, "output"))
         except ValidationError as e:
             return exception_reply("genomz::codel_error", codel=self.state, what=str(e))
 

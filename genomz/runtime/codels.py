@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 from contextlib import ExitStack
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, NamedTuple
 
 from genomz.model import Codel, Component, codel_parameters
 from genomz.runtime.ports import InPort, OutPort, Sample
@@ -39,28 +39,40 @@ class IdsStore:
             return {n: self.values[n] for n in names}
 
 
+class _Access(NamedTuple):
+    """What a codel may do with one namespace; built once per codel, shared by its views."""
+
+    visible: frozenset
+    """Names it reads or writes."""
+    writable: frozenset
+    label: str
+    check: Callable[[str, Any], Any] | None = None
+
+
 class _View:
     """Attribute access restricted to declared names."""
 
-    __slots__ = ("_store", "_readable", "_writable", "_label", "_check")
+    __slots__ = ("_store", "_access")
 
-    def __init__(self, store: dict, readable: frozenset, writable: frozenset, label: str,
-                 check: Callable[[str, Any], Any] | None = None):
+    def __init__(self, store: Mapping, access: _Access):
         object.__setattr__(self, "_store", store)
-        object.__setattr__(self, "_readable", readable)
-        object.__setattr__(self, "_writable", writable)
-        object.__setattr__(self, "_label", label)
-        object.__setattr__(self, "_check", check)
+        object.__setattr__(self, "_access", access)
 
-    def __getattr__(self, name: str) -> Any:
-        if name in self._readable or name in self._writable:
-            return self._store[name]
-        raise AttributeError(f"{self._label} does not declare {name!r}")
+    def __getattribute__(self, name: str) -> Any:
+        # declared names first: __getattr__ would run only after a failed lookup had built an error
+        access = object.__getattribute__(self, "_access")
+        if name in access.visible:
+            return object.__getattribute__(self, "_store")[name]
+        try:
+            return object.__getattribute__(self, name)  # __class__ and the like
+        except AttributeError:
+            raise AttributeError(f"{access.label} does not declare {name!r}") from None
 
     def __setattr__(self, name: str, value: Any) -> None:
-        if name not in self._writable:
-            raise AttributeError(f"{self._label} does not declare writing {name!r}")
-        self._store[name] = self._check(name, value) if self._check else value
+        access = object.__getattribute__(self, "_access")
+        if name not in access.writable:
+            raise AttributeError(f"{access.label} does not declare writing {name!r}")
+        object.__getattribute__(self, "_store")[name] = access.check(name, value) if access.check else value
 
 
 class _PortView:
@@ -93,45 +105,57 @@ def _split(names: tuple[str, ...], ns: str) -> frozenset:
 
 
 class CodelCaller:
-    """A codel bound to its component's ids and ports; ``call`` runs it once."""
+    """A codel bound to its component's ids and ports; ``call`` runs it once.
+
+    Everything but the views of the call's own input, output and locals is built here once."""
 
     def __init__(self, codel: Codel, ids: IdsStore, ports: Mapping[str, OutPort | InPort],
                  clock: Any, label: str, drivers: Mapping[str, Any] | None = None):
         self.codel = codel
         self.label = f"{label}: codel {codel.name}"
         self._ids = ids
-        self._clock = clock
         self._lock_fields = codel.ids_fields()
-        self._reads = {ns: _split(codel.reads, ns) for ns in ("ids", "input", "output", "local", "port", "driver")}
-        self._drivers = drivers if drivers is not None else {}
-        self._writes = {ns: _split(codel.writes, ns) for ns in ("ids", "output", "local", "port")}
-        self._namespaces = codel.namespaces()
-        self._wants_clock = "clock" in codel_parameters(codel.fn)
-        self._ports = {n: _PortView(ports[n], n in self._writes["port"])
-                       for n in self._reads["port"] | self._writes["port"]}
+        reads = {ns: _split(codel.reads, ns) for ns in ("ids", "input", "output", "local", "port", "driver")}
+        writes = {ns: _split(codel.writes, ns) for ns in ("ids", "output", "local", "port")}
+        namespaces = codel.namespaces()
+        self._call_access = tuple(
+            (ns, self._access(ns, reads[ns], writes.get(ns, frozenset())) if ns in namespaces else None)
+            for ns in ("input", "output", "local"))
+        """The namespaces whose views hold the call's own data, in the order of :meth:`call`'s
+        arguments (None: not declared)."""
+        self._fixed = self._fixed_arguments(namespaces, reads, writes, ports, clock,
+                                            drivers if drivers is not None else {})
+        self._uses_ids = "ids" in namespaces
+
+    def _fixed_arguments(self, namespaces: set[str], reads: dict, writes: dict,
+                         ports: Mapping[str, OutPort | InPort], clock: Any,
+                         drivers: Mapping[str, Any]) -> dict[str, Any]:
+        """The arguments that are the same at every call: views of ports, drivers and ids, the clock."""
+        fixed: dict[str, Any] = {}
+        if "port" in namespaces:
+            views = {n: _PortView(ports[n], n in writes["port"]) for n in reads["port"] | writes["port"]}
+            fixed["port"] = _View(views, self._access("port", frozenset(views)))
+        if "driver" in namespaces:
+            fixed["driver"] = _View(drivers, self._access("driver", reads["driver"]))
+        if "clock" in codel_parameters(self.codel.fn):
+            fixed["clock"] = clock
+        if "ids" in namespaces:
+            fixed["ids"] = _View(self._ids.values, self._access("ids", reads["ids"], writes["ids"], self._check_ids))
+        return fixed
+
+    def _access(self, ns: str, reads: frozenset, writes: frozenset = frozenset(),
+                check: Callable[[str, Any], Any] | None = None) -> _Access:
+        return _Access(reads | writes, writes, f"{self.label} {ns}", check)
 
     def call(self, input: Mapping[str, Any] | None = None, output: dict | None = None,
              local: dict | None = None) -> Any:
-        kw: dict[str, Any] = {}
-        if "input" in self._namespaces:
-            kw["input"] = _View(dict(input or {}), self._reads["input"], frozenset(), f"{self.label} input")
-        if "output" in self._namespaces:
-            kw["output"] = _View(output if output is not None else {}, self._reads["output"],
-                                 self._writes["output"], f"{self.label} output")
-        if "local" in self._namespaces:
-            kw["local"] = _View(local if local is not None else {}, self._reads["local"],
-                                self._writes["local"], f"{self.label} local")
-        if "port" in self._namespaces:
-            kw["port"] = _View(self._ports, frozenset(self._ports), frozenset(), f"{self.label} port")
-        if "driver" in self._namespaces:
-            kw["driver"] = _View(self._drivers, self._reads["driver"], frozenset(), f"{self.label} driver")
-        if self._wants_clock:
-            kw["clock"] = self._clock
-        if "ids" not in self._namespaces:
+        kw = dict(self._fixed)
+        for (ns, access), store in zip(self._call_access, (input, output, local)):
+            if access is not None:
+                kw[ns] = _View(store if store is not None else {}, access)
+        if not self._uses_ids:
             return self.codel.fn(**kw)
-        with self._ids.locked(self._lock_fields):
-            kw["ids"] = _View(self._ids.values, self._reads["ids"], self._writes["ids"],
-                              f"{self.label} ids", self._check_ids)
+        with self._ids.locked(self._lock_fields):  # the ids view reads and writes under its locks
             return self.codel.fn(**kw)
 
     def _check_ids(self, name: str, value: Any) -> Any:

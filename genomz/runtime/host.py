@@ -110,6 +110,9 @@ class ComponentHost:
                                        self._priority if t.period_s is not None else None)
                       for t in c.tasks}
         self._plans = {s.name: _plan(c, s, self._caller) for s in c.services}
+        self._standard = {"kill": self._kill, "abort_activity": self._abort,
+                          "connect_port": self._connect_port}
+        """The standard functions the runtime carries out itself (when no codel replaces them)."""
         if lockstep:
             self.clock.attach([t.name for t in c.tasks if t.period_s is not None], self.ports,
                               self._out_seqs)
@@ -201,7 +204,8 @@ class ComponentHost:
     def _on_request(self, name: str) -> Callable[[zenoh.Query], None]:
         def on_request(query: zenoh.Query) -> None:
             try:
-                payload = query.payload.to_bytes() if query.payload is not None else b""
+                zbytes = query.payload  # one conversion: each read of it builds a new object
+                payload = zbytes.to_bytes() if zbytes is not None else b""
                 reply = self.handle(name, payload)
                 if name in self._traced:
                     self._trace(name, payload, reply)
@@ -261,11 +265,12 @@ class ComponentHost:
             message = decode(payload) if payload else {}
         except ValueError as e:
             return exception_reply("genomz::bad_input", field="", reason=str(e))
-        if not isinstance(message, dict) or not isinstance(message.get("input", {}), dict):
+        given = message.get("input", {}) if isinstance(message, dict) else None
+        if not isinstance(given, dict):
             return exception_reply("genomz::bad_input", field="",
                                    reason="a request is a map {input: {...}}")
         try:
-            inputs = plan.inputs.validate(message.get("input", {}), "")
+            inputs = plan.inputs.validate(given, "")
         except ValidationError as e:
             return exception_reply("genomz::bad_input", field=e.path, reason=e.reason)
         if isinstance(plan.service, Attribute):
@@ -290,12 +295,10 @@ class ComponentHost:
     def _run_function(self, plan: "_Plan", inputs: dict) -> dict:
         s = plan.service
         assert isinstance(s, Function)
-        standard = {"kill": self._kill, "abort_activity": self._abort,
-                    "connect_port": self._connect_port}
-        if s.name in standard and s.codel is None:
-            return standard[s.name](**inputs)
+        if s.codel is None and s.name in self._standard:
+            return self._standard[s.name](**inputs)
         self._interrupt(s, wait=True)
-        output = {n: f.initial() for n, f in s.outputs.items()}
+        output = plan.outputs.fresh_default()
         if plan.caller:
             try:
                 plan.caller.call(inputs, output)
@@ -314,7 +317,7 @@ class ComponentHost:
         with self._lock:
             rq_id = next(self._ids_counter)
             inst = ActivityInstance(rq_id, s, inputs, plan.states,
-                                    lambda t: self._qualify(s, t), self.clock.now_s())
+                                    lambda t: self._qualify(s, t), self.clock.now_s(), plan.outputs)
             inst.waiting_for = set(self._interrupt(s, wait=False))
             self._instances[rq_id] = inst
         self.tasks[s.task].submit(inst)
