@@ -343,7 +343,7 @@ class Field:
 
     def initial(self) -> Any:
         """The default when there is one, else the type's own default."""
-        return self.type.default() if self.required else _copy(self.default)
+        return self.type.default() if self.required else _copier(self.default)()
 
 
 @dataclass(frozen=True)
@@ -478,17 +478,9 @@ def _as_field(f: Any) -> Field:
     return f if isinstance(f, Field) else Field(as_type(f))
 
 
-def _copy(v: Any) -> Any:
-    if isinstance(v, list):
-        return [_copy(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _copy(x) for k, x in v.items()}
-    return v
-
-
 def _copier(v: Any) -> Callable[[], Any]:
-    """A function returning a new copy of ``v`` at each call: what :func:`_copy` does, with the
-    walk of ``v``'s shape done once."""
+    """A function returning a new copy of ``v`` (its lists and dicts copied, all the way down) at
+    each call, the walk of ``v``'s shape done once."""
     if isinstance(v, list):
         if any(isinstance(x, (list, dict)) for x in v):
             items = [_copier(x) for x in v]
