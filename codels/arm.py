@@ -7,7 +7,7 @@ Every 5 ms the ``joints`` task's cycle codel (:func:`joint_loops`):
 2. takes the joint speeds to track, ``dq*``: the ``MoveJoints`` motion while it runs (a
    quintic profile from the start configuration to the goal, each joint within its speed
    limit), else the ``joint_speed_cmd`` port's while it is fresh (a new sample within
-   ``watchdog_s``, and its writer alive: see codels/locomotion.py), else zero; clamped to the
+   ``watchdog_s``) and its writer alive (codels/freshness.py), else zero; clamped to the
    speed limits, and to zero outwards at a joint limit;
 3. closes a velocity loop per joint with a position correction, ``dq* + kp (q_ref - q)``, where
    the reference ``q_ref`` integrates ``dq*`` (or follows the profile): PyBullet's velocity
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from codels.freshness import NEVER_S, is_fresh, observe
+from codels.freshness import NEVER_S, is_obeyed, observe
 from codels.hardware.faults import call_or_count
 from genomz.model import Throw
 
@@ -89,7 +89,7 @@ def _setpoint(ids, port, q: np.ndarray, now_s: float) -> tuple[np.ndarray, np.nd
         start, goal = np.array(ids.move_from_rad), np.array(ids.move_to_rad)
         s, ds = quintic((now_s - ids.move_t0_s) / ids.move_duration_s)
         return (goal - start) * ds / ids.move_duration_s, start + (goal - start) * s
-    if port.joint_speed_cmd.writer_alive() and is_fresh(ids.joint_speed_cmd_seen_s, now_s, ids.watchdog_s):
+    if is_obeyed(port.joint_speed_cmd, ids.joint_speed_cmd_seen_s, now_s, ids.watchdog_s):
         dq_star = limited(np.array(sample.value["dq_radps"]), q_ref, q_min, q_max, dq_max)
     else:
         dq_star = np.zeros(JOINTS)

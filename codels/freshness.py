@@ -9,6 +9,11 @@ dead writer's last command is never obeyed).
 
 Readers keep two ids fields per command port, ``<port>_seq`` and ``<port>_seen_s``, and update
 them every period with :func:`observe`.
+
+An actuator obeys a command only while it is fresh *and* its writer is alive
+(:func:`is_obeyed`): a commander whose process dies is known by its liveliness token in about
+10 ms, where freshness takes the whole watchdog period; the watchdog stays for a commander that
+is alive but silent.
 """
 
 from __future__ import annotations
@@ -32,3 +37,9 @@ def observe(sample, seq: int, seen_s: float, now_s: float) -> tuple[int, float]:
 def is_fresh(seen_s: float, now_s: float, timeout_s: float) -> bool:
     """True while less than ``timeout_s`` passed since a new sample was seen."""
     return now_s - seen_s < timeout_s - EPS_S
+
+
+def is_obeyed(port, seen_s: float, now_s: float, watchdog_s: float) -> bool:
+    """Whether an actuator follows command port ``port`` (a codel's port view) this period:
+    its writer alive and a new sample seen less than ``watchdog_s`` ago."""
+    return port.writer_alive() and is_fresh(seen_s, now_s, watchdog_s)

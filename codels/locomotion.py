@@ -5,10 +5,8 @@ Every 5 ms the ``wheels`` task's cycle codel (:func:`wheel_loops`):
 1. reads the wheel encoders through the platform driver and integrates odometry (differential
    drive, exact arcs, wheel radius ``r`` and half axle ``b`` of the model);
 2. takes the platform speed ``(v, omega)`` to track: the ``Drive`` activity's while it runs,
-   else the ``speed_cmd`` port's while it is fresh (a new sample within ``watchdog_s``, and
-   its writer alive: a commander whose process dies is known by its liveliness token in about
-   10 ms, where the watchdog takes ``watchdog_s``; the watchdog stays for one that hangs),
-   clamped to the limits, and moves the applied set-point ``(v_ref, omega_ref)`` towards it
+   else the ``speed_cmd`` port's while it is fresh (a new sample within ``watchdog_s``) and
+   its writer alive (codels/freshness.py), clamped to the limits, and moves the applied set-point ``(v_ref, omega_ref)`` towards it
    within the acceleration limits (a 120 kg platform accelerated harder makes its wheels slip:
    in the twin, steps of 0.4 m/s put 5-10 % errors on the heading odometry of an arc, 1 m/s^2
    none). Without a fresh command and outside Drive the wheels *halt*: the watchdog and Stop
@@ -27,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-from codels.freshness import NEVER_S, is_fresh, observe
+from codels.freshness import NEVER_S, is_obeyed, observe
 from codels.hardware.faults import call_or_count
 from genomz.model import Throw
 
@@ -115,7 +113,7 @@ def _update_setpoint(ids, port, now_s: float) -> bool:
     ids.speed_cmd_seq, ids.speed_cmd_seen_s = observe(sample, ids.speed_cmd_seq, ids.speed_cmd_seen_s, now_s)
     if ids.drive_active:
         v, omega = ids.drive_v_mps, ids.drive_omega_radps
-    elif port.speed_cmd.writer_alive() and is_fresh(ids.speed_cmd_seen_s, now_s, ids.watchdog_s):
+    elif is_obeyed(port.speed_cmd, ids.speed_cmd_seen_s, now_s, ids.watchdog_s):
         v, omega = sample.value["v_mps"], sample.value["omega_radps"]
     else:
         ids.v_ref_mps = ids.omega_ref_radps = 0.0
