@@ -239,10 +239,9 @@ def table(results: dict) -> str:
 
 
 def _by_process(n: dict) -> str:
-    cpu, sim_s = n.get("cpu_s") or {}, n.get("sim_time_s")
-    if not sim_s or not cpu or any(v is None for v in cpu.values()):
+    if "cpu_over_sim" not in n:  # cpu_figures found no complete CPU figures
         return "-"
-    return ", ".join(f"{k} {v / sim_s:.2f}" for k, v in sorted(cpu.items(), key=lambda kv: -kv[1]))
+    return ", ".join(f"{k} {v / n['sim_time_s']:.2f}" for k, v in sorted(n["cpu_s"].items(), key=lambda kv: -kv[1]))
 
 
 def _pair(stats: dict | None) -> str:
