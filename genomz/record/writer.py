@@ -39,6 +39,9 @@ __all__ = ["Recorder", "RecordingStats", "default_key_exprs", "FLUSH_PERIOD_S"]
 
 FLUSH_PERIOD_S = 0.5
 """The longest a message waits in an open chunk: what a killed recorder loses, at most."""
+BATCH_S = 0.01
+"""The writer sleeps this long after each batch: messages then queue up without waking it one
+by one (a wake-up per message cost more CPU than writing it)."""
 INTERFACE_TIMEOUT_S = 1.0
 """How long the writer waits for a component's ``@interface`` before using a generic schema."""
 _STOP = object()
@@ -166,12 +169,26 @@ class Recorder:
                     break
                 if item is not None:
                     self._write_message(*item)
+                    if self._drain_queue():
+                        break
+                    time.sleep(BATCH_S)
                 if time.monotonic() >= next_flush:
                     self._mcap.flush()
                     next_flush = time.monotonic() + self.flush_period_s
         except BaseException as e:  # reported by stop(); the file keeps what was flushed
             self._error = e
             print(f"genomz record: writer failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+
+    def _drain_queue(self) -> bool:
+        """Write what is queued, without waiting; True if the stop marker came."""
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return False
+            if item is _STOP:
+                return True
+            self._write_message(*item)
 
     def _write_message(self, key: str, data: bytes, arrival_ns: int) -> None:
         channel = self._channels.get(key) or self._open_channel(key)

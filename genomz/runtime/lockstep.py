@@ -130,9 +130,11 @@ class LockstepClock:
             self._cond.notify_all()
 
     def port_changed(self) -> None:
-        """An in port received a sample: it may be what a pending tick waits for."""
+        """An in port received a sample: it may be what a pending tick waits for. With no tick
+        pending, nobody waits for it (the tick's own arrival checks the ports), so no wake-up."""
         with self._cond:
-            self._cond.notify_all()
+            if self._pending is not None:
+                self._cond.notify_all()
 
     def stop(self) -> None:
         with self._cond:
@@ -340,5 +342,7 @@ class ClockMaster:
             return
         with self._cond:
             if tick >= self.tick or (tick == CENSUS_TICK and not self._ticking):
-                self._reports.setdefault(tick, {})[comp] = seqs
-                self._cond.notify_all()
+                reports = self._reports.setdefault(tick, {})
+                reports[comp] = seqs
+                if set(reports) >= set(self.participants):  # the last one: wake the master once
+                    self._cond.notify_all()
