@@ -43,6 +43,9 @@ __all__ = ["LockstepClock", "ClockMaster", "done_key"]
 
 EPS_S = 1e-9
 """Deadlines are sums of periods: compare with this slack."""
+CATCH_UP_POLL_S = 2e-4
+"""How often a tick waiting for in-port samples looks again: samples wake nobody (they wait,
+decoded lazily, in the ports' ring channels) and have nearly always arrived before the tick."""
 CENSUS_TICK = -1
 """The tick the master publishes before tick 0: participants answer with their out seqs."""
 
@@ -121,7 +124,7 @@ class LockstepClock:
                     del self._waiting[task]
                     self._running = task
                     return True
-                self._cond.wait(0.5)
+                self._cond.wait(CATCH_UP_POLL_S if self._pending is not None else 0.5)
             return False
 
     def cycle_done(self, task: str, t_s: float) -> None:
@@ -130,8 +133,8 @@ class LockstepClock:
             self._cond.notify_all()
 
     def port_changed(self) -> None:
-        """An in port received a sample: it may be what a pending tick waits for. With no tick
-        pending, nobody waits for it (the tick's own arrival checks the ports), so no wake-up."""
+        """An in port received its first sample or its writer came or went: a pending tick may
+        wait for it. With no tick pending, nobody waits (the tick's arrival checks the ports)."""
         with self._cond:
             if self._pending is not None:
                 self._cond.notify_all()

@@ -78,6 +78,10 @@ class OutPort:
 class InPort:
     """The reading side: the latest sample of the out port it is connected to.
 
+    Samples wait in the subscriber's ring channel (zenoh's receiving thread puts them there,
+    no Python runs) and are decoded when the port is read: a sample costs no thread wake-up,
+    and one that has arrived is always seen, whichever thread looks first.
+
     Under lockstep the clock *pins* the port at the start of each tick to the sequence number
     its writer reached at the end of the previous tick: ``read()`` then returns that sample,
     even when newer ones have already arrived (see :mod:`genomz.runtime.lockstep`).
@@ -106,21 +110,23 @@ class InPort:
         port = port or self.decl.name
         key = port_key(self._ns, comp, port)
         self.disconnect()
+        subscriber = self._session.declare_subscriber(key, zenoh.handlers.RingChannel(self.HISTORY))
         with self._lock:
             self._history.clear()
             self.remote = f"{comp}/{port}"
-        self._subscriber = self._session.declare_subscriber(key, self._on_sample)
+            self._subscriber = subscriber
         self._writer_alive = True  # until its liveliness token is seen going
         self._liveliness = self._session.liveliness().declare_subscriber(alive_key(self._ns, comp),
                                                                          self._on_liveliness)
         for reply in self._session.get(key, timeout=1.0):
             if reply.ok is not None:
-                self._store(reply.ok.payload.to_bytes(), only_if_empty=True)
+                self._store_initial(reply.ok.payload.to_bytes())
 
     def disconnect(self) -> None:
-        if self._subscriber is not None:
-            self._subscriber.undeclare()
-            self._subscriber = None
+        with self._lock:
+            subscriber, self._subscriber = self._subscriber, None
+        if subscriber is not None:
+            subscriber.undeclare()
         if self._liveliness is not None:
             self._liveliness.undeclare()
             self._liveliness = None
@@ -139,6 +145,7 @@ class InPort:
     def read(self) -> Sample | None:
         """The latest sample (at most the pinned one under lockstep), or None."""
         with self._lock:
+            self._drain()
             if self._pinned is None:
                 return self._history[-1] if self._history else None
             for sample in reversed(self._history):
@@ -148,6 +155,7 @@ class InPort:
 
     def seq_received(self) -> int:
         with self._lock:
+            self._drain()
             return self._history[-1].seq if self._history else 0
 
     def pin(self, seq: int | None) -> None:
@@ -155,18 +163,27 @@ class InPort:
         with self._lock:
             self._pinned = seq
 
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._store(sample.payload.to_bytes())
+    def _drain(self) -> None:
+        """Decode what the ring channel received since the last look (under ``_lock``)."""
+        subscriber = self._subscriber
+        if subscriber is None:
+            return
+        while (sample := subscriber.try_recv()) is not None:
+            self._append(sample.payload.to_bytes())
 
-    def _store(self, data: bytes, only_if_empty: bool = False) -> None:
+    def _append(self, data: bytes) -> None:
         try:
             t, seq, value = unpack_sample(data)
         except (ValueError, TypeError):
             return  # not a sample: ignore rather than hand garbage to a codel
+        self._history.append(Sample(value, t, seq))
+
+    def _store_initial(self, data: bytes) -> None:
+        """The answer of the query made when connecting, unless a published sample came first."""
         with self._lock:
-            if only_if_empty and self._history:
-                return  # the initial query's answer came after a newer published sample
-            self._history.append(Sample(value, t, seq))
+            self._drain()
+            if not self._history:
+                self._append(data)
         if self._on_change:
             self._on_change()
 

@@ -5,10 +5,12 @@ import signal
 import time
 
 from genomz.model import Field, Port
-from genomz.runtime.ports import InPort
+from genomz.runtime.ports import InPort, OutPort
+from genomz.transport import open_session
 from tests.support import DEMO, hosted, unique_ns, wait_for
 
-MOBILE = Port.in_("Mobile", {"position": Field(float), "speed": Field(float)})
+MOBILE_FIELDS = {"position": Field(float), "speed": Field(float)}
+MOBILE = Port.in_("Mobile", MOBILE_FIELDS)
 
 
 def test_the_writer_s_death_is_known_from_its_liveliness_within_a_second():
@@ -27,3 +29,30 @@ def test_the_writer_s_death_is_known_from_its_liveliness_within_a_second():
             assert port.read() is not None  # what it wrote stays readable
         finally:
             port.close()
+
+
+def test_a_reader_that_does_not_read_keeps_the_latest_samples_and_never_holds_up_the_writer():
+    """Samples wait in the reader's ring channel until it reads: a burst of four times what it
+    keeps neither blocks the writer nor hides the newest sample; the oldest are dropped."""
+    ns = unique_ns("ring")
+    writer_session, reader_session = open_session(), open_session()
+    out = OutPort(Port.out("Mobile", MOBILE_FIELDS), writer_session, ns, "w", time.monotonic)
+    port = InPort(MOBILE, reader_session, ns)
+    try:
+        port.connect("w/Mobile")
+        burst = 4 * InPort.HISTORY
+        started = time.monotonic()
+        for i in range(burst):
+            out.write({"position": float(i), "speed": 0.0})
+        print(f"{burst} samples written in {(time.monotonic() - started) * 1e3:.0f} ms, none read")
+        assert wait_for(lambda: port.seq_received() == burst, 5.0)
+        assert port.read().value["position"] == burst - 1
+        port.pin(burst - InPort.HISTORY // 2)
+        assert port.read().seq == burst - InPort.HISTORY // 2  # a pinned read finds what it kept
+        port.pin(1)
+        assert port.read() is None  # the first samples went when the ring was full
+    finally:
+        port.close()
+        out.close()
+        writer_session.close()
+        reader_session.close()
