@@ -25,6 +25,11 @@ The master re-sends the current tick when a participant stays silent for a while
 declared late may have missed it); participants ignore ticks they have already run. A
 participant whose liveliness token goes away once ticking started (its process died) is dropped:
 the others tick on without it, and its in-port readers see its ports go stale.
+
+Threads: no Python callback runs per message. The task that reports a tick last waits for the
+next clock message itself, blocked in the subscriber's ring channel without the GIL; in ports
+decode their samples when read. A message then wakes one thread, where a callback wakes two
+(zenoh hands each message to a Python thread of its own, which then wakes the task).
 """
 
 from __future__ import annotations
@@ -46,6 +51,11 @@ EPS_S = 1e-9
 CATCH_UP_POLL_S = 2e-4
 """How often a tick waiting for in-port samples looks again: samples wake nobody (they wait,
 decoded lazily, in the ports' ring channels) and have nearly always arrived before the tick."""
+TICKS_KEPT = 8
+"""Clock messages a participant keeps unread (the oldest go first): it needs only the newest,
+and a task busy in a long codel must not make the master's re-sends pile up."""
+STOP_WAKE_TIMEOUT_S = 1.0
+"""How long stop() waits for the task blocked on the clock messages to wake and leave."""
 CENSUS_TICK = -1
 """The tick the master publishes before tick 0: participants answer with their out seqs."""
 
@@ -97,7 +107,9 @@ class LockstepClock:
         self._ports = PinnedPorts({})
         self._out_seqs: Callable[[], dict[str, int]] = dict
         self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
-        self._sub = session.declare_subscriber(clock_key(ns), self._on_tick)
+        self._clock_key = clock_key(ns)
+        self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
+        self._receiving = False
 
     def attach(self, periodic_tasks: list[str], ports: Mapping[str, object],
                out_seqs: Callable[[], dict[str, int]]) -> None:
@@ -124,6 +136,9 @@ class LockstepClock:
                     del self._waiting[task]
                     self._running = task
                     return True
+                if self._reported and self._pending is None and not self._receiving:
+                    self._receive_tick()
+                    continue
                 self._cond.wait(CATCH_UP_POLL_S if self._pending is not None else 0.5)
             return False
 
@@ -143,7 +158,10 @@ class LockstepClock:
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
-        self._sub.undeclare()
+            if self._receiving:  # wake it with an empty message (ignored), then let it go
+                self._session.put(self._clock_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+                self._cond.wait_for(lambda: not self._receiving, STOP_WAKE_TIMEOUT_S)
+        self._ticks.undeclare()
         self._done_pub.undeclare()
 
     # -- inside the condition -------------------------------------------------------------
@@ -176,19 +194,33 @@ class LockstepClock:
         self._tick, self._t_s, self._reported = tick, t_s, False
         self._report_if_done()  # nothing due at this tick: report at once
 
-    def _on_tick(self, sample: zenoh.Sample) -> None:
+    def _receive_tick(self) -> None:
+        """Wait for the master's next message, the condition released: the task that reported
+        last does it, so a tick wakes that thread directly (no callback thread in between)."""
+        self._receiving = True
+        self._cond.release()
+        try:
+            sample = self._ticks.recv()  # blocks without the GIL
+        except Exception:  # the subscriber was undeclared: stop() follows
+            sample = None
+        finally:
+            self._cond.acquire()
+            self._receiving = False
+        if sample is not None:
+            self._take_tick(sample)
+        self._cond.notify_all()
+
+    def _take_tick(self, sample: zenoh.Sample) -> None:
         try:
             _, _, body = unpack_sample(sample.payload.to_bytes())
             tick, t_s, seqs = int(body["tick"]), float(body["t_s"]), dict(body.get("seqs") or {})
         except (ValueError, KeyError, TypeError):
             return
-        with self._cond:
-            if tick <= self._tick:
-                if tick == self._tick and self._reported:  # the master missed our report: resend
-                    self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
-                return
-            self._pending = (tick, t_s, seqs)
-            self._cond.notify_all()
+        if tick <= self._tick:
+            if tick == self._tick and self._reported:  # the master missed our report: resend
+                self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
+            return
+        self._pending = (tick, t_s, seqs)
 
 
 class ClockMaster:
