@@ -26,7 +26,7 @@ declared late may have missed it); participants ignore ticks they have already r
 participant whose liveliness token goes away once ticking started (its process died) is dropped:
 the others tick on without it, and its in-port readers see its ports go stale.
 
-Threads: no Python callback runs per message. The task that reports a tick last waits for the
+Threads: a participant runs no Python callback per message. The task that reports a tick last waits for the
 next clock message itself, blocked in the subscriber's ring channel without the GIL; in ports
 decode their samples when read. A message then wakes one thread, where a callback wakes two
 (zenoh hands each message to a Python thread of its own, which then wakes the task).
