@@ -4,8 +4,10 @@
 
 A clock master ticks at 200 Hz (one tick = one 5 ms twin tick) as fast as the components allow,
 while locomotion drives an arc and the arm moves to the writing pose (so that every loop works).
-Rows: one process per component (as a deployment runs them), and all four in one process.
-Real-time factor = simulated time / wall time. Prints one table, then one JSON object.
+Rows: one process per component (as a deployment runs them), all four in one process, and four
+idle components, one process each, whose 5 ms task runs an empty codel: the lockstep's own cost,
+which the last column sets against the first row's tick. Real-time factor = simulated time /
+wall time. Prints one table, then one JSON object.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -31,11 +34,25 @@ COMPONENTS = {"twin": "sim/twin_component.py", "locomotion": "components/locomot
               "arm": "components/arm.py", "force": "components/force.py"}
 
 
-def start(folder: Path, ns: str, groups: dict[str, list[str]]) -> list[subprocess.Popen]:
+IDLE_SPEC = """\
+from genomz.model import Codel, Component, Task
+
+
+def nothing() -> None:
+    pass
+
+
+component = Component(name={name!r}, doc="an idle lockstep participant (benchmarks/h2bis_lockstep.py)",
+                      tasks=[Task("tick", period_s={period_s!r}, cycle=Codel(nothing))])
+"""
+
+
+def start(folder: Path, ns: str, groups: dict[str, list[str]],
+          specs: dict[str, str]) -> list[subprocess.Popen]:
     procs = []
     for name, members in groups.items():
         plan = ProcessPlan(name=name, ns=ns, clock="lockstep",
-                           components=[ComponentPlan(COMPONENTS[m], base=str(ROOT)) for m in members])
+                           components=[ComponentPlan(specs[m], base=str(ROOT)) for m in members])
         path = folder / f"{name}.json"
         path.write_text(plan.to_json())
         procs.append(subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)],
@@ -43,16 +60,19 @@ def start(folder: Path, ns: str, groups: dict[str, list[str]]) -> list[subproces
     return procs
 
 
-def measure(groups: dict[str, list[str]], seconds: float) -> dict:
+def measure(groups: dict[str, list[str]], specs: dict[str, str], seconds: float,
+            set_in_motion: Callable[[dict[str, genomz.ComponentProxy]], None] = lambda proxies: None) -> dict:
+    """Host ``groups`` (process -> components, found in ``specs``), tick them 20 times, call
+    ``set_in_motion`` with their proxies, then time ``seconds`` of simulated time."""
     ns = f"bench_h2bis_{len(groups)}_{int(time.time() * 1e3) % 100000}"
+    names = [n for members in groups.values() for n in members]
     with tempfile.TemporaryDirectory() as folder, genomz.connect(ns=ns) as g:
-        procs = start(Path(folder), ns, groups)
+        procs = start(Path(folder), ns, groups, specs)
         try:
-            proxies = {n: g.component(n, timeout=30) for n in COMPONENTS}
-            master = ClockMaster(g.session, ns, list(COMPONENTS), rate_hz=TICK_HZ).start(ticks=20)
+            proxies = {n: g.component(n, timeout=30) for n in names}
+            master = ClockMaster(g.session, ns, names, rate_hz=TICK_HZ).start(ticks=20)
             master.wait_tick(19, 30)
-            proxies["locomotion"].Drive(v_mps=0.3, omega_radps=0.2, duration_s=seconds, wait=False)
-            proxies["arm"].MoveJoints(q_rad=NOMINAL_WRITING_Q_ARM.tolist(), wait=False)
+            set_in_motion(proxies)
             ticks = int(seconds * TICK_HZ)
             t0 = time.perf_counter()
             master.resume(ticks)
@@ -72,15 +92,38 @@ def measure(groups: dict[str, list[str]], seconds: float) -> dict:
             "rtf": seconds / wall}
 
 
+def drive_and_move(seconds: float) -> Callable[[dict[str, genomz.ComponentProxy]], None]:
+    """Locomotion drives an arc for ``seconds``, the arm moves to the writing pose."""
+    def set_in_motion(proxies: dict[str, genomz.ComponentProxy]) -> None:
+        proxies["locomotion"].Drive(v_mps=0.3, omega_radps=0.2, duration_s=seconds, wait=False)
+        proxies["arm"].MoveJoints(q_rad=NOMINAL_WRITING_Q_ARM.tolist(), wait=False)
+    return set_in_motion
+
+
+def measure_idle(count: int, seconds: float) -> dict:
+    """``count`` idle components, one process each, ticked for ``seconds`` of simulated time."""
+    with tempfile.TemporaryDirectory() as folder:
+        specs = {}
+        for i in range(count):
+            name = f"idle{i}"
+            specs[name] = str(Path(folder) / f"{name}.py")
+            Path(specs[name]).write_text(IDLE_SPEC.format(name=name, period_s=1.0 / TICK_HZ))
+        return measure({n: [n] for n in specs}, specs, seconds)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per row")
     args = parser.parse_args()
-    rows = [("one process each", measure({n: [n] for n in COMPONENTS}, args.seconds)),
-            ("all in one process", measure({"all": list(COMPONENTS)}, args.seconds))]
-    print(f"{'layout':<20} {'ticks/s':>8} {'RTF':>6} {'ms/tick':>8}")
+    moving = drive_and_move(args.seconds)
+    rows = [("one process each", measure({n: [n] for n in COMPONENTS}, COMPONENTS, args.seconds, moving)),
+            ("all in one process", measure({"all": list(COMPONENTS)}, COMPONENTS, args.seconds, moving)),
+            (f"{len(COMPONENTS)} idle components", measure_idle(len(COMPONENTS), args.seconds))]
+    first_ms = 1e3 / rows[0][1]["ticks_per_s"]
+    print(f"{'layout':<20} {'ticks/s':>8} {'RTF':>6} {'ms/tick':>8} {'/ first row':>12}")
     for label, r in rows:
-        print(f"{label:<20} {r['ticks_per_s']:8.0f} {r['rtf']:6.2f} {1e3 / r['ticks_per_s']:8.2f}")
+        ms = 1e3 / r["ticks_per_s"]
+        print(f"{label:<20} {r['ticks_per_s']:8.0f} {r['rtf']:6.2f} {ms:8.2f} {ms / first_ms:12.2f}")
     print(json.dumps({label: {k: round(v, 3) for k, v in r.items()} for label, r in rows}))
 
 
