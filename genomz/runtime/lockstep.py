@@ -26,10 +26,10 @@ declared late may have missed it); participants ignore ticks they have already r
 participant whose liveliness token goes away once ticking started (its process died) is dropped:
 the others tick on without it, and its in-port readers see its ports go stale.
 
-Threads: a participant runs no Python callback per message. The task that reports a tick last waits for the
-next clock message itself, blocked in the subscriber's ring channel without the GIL; in ports
-decode their samples when read. A message then wakes one thread, where a callback wakes two
-(zenoh hands each message to a Python thread of its own, which then wakes the task).
+Threads: a participant runs no Python callback per message. The task that reports a tick last
+waits for the next clock message itself, blocked in the subscriber's ring channel without the
+GIL; in ports decode their samples when read. A message then wakes one thread, where a callback
+wakes two (zenoh hands each message to a Python thread of its own, which then wakes the task).
 """
 
 from __future__ import annotations
@@ -180,7 +180,11 @@ class LockstepClock:
             return
         if set(self._waiting) >= set(self._order) and self._turn() is None:
             self._reported = True
-            self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
+            self._send_report()
+
+    def _send_report(self) -> None:
+        """Tell the master the tick we are at is done, with the out seqs reached."""
+        self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
 
     def _advance_if_ready(self) -> None:
         if self._pending is None or not self._reported:
@@ -218,7 +222,7 @@ class LockstepClock:
             return
         if tick <= self._tick:
             if tick == self._tick and self._reported:  # the master missed our report: resend
-                self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
+                self._send_report()
             return
         self._pending = (tick, t_s, seqs)
 
@@ -342,7 +346,7 @@ class ClockMaster:
         with self._cond:
             while not self._stop.is_set():
                 got = self._reports.get(tick, {})
-                if set(got) >= set(self.participants):
+                if self._all_reported(got):
                     for comp, seqs in self._reports.pop(tick).items():
                         self._seqs.update({f"{comp}/{p}": s for p, s in seqs.items()})
                     return True
@@ -354,6 +358,10 @@ class ClockMaster:
                     self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
                 self._pub.put(data)
         return False
+
+    def _all_reported(self, reports: Mapping[str, dict]) -> bool:
+        """Whether ``reports`` (component -> seqs) holds every participant's (under ``_cond``)."""
+        return set(reports) >= set(self.participants)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         """A participant's token went away while ticking: tick on without it."""
@@ -379,5 +387,5 @@ class ClockMaster:
             if tick >= self.tick or (tick == CENSUS_TICK and not self._ticking):
                 reports = self._reports.setdefault(tick, {})
                 reports[comp] = seqs
-                if set(reports) >= set(self.participants):  # the last one: wake the master once
+                if self._all_reported(reports):  # the last one: wake the master once
                     self._cond.notify_all()
