@@ -106,3 +106,45 @@ def test_a_participant_that_dies_is_dropped_and_the_others_tick_on(tmp_path):
                 if p.poll() is None:
                     p.kill()
                 p.wait(10)
+
+
+HARD_OF_HEARING = """
+import sys, zenoh
+from genomz.runtime.lockstep import done_key
+from genomz.transport import alive_key, clock_key, open_session, unpack_sample
+from genomz.types import encode
+ns = sys.argv[1]
+session = open_session()
+token = session.liveliness().declare_token(alive_key(ns, "deaf"))
+ticks = session.declare_subscriber(clock_key(ns), zenoh.handlers.FifoChannel(64))
+copies = {}
+print("ready", flush=True)
+while True:
+    _, tick, _ = unpack_sample(ticks.recv().payload.to_bytes())
+    copies[tick] = copies.get(tick, 0) + 1
+    if copies[tick] == 2:  # deaf to the first copy of every tick
+        session.put(done_key(ns, "deaf"), encode({"tick": tick, "seqs": {}}))
+    if tick == 2:
+        break
+token.undeclare(); ticks.undeclare(); session.close()
+"""
+
+
+def test_the_master_sends_a_tick_again_to_a_participant_that_missed_it():
+    ns = unique_ns("lockstep_resend")
+    proc = subprocess.Popen([sys.executable, "-c", HARD_OF_HEARING, ns], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    with genomz.connect(ns=ns) as g:
+        master = None
+        try:
+            assert proc.stdout.readline().strip() == "ready"
+            started = time.monotonic()
+            master = ClockMaster(g.session, ns, ["deaf"], rate_hz=200).start(ticks=2)
+            assert master.wait_tick(1, timeout_s=20), "the master did not send the ticks again"
+            # the census and ticks 0 and 1 each went through only on their second copy
+            assert time.monotonic() - started >= 3 * ClockMaster.RESEND_AFTER_S
+        finally:
+            if master is not None:
+                master.stop()
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(10)
