@@ -1,6 +1,6 @@
 """The mission "Go to the blackboard and write" on the twin, measured (issue 9). Not a test.
 
-    .venv/bin/python benchmarks/mission.py [--runs 50] [--message LAAS] [--parts nominal,mc,anomalies,ablation]
+    .venv/bin/python benchmarks/mission.py [--runs 50] [--message LAAS] [--parts nominal,mc,anomalies,ablation,cores]
                                            [--out DIR [--resume]]
 
 A Monte Carlo series takes about a minute and a half per run here; one cut short is continued
@@ -25,6 +25,11 @@ under ``--out``; its ``summary.json`` gives the figures (codels/mission/figures.
     [19] at each contact, ``v / (n^T C n)`` (N·s, restitution 0) with the measured contact speed
     and configuration: the twin's joints are velocity-servoed constraints, rigid at these
     forces, so its measured peak is the board's c v + k v T and does not see the arm's inertia.
+(e) cores (not in the default parts): the nominal mission with the whole deployment confined to
+    1, 2, ... of this machine's cores (``sched_setaffinity``, inherited by every process): wall
+    time over simulated time per core count and the speed-up over one core, i.e. how far the
+    wall time is bound by the CPU rather than by the lockstep's round trips; and whether each
+    run's figures are those of the run on every core (lockstep: they must be).
 
 Prints one table; its last line is one JSON object with every figure.
 """
@@ -58,14 +63,17 @@ ABLATION_METRICS = {"manipulability": [("min_manipulability_after_move", "higher
                     "board_distance": [("min_board_distance_writing_m", "higher")]}
 
 
-def launch(folder: Path, name: str, overrides: list[str], kill: tuple[str, float] | None = None) -> dict:
-    """One launch; its summary (plus exit code and launcher wall time)."""
+def launch(folder: Path, name: str, overrides: list[str], kill: tuple[str, float] | None = None,
+           cpus: set[int] | None = None) -> dict:
+    """One launch; its summary (plus exit code and launcher wall time). ``cpus``: the cores the
+    launcher and every process it starts may run on (default: all of this process's)."""
     run_dir = folder / name
     command = [sys.executable, "-m", "genomz.cli", "launch", str(DEPLOYMENT), "--run-dir", str(run_dir),
                "--set", f"namespace=bench_{os.getpid()}_{name}"] + [a for o in overrides for a in ("--set", o)]
     started = time.monotonic()
     with open(folder / f"{name}.out", "w") as out:
-        proc = subprocess.Popen(command, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(command, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+                                preexec_fn=None if cpus is None else lambda: os.sched_setaffinity(0, cpus))
         try:
             if kill is not None:
                 _kill_later(proc, run_dir, folder / f"{name}.out", *kill)
@@ -207,6 +215,27 @@ def ablation(folder: Path, message: str, baseline: dict) -> dict:
     return out
 
 
+# -- (e) cores ---------------------------------------------------------------------------------------------
+FIGURES_OF_A_RUN = ("outcome", "peak_force_over_fstar", "force_rms_error_n", "path_error_rms_mm", "path_error_max_mm",
+                    "min_manipulability", "min_board_distance_m", "contacts", "sim_time_s")
+
+
+def cores(folder: Path, message: str, baseline: dict) -> dict:
+    """The nominal on 1 .. CORES of the cores this process may use (``baseline``: on all)."""
+    allowed = sorted(os.sched_getaffinity(0))
+    out = {}
+    for n in range(1, len(allowed)):
+        s = launch(folder, f"cores{n}", message_args(message), cpus=set(allowed[:n]))
+        out[n] = s
+        print(f"  cores {n}: wall/sim {s.get('wall_over_sim')}, cpu/sim {s.get('cpu_over_sim')}", file=sys.stderr, flush=True)
+    out[len(allowed)] = baseline
+    one = out[1].get("wall_time_s")
+    return {n: {"wall_over_sim": s.get("wall_over_sim"), "cpu_over_sim": s.get("cpu_over_sim"),
+                "speed_up_over_one_core": round(one / s["wall_time_s"], 2) if one and s.get("wall_time_s") else None,
+                "same_figures_as_all_cores": all(s.get(k) == baseline.get(k) for k in FIGURES_OF_A_RUN)}
+            for n, s in out.items()}
+
+
 # -- the table ----------------------------------------------------------------------------------------------
 def table(results: dict) -> str:
     rows = [("part", "figure", "value", "goal")]
@@ -234,6 +263,10 @@ def table(results: dict) -> str:
     for name, a in (results.get("ablation") or {}).items():
         rows.append(("ablation", name, f"on {a['on']} / off {a['off']}",
                      f"{a['better']} with it: {'yes' if a['improves'] else 'no'}"))
+    for n, c in (results.get("cores") or {}).items():
+        rows.append(("cores", f"{n} core{'s' if n > 1 else ''}: wall / sim, CPU / sim",
+                     f"{c['wall_over_sim']}, {c['cpu_over_sim']}: {c['speed_up_over_one_core']} x one core's speed"
+                     f"{'' if c['same_figures_as_all_cores'] else ' (figures differ!)'}", "wall <= sim / 3"))
     widths = [min(max(len(str(r[i])) for r in rows), 110) for i in range(4)]
     return "\n".join("  ".join(str(c)[:110].ljust(w) for c, w in zip(r, widths)) for r in rows)
 
@@ -265,7 +298,7 @@ def main() -> None:
     folder.mkdir(parents=True, exist_ok=True)
     print(f"runs in {folder}", file=sys.stderr, flush=True)
     results: dict = {"folder": str(folder)}
-    if "nominal" in parts or "ablation" in parts:
+    if parts & {"nominal", "ablation", "cores"}:
         results["nominal"] = launch(folder, "nominal", message_args(args.message))
         results["nominal"].pop("transitions", None)
     if "mc" in parts:
@@ -275,6 +308,8 @@ def main() -> None:
         results["anomalies"] = anomalies(folder, args.anomaly_message)
     if "ablation" in parts:
         results["ablation"] = ablation(folder, args.message, results["nominal"])
+    if "cores" in parts:
+        results["cores"] = cores(folder, args.message, results["nominal"])
     print(table(results))
     print(json.dumps(results, default=str))
 
