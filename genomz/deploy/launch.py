@@ -10,6 +10,7 @@ also die with the launcher (PR_SET_PDEATHSIG), so no process is ever left behind
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import dataclasses
 import json
@@ -29,6 +30,7 @@ import genomz
 from genomz.client import Client, NoAnswer, RemoteError
 from genomz.deploy.model import Deployment, ProcessSpec
 from genomz.deploy.network import free_port, member_settings, router_settings
+from genomz.deploy.progress import ProgressPrinter
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from genomz.transport import ZenohSettings, open_session
@@ -353,9 +355,10 @@ class Launcher:
         started = time.monotonic()
         try:
             reply = proxy.call(service, wait=False, **m.args)
-            self._start_clock()  # in lockstep, the mission is queued before tick 0: same run every time
-            outcome = (reply.wait(timeout=m.timeout_s, on_progress=self._raise_if_stopped)
-                       if isinstance(reply, genomz.Request) else reply)
+            with self._progress_printer():
+                self._start_clock()  # in lockstep, the mission is queued before tick 0: same run every time
+                outcome = (reply.wait(timeout=m.timeout_s, on_progress=self._raise_if_stopped)
+                           if isinstance(reply, genomz.Request) else reply)
         except RemoteError as e:
             self.mission_outcome = {"status": "error", "exception": e.name, "detail": e.detail}
             self._say(f"mission failed after {time.monotonic() - started:.1f} s: {e}")
@@ -367,6 +370,13 @@ class Launcher:
         self.mission_outcome = {"status": "done", "output": outcome}
         self._say(f"mission done in {time.monotonic() - started:.1f} s: {outcome}")
         return EXIT_OK
+
+    def _progress_printer(self) -> contextlib.AbstractContextManager:
+        """Progress lines while the mission runs (``[mission] progress``), or nothing."""
+        m = self.d.mission
+        if m is None or m.progress is None or self.client is None:
+            return contextlib.nullcontext()
+        return ProgressPrinter(self.client, m.progress, self._say, simulated=self.d.clock == "lockstep")
 
     def _raise_if_stopped(self, _status: dict) -> None:
         """While the mission runs: a SIGTERM stops the run as Ctrl-C does (a launcher in the

@@ -19,7 +19,7 @@ from genomz.model import Component, DeclarationError
 from genomz.runtime.drivers import driver_choices
 from genomz.runtime.loader import load_component
 from genomz.runtime.scheduling import check_priority
-from genomz.types import ValidationError
+from genomz.types import ValidationError, fields_of
 
 __all__ = [
     "Deployment", "ProcessSpec", "ComponentSpec", "ZenohSpec", "MissionSpec", "RecordSpec",
@@ -78,6 +78,16 @@ class MissionSpec:
     call: str
     args: dict[str, Any] = field(default_factory=dict)
     timeout_s: float | None = None
+    progress: ProgressSpec | None = None
+
+
+@dataclass
+class ProgressSpec:
+    """``[mission] progress``: while the mission runs, the launcher prints a line each time one
+    of ``fields`` of out port ``port`` (``COMPONENT/PORT``, a struct) changes."""
+
+    port: str
+    fields: list[str]
 
 
 @dataclass
@@ -208,6 +218,12 @@ class _Reader:
             names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
             raise self.fail(path + [key], f"expected {_toml_kind(names)}, got {value!r}")
         return value
+
+
+def _did_you_mean(name: str, choices: list[str]) -> str:
+    """' (did you mean 'x'?)' for the closest of ``choices``, or nothing."""
+    close = difflib.get_close_matches(name, choices, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def _toml_kind(python_names: str) -> str:
@@ -360,9 +376,7 @@ def _processes(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> l
         comps = r.get(t, path, "components", list)
         for c in comps:
             if c not in components:
-                hint = difflib.get_close_matches(str(c), components, n=1)
-                raise r.fail(path + ["components"], f"unknown component {c!r}"
-                             + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+                raise r.fail(path + ["components"], f"unknown component {c!r}" + _did_you_mean(str(c), list(components)))
             if c in placed:
                 raise r.fail(path + ["components"], f"component {c!r} is already in process {placed[c]!r}")
             placed[c] = name
@@ -444,7 +458,7 @@ def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Mis
     if m is None:
         return None
     path = ["mission"]
-    r.known(m, path, ("call", "args", "timeout_s"))
+    r.known(m, path, ("call", "args", "timeout_s", "progress"))
     call = r.get(m, path, "call", str)
     comp, _, service = call.partition(".")
     if comp not in components:
@@ -454,16 +468,41 @@ def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Mis
     try:
         s = decl.service(service)
     except KeyError:
-        hint = difflib.get_close_matches(service, [x.name for x in decl.services], n=1)
         raise r.fail(path + ["call"], f"{comp} has no service {service!r}"
-                     + (f" (did you mean {hint[0]!r}?)" if hint else "")) from None
+                     + _did_you_mean(service, [x.name for x in decl.services])) from None
     args = r.get(m, path, "args", dict, {})
     try:
         decl.inputs_of(s).validate(args, "")
     except ValidationError as e:
         raise r.fail(path + ["args"] + ([e.path] if e.path else []), e.reason) from e
     timeout = r.get(m, path, "timeout_s", float, None)
-    return MissionSpec(call, args, timeout)
+    return MissionSpec(call, args, timeout, _progress(m, r, components))
+
+
+def _progress(m: dict, r: _Reader, components: dict[str, ComponentSpec]) -> ProgressSpec | None:
+    p = r.get(m, ["mission"], "progress", dict, None)
+    if p is None:
+        return None
+    path = ["mission", "progress"]
+    r.known(p, path, ("port", "fields"))
+    name = r.get(p, path, "port", str)
+    comp, _, port = name.partition("/")
+    if comp not in components:
+        raise r.fail(path + ["port"], f"unknown component {comp!r} (expected COMPONENT/PORT)"
+                     + _did_you_mean(comp, list(components)))
+    decl = components[comp].declaration
+    assert decl is not None
+    outs = [x.name for x in decl.ports if x.direction == "out"]
+    if port not in outs:
+        raise r.fail(path + ["port"], f"{comp} has no out port {port!r}" + _did_you_mean(port, outs))
+    known = list(fields_of(decl.port(port).type))
+    fields = r.get(p, path, "fields", list)
+    for i, f in enumerate(fields):
+        if f not in known:
+            raise r.fail(path + ["fields", str(i)], f"{name} has no field {f!r}" + _did_you_mean(str(f), known))
+    if not fields:
+        raise r.fail(path + ["fields"], "name at least one field to show")
+    return ProgressSpec(name, list(fields))
 
 
 def _report(raw: dict, r: _Reader) -> str | None:

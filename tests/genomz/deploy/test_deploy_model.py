@@ -31,6 +31,8 @@ CASES = [
     ("unknown_after.toml", "process.0.after", "nobody", "unknown process 'nobody'"),
     ("bad_param.toml", "component.demo.params.speed", "params", "expected a number"),
     ("bad_mission.toml", "mission.call", "GotoPositon", "demo has no service 'GotoPositon' (did you mean 'GotoPosition'?)"),
+    ("bad_progress_port.toml", "mission.progress.port", "progress", "demo has no out port 'Mobil' (did you mean 'Mobile'?)"),
+    ("bad_progress_field.toml", "mission.progress.fields.0", "progress", "demo/Mobile has no field 'postion' (did you mean 'position'?)"),
 ]
 
 

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -90,6 +91,19 @@ def test_up_mission_down_in_after_order_with_nothing_left(tmp_path):
     cpu = s["cpu_while_running"]
     assert set(cpu["cpu_s"]) == {"first", "second", "launcher"} and cpu["wall_s"] > 0.0
     assert all(0.0 <= used <= 2 * cpu["wall_s"] + 0.1 for used in cpu["cpu_s"].values())
+
+
+def test_mission_progress_prints_a_line_each_time_a_chosen_field_changes(tmp_path):
+    path = write(tmp_path, "d.toml", TWO_PROCESSES.format(ns=f"launch_progress_{os.getpid()}"))
+    out = launch(path, tmp_path / "run", "--set", "component.demo.params.speed=0.5",
+                 "--set", 'mission.progress={"port": "demo/Mobile", "fields": ["position"]}')
+    assert out.returncode == 0, out.stdout + out.stderr
+    lines = re.findall(r"^ +([0-9.]+) s: position ([0-9.e-]+)$", out.stdout, re.MULTILINE)
+    positions = [float(p) for _, p in lines]
+    assert len(positions) >= 5, out.stdout  # 0.2 m at 0.5 m/s, a sample every 10 ms
+    assert positions == sorted(positions) and len(set(positions)) == len(positions)  # changes only
+    assert 0.0 <= positions[0] < positions[-1] <= 0.2
+    assert out.stdout.index(lines[0][1]) < out.stdout.index("mission done")
 
 
 def test_cpu_time_counts_what_a_process_burnt_and_nothing_once_it_is_gone():
