@@ -11,6 +11,7 @@ since the printer started; in real time the stamp is wall time too and only the 
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any, Callable
@@ -20,8 +21,11 @@ from genomz.deploy.model import ProgressSpec
 
 __all__ = ["ProgressPrinter"]
 
-POLL_S = 0.5
+POLL_S = 0.1
 """How often the printing thread looks whether it should stop, when no sample comes."""
+LINGER_S = 0.3
+"""How long it goes on after the mission's reply: a sample written just before the reply may
+still be on its way (the last mode, typically)."""
 
 
 class ProgressPrinter:
@@ -33,7 +37,7 @@ class ProgressPrinter:
         self._fields = spec.fields
         self._say = say
         self._simulated = simulated
-        self._stop = threading.Event()
+        self._stop_at = math.inf
         self._thread = threading.Thread(target=self._run, name="progress", daemon=True)
         self._started = time.monotonic()
 
@@ -44,19 +48,19 @@ class ProgressPrinter:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
-        self._stop.set()
-        self._thread.join(2 * POLL_S + 1)
+        self._stop_at = time.monotonic() + LINGER_S
+        self._thread.join(LINGER_S + POLL_S + 1)
         self._reader.close()
 
     def _run(self) -> None:
         shown: tuple | None = None
-        while not self._stop.is_set():
+        while time.monotonic() < self._stop_at:
             for sample in self._reader.samples(timeout=POLL_S):
                 values = self._values(sample.value)
                 if values != shown:
                     shown = values
                     self._say(self.line(sample.timestamp, time.monotonic() - self._started, values))
-                if self._stop.is_set():
+                if time.monotonic() >= self._stop_at:
                     return
 
     def _values(self, value: Any) -> tuple:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -38,7 +39,8 @@ class Launch:
         self.started = time.monotonic()
 
     def output(self) -> str:
-        self.out.flush()
+        if not self.out.closed:  # closed once the launch was waited for or stopped
+            self.out.flush()
         return (self.run_dir.parent / "launch.out").read_text()
 
     def wait(self, timeout_s: float = LAUNCH_TIMEOUT_S) -> int:
@@ -105,6 +107,9 @@ def test_the_nominal_mission_writes_its_message_within_the_issues_figures(tmp_pa
     assert s["sim_time_s"] > 20.0 and s["wall_time_s"] > 0.0
     for picture in ("mission.png", "written.png", "session.mcap"):
         assert (launch.run_dir / picture).stat().st_size > 10_000
+    progress = re.findall(r"^ +[0-9.]+ s simulated, +[0-9.]+ s wall: mode (\w+), stroke (\d+)$", launch.output(), re.M)
+    assert [(t["from"], t["stroke"]) for t in s["transitions"]] == [(m, int(k)) for m, k in progress[:-1]]
+    assert progress[-1][0] == "NORMAL_STOP"  # a line at each transition, as it happened
 
 
 def test_a_board_30_cm_farther_than_believed_stops_with_no_contact_in_the_window(tmp_path):
