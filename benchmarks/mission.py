@@ -26,10 +26,11 @@ under ``--out``; its ``summary.json`` gives the figures (codels/mission/figures.
     and configuration: the twin's joints are velocity-servoed constraints, rigid at these
     forces, so its measured peak is the board's c v + k v T and does not see the arm's inertia.
 (e) cores (not in the default parts): the nominal mission with the whole deployment confined to
-    1, 2, ... of this machine's cores (``sched_setaffinity``, inherited by every process): wall
-    time over simulated time per core count and the speed-up over one core, i.e. how far the
-    wall time is bound by the CPU rather than by the lockstep's round trips; and whether each
-    run's figures are those of the run on every core (lockstep: they must be).
+    1, 2, ... of this machine's cores (``sched_setaffinity``, inherited by every process), and
+    on all of them with and without the deployment's ``[cpus]`` placement: wall time over
+    simulated time, CPU over simulated time, and the speed-up over one core, i.e. how far the
+    wall time is bound by the CPU and what pinning gains; and whether each run's figures are
+    those of the pinned run (lockstep: they must be).
 
 Prints one table; its last line is one JSON object with every figure.
 """
@@ -221,19 +222,20 @@ FIGURES_OF_A_RUN = ("outcome", "peak_force_over_fstar", "force_rms_error_n", "pa
 
 
 def cores(folder: Path, message: str, baseline: dict) -> dict:
-    """The nominal on 1 .. CORES of the cores this process may use (``baseline``: on all)."""
+    """The nominal on 1 .. CORES of the cores this process may use, and on all of them without
+    the deployment's ``[cpus]`` placement (``baseline``: on all, with it)."""
     allowed = sorted(os.sched_getaffinity(0))
-    out = {}
+    runs = {}
     for n in range(1, len(allowed)):
-        s = launch(folder, f"cores{n}", message_args(message), cpus=set(allowed[:n]))
-        out[n] = s
-        print(f"  cores {n}: wall/sim {s.get('wall_over_sim')}, cpu/sim {s.get('cpu_over_sim')}", file=sys.stderr, flush=True)
-    out[len(allowed)] = baseline
-    one = out[1].get("wall_time_s")
-    return {n: {"wall_over_sim": s.get("wall_over_sim"), "cpu_over_sim": s.get("cpu_over_sim"),
-                "speed_up_over_one_core": round(one / s["wall_time_s"], 2) if one and s.get("wall_time_s") else None,
-                "same_figures_as_all_cores": all(s.get(k) == baseline.get(k) for k in FIGURES_OF_A_RUN)}
-            for n, s in out.items()}
+        runs[f"{n} core{'s' if n > 1 else ''}"] = launch(folder, f"cores{n}", message_args(message),
+                                                         cpus=set(allowed[:n]))
+    runs[f"{len(allowed)} cores, nothing pinned"] = launch(folder, "cores_unpinned", message_args(message) + ["cpus={}"])
+    runs[f"{len(allowed)} cores, pinned as [cpus] says"] = baseline
+    one = runs["1 core"].get("wall_time_s") if len(allowed) > 1 else baseline.get("wall_time_s")
+    return {label: {"wall_over_sim": s.get("wall_over_sim"), "cpu_over_sim": s.get("cpu_over_sim"),
+                    "speed_up_over_one_core": round(one / s["wall_time_s"], 2) if one and s.get("wall_time_s") else None,
+                    "same_figures_as_pinned": all(s.get(k) == baseline.get(k) for k in FIGURES_OF_A_RUN)}
+            for label, s in runs.items()}
 
 
 # -- the table ----------------------------------------------------------------------------------------------
@@ -263,10 +265,10 @@ def table(results: dict) -> str:
     for name, a in (results.get("ablation") or {}).items():
         rows.append(("ablation", name, f"on {a['on']} / off {a['off']}",
                      f"{a['better']} with it: {'yes' if a['improves'] else 'no'}"))
-    for n, c in (results.get("cores") or {}).items():
-        rows.append(("cores", f"{n} core{'s' if n > 1 else ''}: wall / sim, CPU / sim",
+    for label, c in (results.get("cores") or {}).items():
+        rows.append(("cores", f"{label}: wall / sim, CPU / sim",
                      f"{c['wall_over_sim']}, {c['cpu_over_sim']}: {c['speed_up_over_one_core']} x one core's speed"
-                     f"{'' if c['same_figures_as_all_cores'] else ' (figures differ!)'}", "wall <= sim / 3"))
+                     f"{'' if c['same_figures_as_pinned'] else ' (figures differ!)'}", "wall <= sim / 3"))
     widths = [min(max(len(str(r[i])) for r in rows), 110) for i in range(4)]
     return "\n".join("  ".join(str(c)[:110].ljust(w) for c, w in zip(r, widths)) for r in rows)
 

@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Callable, TextIO
 
 import zenoh
 
@@ -70,6 +70,49 @@ def _die_with_parent() -> None:
         pass
 
 
+class CpuPlacement:
+    """Which cores each process, the launcher and the recorder run on (``[cpus]``).
+
+    The placement is the one the deployment gives for the number of cores this launcher may use
+    (``sched_getaffinity``), its core numbers being indices among those; with none for that
+    number, nothing is pinned. A process the placement does not name may use every core, even
+    when the launcher, whose mask children inherit, is pinned."""
+
+    def __init__(self, d: Deployment, usable: list[int] | None = None):
+        self.usable = sorted(os.sched_getaffinity(0)) if usable is None else usable
+        self.counts = sorted(d.cpus)
+        self.cores = {name: [self.usable[i] for i in indices]
+                      for name, indices in d.cpus.get(len(self.usable), {}).items()}
+
+    def of(self, name: str) -> set[int]:
+        """The cores ``name`` (a process, ``launcher`` or ``recorder``) may run on."""
+        return set(self.cores.get(name, self.usable))
+
+    def preexec(self, name: str) -> Callable[[], None]:
+        """The child's set-up before exec: die with the launcher, run on its cores."""
+        cores = self.of(name)
+
+        def set_up() -> None:
+            _die_with_parent()
+            os.sched_setaffinity(0, cores)
+        return set_up
+
+    def pin_launcher(self) -> None:
+        """Pin the calling thread, before it starts any other (they inherit its mask)."""
+        if "launcher" in self.cores:
+            os.sched_setaffinity(0, self.of("launcher"))
+
+    def text(self) -> str | None:
+        """The placement in words, or None when the deployment has none."""
+        if not self.counts:
+            return None
+        counts = ", ".join(map(str, self.counts))
+        if not self.cores:
+            return f"cpus: nothing pinned ({len(self.usable)} usable cores; placements for {counts})"
+        pins = ", ".join(f"{n} {','.join(map(str, c))}" for n, c in self.cores.items())
+        return f"cpus (the placement for {len(self.usable)} cores): {pins}"
+
+
 @dataclass
 class Running:
     spec: ProcessSpec
@@ -104,6 +147,7 @@ class Launcher:
         self.recorder: subprocess.Popen | None = None
         self.router_port: int | None = None
         self.mission_outcome: dict | None = None
+        self.cpus = CpuPlacement(d)
         self._cpu_marks: list[tuple[float, dict[str, tuple[int, float | None]]]] = []
         """(wall time, each process's (pid, CPU time)) when the clock started and when the run stopped."""
 
@@ -113,6 +157,7 @@ class Launcher:
         (self.run_dir / "deployment.toml").write_text(self.d.text)
         code = EXIT_OK
         previous = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
+        self.cpus.pin_launcher()  # first: the threads started from now on inherit its cores
         try:
             self._start_network()
             self._start_recorder()  # first: components that come up later learn its subscriptions as they join
@@ -196,7 +241,7 @@ class Launcher:
         r.log = open(r.log_file, "a", buffering=1)
         r.proc = subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(r.plan_file)],
                                   stdout=r.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                  preexec_fn=_die_with_parent)
+                                  preexec_fn=self.cpus.preexec(r.spec.name))
         r.pids.append(r.proc.pid)
         r.status = "running"
 
@@ -269,6 +314,9 @@ class Launcher:
                   f"{'router' if self.d.zenoh.router else 'peers on loopback'}; logs in {self.run_dir}")
         for row in rows:
             self._say("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)))
+        placement = self.cpus.text()
+        if placement:
+            self._say("  " + placement)
 
     # -- recording, clock, mission --------------------------------------------------------
     def _start_recorder(self) -> None:
@@ -284,7 +332,7 @@ class Launcher:
             [sys.executable, "-m", "genomz.cli", "record", "-o", str(path), "--ns", self.d.namespace,
              "--deployment", str(self.run_dir / "deployment.toml"), *rec.topics],
             stdout=self.recorder_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            env=self._client_env(), preexec_fn=_die_with_parent)
+            env=self._client_env(), preexec_fn=self.cpus.preexec("recorder"))
         deadline = time.monotonic() + self.alive_timeout_s
         while "recording " not in log_file.read_text():
             if self.recorder.poll() is not None or time.monotonic() > deadline:
@@ -448,6 +496,7 @@ class Launcher:
                           for n, r in self.running.items()},
             "ticks": self.master.tick if self.master else None,
             "cpu_while_running": self._cpu_while_running(),
+            "cpus": {"usable": self.cpus.usable, "pinned": self.cpus.cores},
         }
         path = self.run_dir / "launch.json"
         path.write_text(json.dumps(summary, indent=1, default=str))

@@ -114,6 +114,9 @@ class Deployment:
     """A module whose ``report(run_dir, deployment, outcome)`` runs after the deployment stopped."""
     realtime_priority: int | None = None
     """``clock.priority``: SCHED_FIFO priority of every periodic exec task (realtime clock)."""
+    cpus: dict[int, dict[str, list[int]]] = field(default_factory=dict)
+    """``[cpus]``: for a machine with that many usable cores, the cores (indices among the
+    usable ones) each named process, the ``launcher`` and the ``recorder`` are pinned to."""
 
     @property
     def base(self) -> Path:
@@ -234,7 +237,9 @@ def _toml_kind(python_names: str) -> str:
 
 # -- loading ------------------------------------------------------------------------------
 
-TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record", "report")
+TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record", "report", "cpus")
+PINNED_HELPERS = ("launcher", "recorder")
+"""What ``[cpus]`` may pin besides the processes: the launcher (with the clock master) and the recorder."""
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> Deployment:
@@ -292,7 +297,35 @@ def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
     mission = _mission(raw, r, components)
     record = _record(raw, r)
     return Deployment(file, text, ns, clock, rate, pace, zenoh, processes, components, mission, record,
-                      _report(raw, r), priority)
+                      _report(raw, r), priority, _cpus(raw, r, processes, record))
+
+
+def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
+          record: RecordSpec | None) -> dict[int, dict[str, list[int]]]:
+    """``[cpus]``: ``N = { name = [core, ...], ... }`` per count of usable cores ``N``."""
+    table = r.get(raw, [], "cpus", dict, {})
+    names = [p.name for p in processes] + [h for h in PINNED_HELPERS if h != "recorder" or record]
+    clash = [h for h in PINNED_HELPERS if h in {p.name for p in processes}]
+    if table and clash:
+        raise r.fail(["cpus"], f"a process is named {clash[0]!r}: in [cpus] that name means the {clash[0]}")
+    out: dict[int, dict[str, list[int]]] = {}
+    for key, placement in table.items():
+        path = ["cpus", key]
+        if not (key.isdigit() and int(key) >= 1):
+            raise r.fail(path, f"expected a number of cores (1, 2, ...), got {key!r}")
+        count = int(key)
+        if not isinstance(placement, dict):
+            raise r.fail(path, "expected a table: name = [core, ...]")
+        out[count] = {}
+        for name, cores in placement.items():
+            if name not in names:
+                raise r.fail(path + [name], f"unknown process {name!r}"
+                             + (_did_you_mean(name, names) or f" (one of {', '.join(names)})"))
+            cores = r.get(placement, path, name, list)
+            if not cores or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < count for c in cores):
+                raise r.fail(path + [name], f"expected cores among 0..{count - 1} (a {count}-core machine), got {cores!r}")
+            out[count][name] = sorted(set(cores))
+    return out
 
 
 def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int | None]:

@@ -32,6 +32,9 @@ CASES = [
     ("bad_param.toml", "component.demo.params.speed", "params", "expected a number"),
     ("bad_mission.toml", "mission.call", "GotoPositon", "demo has no service 'GotoPositon' (did you mean 'GotoPosition'?)"),
     ("bad_progress_port.toml", "mission.progress.port", "progress", "demo has no out port 'Mobil' (did you mean 'Mobile'?)"),
+    ("bad_cpus_core.toml", "cpus.2.p", "p = [2]", "expected cores among 0..1 (a 2-core machine), got [2]"),
+    ("bad_cpus_name.toml", "cpus.2.motoin", "motoin", "unknown process 'motoin' (did you mean 'motion'?)"),
+    ("bad_cpus_count.toml", "cpus.two", "two", "expected a number of cores (1, 2, ...), got 'two'"),
     ("bad_progress_field.toml", "mission.progress.fields.0", "progress", "demo/Mobile has no field 'postion' (did you mean 'position'?)"),
 ]
 

@@ -150,6 +150,31 @@ def test_sigterm_during_a_mission_stops_the_run_at_once_and_keeps_the_summary(tm
     assert_all_gone(s)
 
 
+def cores_of(pid: int) -> set[frozenset[int]]:
+    """The CPU masks of every thread of process ``pid`` (Linux)."""
+    return {frozenset(os.sched_getaffinity(int(task.name))) for task in Path(f"/proc/{pid}/task").iterdir()}
+
+
+def test_cpus_pins_the_named_processes_and_the_launcher_and_leaves_the_others_every_core(tmp_path):
+    usable = sorted(os.sched_getaffinity(0))
+    n = len(usable)
+    text = TWO_PROCESSES.format(ns=f"launch_cpus_{os.getpid()}").split("[mission]")[0]
+    path = write(tmp_path, "d.toml", text + f"[cpus]\n{n} = {{ first = [{n - 1}], launcher = [0] }}\n"
+                                           f"{n + 1} = {{ second = [{n}] }}\n")
+    proc = start_launch(path, tmp_path / "run")
+    try:
+        assert wait_for((tmp_path / "run" / "status.json").exists, 30)
+        pids = {name: p["pid"] for name, p in json.loads((tmp_path / "run" / "status.json").read_text()).items()}
+        assert cores_of(pids["first"]) == {frozenset({usable[-1]})}
+        assert cores_of(pids["second"]) == {frozenset(usable)}  # not named: every core, though the launcher is pinned
+        assert cores_of(proc.pid) == {frozenset({usable[0]})}
+    finally:
+        out = stop_launch(proc)
+    assert f"cpus (the placement for {n} cores): first {usable[-1]}, launcher {usable[0]}" in out
+    assert summary(tmp_path / "run")["cpus"] == {"usable": usable, "pinned": {"first": [usable[-1]],
+                                                                            "launcher": [usable[0]]}}
+
+
 def test_a_component_that_never_comes_up_fails_the_launch_with_its_name(tmp_path):
     path = write(tmp_path, "d.toml", f"""
 namespace = "launch_never_{os.getpid()}"
