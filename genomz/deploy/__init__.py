@@ -25,7 +25,8 @@ def _check(args: argparse.Namespace) -> int:
         return 2
     procs = ", ".join(f"{p.name}[{' '.join(p.components)}]" for p in d.start_order())
     print(f"{args.file}: ok — namespace {d.namespace}, clock {d.clock_text()}, processes {procs}"
-          + (f", mission {d.mission.call}" if d.mission else ""))
+          + (f", mission {d.mission.call}" if d.mission else "")
+          + (f", cpu placements for {', '.join(map(str, sorted(d.cpus)))} cores" if d.cpus else ""))
     return 0
 
 

@@ -71,6 +71,16 @@ def test_check_verb_exit_codes_and_message():
     good = subprocess.run([sys.executable, "-m", "genomz.cli", "check", "deploy/demo.toml"],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert good.returncode == 0 and "ok" in good.stdout
+    pinned = subprocess.run([sys.executable, "-m", "genomz.cli", "check", "deploy/blackboard.toml"],
+                            cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert pinned.returncode == 0 and pinned.stdout.rstrip().endswith(", cpu placements for 2 cores")
+
+
+def test_the_blackboard_placement_puts_the_twin_apart_and_set_removes_it():
+    d = load(ROOT / "deploy" / "blackboard.toml")
+    together = {core: sorted(n for n, cores in d.cpus[2].items() if core in cores) for core in (0, 1)}
+    assert together == {0: ["locomotion", "recorder", "twin"], 1: ["arm", "force", "launcher", "supervisor"]}
+    assert load(ROOT / "deploy" / "blackboard.toml", ["cpus={}"]).cpus == {}
 
 
 def test_set_overrides_any_key_with_json_values():
