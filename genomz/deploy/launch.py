@@ -28,7 +28,7 @@ import zenoh
 
 import genomz
 from genomz.client import Client, NoAnswer, RemoteError
-from genomz.deploy.model import Deployment, ProcessSpec
+from genomz.deploy.model import Deployment, ProcessSpec, ProgressSpec
 from genomz.deploy.network import free_port, member_settings, router_settings
 from genomz.deploy.progress import ProgressPrinter
 from genomz.runtime.lockstep import ClockMaster
@@ -403,7 +403,7 @@ class Launcher:
         started = time.monotonic()
         try:
             reply = proxy.call(service, wait=False, **m.args)
-            with self._progress_printer():
+            with self._progress_printer(m.progress):
                 self._start_clock()  # in lockstep, the mission is queued before tick 0: same run every time
                 outcome = (reply.wait(timeout=m.timeout_s, on_progress=self._raise_if_stopped)
                            if isinstance(reply, genomz.Request) else reply)
@@ -419,12 +419,12 @@ class Launcher:
         self._say(f"mission done in {time.monotonic() - started:.1f} s: {outcome}")
         return EXIT_OK
 
-    def _progress_printer(self) -> contextlib.AbstractContextManager:
+    def _progress_printer(self, progress: ProgressSpec | None) -> contextlib.AbstractContextManager:
         """Progress lines while the mission runs (``[mission] progress``), or nothing."""
-        m = self.d.mission
-        if m is None or m.progress is None or self.client is None:
+        if progress is None:
             return contextlib.nullcontext()
-        return ProgressPrinter(self.client, m.progress, self._say, simulated=self.d.clock == "lockstep")
+        assert self.client is not None
+        return ProgressPrinter(self.client, progress, self._say, simulated=self.d.clock == "lockstep")
 
     def _raise_if_stopped(self, _status: dict) -> None:
         """While the mission runs: a SIGTERM stops the run as Ctrl-C does (a launcher in the

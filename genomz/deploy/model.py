@@ -22,7 +22,7 @@ from genomz.runtime.scheduling import check_priority
 from genomz.types import ValidationError, fields_of
 
 __all__ = [
-    "Deployment", "ProcessSpec", "ComponentSpec", "ZenohSpec", "MissionSpec", "RecordSpec",
+    "Deployment", "ProcessSpec", "ComponentSpec", "ZenohSpec", "MissionSpec", "ProgressSpec", "RecordSpec",
     "DeploymentError", "load", "apply_override", "RESTART_POLICIES",
 ]
 
@@ -317,7 +317,7 @@ def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
         if not isinstance(placement, dict):
             raise r.fail(path, "expected a table: name = [core, ...]")
         out[count] = {}
-        for name, cores in placement.items():
+        for name in placement:
             if name not in names:
                 raise r.fail(path + [name], f"unknown process {name!r}"
                              + (_did_you_mean(name, names) or f" (one of {', '.join(names)})"))
@@ -494,10 +494,7 @@ def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Mis
     r.known(m, path, ("call", "args", "timeout_s", "progress"))
     call = r.get(m, path, "call", str)
     comp, _, service = call.partition(".")
-    if comp not in components:
-        raise r.fail(path + ["call"], f"unknown component {comp!r}")
-    decl = components[comp].declaration
-    assert decl is not None
+    decl = _declaration_of(comp, components, r, path + ["call"], f"unknown component {comp!r}")
     try:
         s = decl.service(service)
     except KeyError:
@@ -512,6 +509,16 @@ def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Mis
     return MissionSpec(call, args, timeout, _progress(m, r, components))
 
 
+def _declaration_of(comp: str, components: dict[str, ComponentSpec], r: _Reader, path: list[Any],
+                    unknown: str) -> Component:
+    """The loaded declaration of component ``comp``; refused at ``path`` with ``unknown``."""
+    if comp not in components:
+        raise r.fail(path, unknown)
+    decl = components[comp].declaration
+    assert decl is not None
+    return decl
+
+
 def _progress(m: dict, r: _Reader, components: dict[str, ComponentSpec]) -> ProgressSpec | None:
     p = r.get(m, ["mission"], "progress", dict, None)
     if p is None:
@@ -520,11 +527,8 @@ def _progress(m: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Prog
     r.known(p, path, ("port", "fields"))
     name = r.get(p, path, "port", str)
     comp, _, port = name.partition("/")
-    if comp not in components:
-        raise r.fail(path + ["port"], f"unknown component {comp!r} (expected COMPONENT/PORT)"
-                     + _did_you_mean(comp, list(components)))
-    decl = components[comp].declaration
-    assert decl is not None
+    decl = _declaration_of(comp, components, r, path + ["port"], f"unknown component {comp!r} (expected "
+                           f"COMPONENT/PORT)" + _did_you_mean(comp, list(components)))
     outs = [x.name for x in decl.ports if x.direction == "out"]
     if port not in outs:
         raise r.fail(path + ["port"], f"{comp} has no out port {port!r}" + _did_you_mean(port, outs))

@@ -39,7 +39,8 @@ class ProgressPrinter:
         self._simulated = simulated
         self._stop_at = math.inf
         self._thread = threading.Thread(target=self._run, name="progress", daemon=True)
-        self._started = time.monotonic()
+        self._started = math.nan
+        """When the printer was entered (monotonic, s)."""
 
     def __enter__(self) -> "ProgressPrinter":
         self._started = time.monotonic()
