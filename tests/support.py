@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -27,6 +28,12 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0, every_s: fl
             return True
         time.sleep(every_s)
     return predicate()
+
+
+def cpu_latency_now_us() -> int:
+    """The CPU latency bound Linux applies now: the smallest request held (/dev/cpu_dma_latency)."""
+    with open("/dev/cpu_dma_latency", "rb") as f:
+        return struct.unpack("i", f.read(4))[0]
 
 
 def unique_ns(prefix: str) -> str:

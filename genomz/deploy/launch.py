@@ -33,6 +33,7 @@ from genomz.deploy.network import free_port, member_settings, router_settings
 from genomz.deploy.progress import ProgressPrinter
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.runtime.scheduling import CpuLatencyRequest
 from genomz.transport import ZenohSettings, open_session
 
 __all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LAUNCH_FAILED"]
@@ -148,6 +149,7 @@ class Launcher:
         self.router_port: int | None = None
         self.mission_outcome: dict | None = None
         self.cpus = CpuPlacement(d)
+        self.cpu_latency: CpuLatencyRequest | None = None
         self._cpu_marks: list[tuple[float, dict[str, tuple[int, float | None]]]] = []
         """(wall time, each process's (pid, CPU time)) when the clock started and when the run stopped."""
 
@@ -158,6 +160,8 @@ class Launcher:
         code = EXIT_OK
         previous = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
         self.cpus.pin_launcher()  # first: the threads started from now on inherit its cores
+        if self.d.cpu_latency_us is not None:
+            self.cpu_latency = CpuLatencyRequest(self.d.cpu_latency_us)
         try:
             self._start_network()
             self._start_recorder()  # first: components that come up later learn its subscriptions as they join
@@ -181,6 +185,8 @@ class Launcher:
                 self._shutdown()
                 self._write_summary(code)
             finally:
+                if self.cpu_latency:
+                    self.cpu_latency.close()
                 signal.signal(signal.SIGTERM, previous)
                 signal.signal(signal.SIGINT, previous_int)
         self._run_report()
@@ -317,6 +323,8 @@ class Launcher:
         placement = self.cpus.text()
         if placement:
             self._say("  " + placement)
+        if self.cpu_latency:
+            self._say("  cpu latency: " + self.cpu_latency.text)
 
     # -- recording, clock, mission --------------------------------------------------------
     def _start_recorder(self) -> None:
@@ -497,6 +505,7 @@ class Launcher:
             "ticks": self.master.tick if self.master else None,
             "cpu_while_running": self._cpu_while_running(),
             "cpus": {"usable": self.cpus.usable, "pinned": self.cpus.cores},
+            "cpu_latency": self.cpu_latency.text if self.cpu_latency else None,
         }
         path = self.run_dir / "launch.json"
         path.write_text(json.dumps(summary, indent=1, default=str))

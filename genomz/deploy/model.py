@@ -117,6 +117,9 @@ class Deployment:
     cpus: dict[int, dict[str, list[int]]] = field(default_factory=dict)
     """``[cpus]``: for a machine with that many usable cores, the cores (indices among the
     usable ones) each named process, the ``launcher`` and the ``recorder`` are pinned to."""
+    cpu_latency_us: int | None = None
+    """``clock.cpu_latency_us``: the longest wake-up from idle the CPUs may take while the
+    deployment runs (Linux's CPU latency QoS, held by the launcher); None: no request."""
 
     @property
     def base(self) -> Path:
@@ -238,6 +241,8 @@ def _toml_kind(python_names: str) -> str:
 # -- loading ------------------------------------------------------------------------------
 
 TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record", "report", "cpus")
+MAX_CPU_LATENCY_US = 2_000_000_000
+"""The largest CPU latency request Linux takes (its default: no constraint)."""
 PINNED_HELPERS = ("launcher", "recorder")
 """What ``[cpus]`` may pin besides the processes: the launcher (with the clock master) and the recorder."""
 
@@ -261,8 +266,9 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Deployment:
 
 
 def apply_override(raw: dict, override: str, r: _Reader | None = None) -> None:
-    """``a.b.c=value``: set a key, the value read as JSON when it parses, else as a string.
-    ``process.NAME.key`` addresses a process by name."""
+    """``a.b.c=value``: set a key, the value read as JSON when it parses, else as a string;
+    ``null`` removes the key (its default applies). ``process.NAME.key`` addresses a process by
+    name."""
     key, sep, text = override.partition("=")
     if not sep or not key.strip():
         raise DeploymentError("--set", None, override, "expected key=value")
@@ -282,7 +288,10 @@ def apply_override(raw: dict, override: str, r: _Reader | None = None) -> None:
         node = node.setdefault(part, {})
         if not isinstance(node, (dict, list)):
             raise DeploymentError("--set", None, key, f"{'.'.join(parts[:i + 1])} is not a table")
-    node[parts[-1]] = value
+    if value is None:
+        node.pop(parts[-1], None)
+    else:
+        node[parts[-1]] = value
 
 
 def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
@@ -290,14 +299,14 @@ def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
     ns = r.get(raw, [], "namespace", str, "h2bis")
     if not re.fullmatch(r"[A-Za-z0-9_\-]+", ns):
         raise r.fail(["namespace"], "expected letters, digits, - and _ only")
-    clock, rate, pace, priority = _clock(raw, r)
+    clock, rate, pace, priority, cpu_latency = _clock(raw, r)
     components = _components(raw, r, file.parent)
     processes = _processes(raw, r, components)
     zenoh = _zenoh(raw, r)
     mission = _mission(raw, r, components)
     record = _record(raw, r)
     return Deployment(file, text, ns, clock, rate, pace, zenoh, processes, components, mission, record,
-                      _report(raw, r), priority, _cpus(raw, r, processes, record))
+                      _report(raw, r), priority, _cpus(raw, r, processes, record), cpu_latency)
 
 
 def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
@@ -328,9 +337,9 @@ def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
     return out
 
 
-def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int | None]:
+def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int | None, int | None]:
     c = r.get(raw, [], "clock", dict, {"mode": "realtime"})
-    r.known(c, ["clock"], ("mode", "rate_hz", "pace", "priority"))
+    r.known(c, ["clock"], ("mode", "rate_hz", "pace", "priority", "cpu_latency_us"))
     mode = r.get(c, ["clock"], "mode", str, "realtime")
     if mode not in ("realtime", "lockstep"):
         raise r.fail(["clock", "mode"], f"expected realtime or lockstep, got {mode!r}")
@@ -347,7 +356,11 @@ def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int 
         check_priority(priority)
     except ValueError as e:
         raise r.fail(["clock", "priority"], str(e)) from None
-    return mode, rate, pace, priority
+    cpu_latency = r.get(c, ["clock"], "cpu_latency_us", int, None)
+    if cpu_latency is not None and not 0 <= cpu_latency <= MAX_CPU_LATENCY_US:
+        raise r.fail(["clock", "cpu_latency_us"],
+                     f"expected a wake-up latency in [0, {MAX_CPU_LATENCY_US}] µs, got {cpu_latency}")
+    return mode, rate, pace, priority, cpu_latency
 
 
 def _components(raw: dict, r: _Reader, base: Path) -> dict[str, ComponentSpec]:

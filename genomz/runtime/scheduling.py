@@ -1,4 +1,5 @@
-"""Exec-task threads on Linux's realtime scheduler (SCHED_FIFO), when a deployment asks for it.
+"""Exec-task threads on Linux's realtime scheduler (SCHED_FIFO), and the CPUs kept awake, when a
+deployment asks for them.
 
 On a loaded machine a normal (CFS) thread woken at its deadline can wait behind other processes
 for several milliseconds: start lateness, then overruns. A SCHED_FIFO thread preempts every
@@ -6,17 +7,28 @@ normal thread at once, and the kernel gives it no timer slack. Setting it needs 
 CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority; refused, the task runs on the normal
 scheduler and its state says why. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by
 default) keeps a runaway codel from locking a core for good.
+
+An idle CPU sleeps in an idle state, and waking it takes time: in a virtual machine, whose idle
+CPU is halted and handed back to the host, tens of microseconds for every wake-up, paid again
+in cold caches. A lockstep deployment wakes every process at every tick, so much of it is
+wake-ups. ``CpuLatencyRequest`` is Linux's CPU latency QoS (``/dev/cpu_dma_latency``, as
+cyclictest uses it): while held, no CPU enters an idle state slower to leave than the bound,
+and 0 keeps them polling. The kernel drops the request when the file is closed, the holder's
+death included. Opening it needs root; refused, nothing changes and the request says why.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 
-__all__ = ["MIN_PRIORITY", "MAX_PRIORITY", "NORMAL", "check_priority", "use_fifo"]
+__all__ = ["MIN_PRIORITY", "MAX_PRIORITY", "NORMAL", "CPU_LATENCY_DEVICE", "CpuLatencyRequest",
+           "check_priority", "use_fifo"]
 
 MIN_PRIORITY, MAX_PRIORITY = 1, 99
 NORMAL = "other"
 """The scheduling of a task left on the normal scheduler (Linux's SCHED_OTHER)."""
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
 
 
 def check_priority(priority: object) -> int | None:
@@ -38,3 +50,44 @@ def use_fifo(priority: int | None) -> str:
     except OSError as e:
         return f"{NORMAL} (fifo:{priority} refused: {e.strerror or e})"
     return f"fifo:{priority}"
+
+
+class CpuLatencyRequest:
+    """Hold every CPU's wake-up latency at most ``latency_us`` (µs) until ``close()``.
+
+    ``held`` says whether the kernel took the request; ``text`` says it in words, with the
+    reason when refused (no such device, not root)."""
+
+    def __init__(self, latency_us: int, device: str = CPU_LATENCY_DEVICE):
+        self.latency_us = latency_us
+        self.device = device
+        self._fd: int | None = None
+        try:
+            fd = os.open(device, os.O_WRONLY)
+        except OSError as e:
+            self.text = f"not held ({device}: {e.strerror or e})"
+            return
+        try:
+            os.write(fd, struct.pack("i", latency_us))  # the device takes a native 32-bit int
+        except OSError as e:
+            os.close(fd)
+            self.text = f"not held ({device}: {e.strerror or e})"
+            return
+        self._fd = fd
+        self.text = f"held at {latency_us} µs ({device})"
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def close(self) -> None:
+        """Give the request back (the CPUs may sleep deeply again)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> "CpuLatencyRequest":
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()

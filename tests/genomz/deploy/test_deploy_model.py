@@ -24,6 +24,7 @@ CASES = [
     ("duplicate_placement.toml", "process.1.components", None, "component 'demo' is already in process 'p'"),
     ("bad_rate.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got 0.0"),
     ("bad_priority.toml", "clock.priority", "priority", "expected a SCHED_FIFO priority in [1, 99], got 100"),
+    ("bad_cpu_latency.toml", "clock.cpu_latency_us", "cpu_latency_us", "expected a wake-up latency in [0, 2000000000] µs, got -1"),
     ("lockstep_priority.toml", "clock.priority", "priority", 'a SCHED_FIFO priority is for mode = "realtime"'),
     ("bad_period.toml", "component.bad_period.spec", "spec", "period_s must be > 0"),
     ("unknown_driver.toml", "component.driven.drivers.motor", "drivers", "unknown driver 'warp' for motor (one of fake, noisy, stuck)"),
@@ -81,6 +82,12 @@ def test_the_blackboard_placement_puts_the_twin_apart_and_set_removes_it():
     together = {core: sorted(n for n, cores in d.cpus[2].items() if core in cores) for core in (0, 1)}
     assert together == {0: ["locomotion", "recorder", "twin"], 1: ["arm", "force", "launcher", "supervisor"]}
     assert load(ROOT / "deploy" / "blackboard.toml", ["cpus={}"]).cpus == {}
+
+
+def test_blackboard_holds_the_cpus_awake_and_set_null_gives_the_default_back():
+    assert load(ROOT / "deploy" / "blackboard.toml").cpu_latency_us == 0
+    d = load(ROOT / "deploy" / "blackboard.toml", ["clock.cpu_latency_us=null"])
+    assert d.cpu_latency_us is None and d.clock == "lockstep" and d.rate_hz == 200.0
 
 
 def test_set_overrides_any_key_with_json_values():

@@ -14,7 +14,8 @@ import pytest
 from mcap.reader import make_reader
 
 import genomz
-from tests.support import ROOT, wait_for
+from genomz.runtime.scheduling import CPU_LATENCY_DEVICE
+from tests.support import ROOT, cpu_latency_now_us, wait_for
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
 
@@ -173,6 +174,22 @@ def test_cpus_pins_the_named_processes_and_the_launcher_and_leaves_the_others_ev
     assert f"cpus (the placement for {n} cores): first {usable[-1]}, launcher {usable[0]}" in out
     assert summary(tmp_path / "run")["cpus"] == {"usable": usable, "pinned": {"first": [usable[-1]],
                                                                             "launcher": [usable[0]]}}
+
+
+@pytest.mark.skipif(not os.access(CPU_LATENCY_DEVICE, os.W_OK), reason=f"{CPU_LATENCY_DEVICE} needs root")
+def test_the_launcher_holds_the_cpu_latency_asked_for_while_it_runs_and_gives_it_back(tmp_path):
+    text = TWO_PROCESSES.format(ns=f"launch_latency_{os.getpid()}").split("[mission]")[0]
+    path = write(tmp_path, "d.toml", 'clock = { mode = "lockstep", cpu_latency_us = 0 }\n' + text)
+    before = cpu_latency_now_us()
+    proc = start_launch(path, tmp_path / "run")
+    try:
+        assert wait_for((tmp_path / "run" / "status.json").exists, 30)
+        assert cpu_latency_now_us() == 0
+    finally:
+        out = stop_launch(proc)
+    assert cpu_latency_now_us() == before
+    assert f"cpu latency: held at 0 µs ({CPU_LATENCY_DEVICE})" in out
+    assert summary(tmp_path / "run")["cpu_latency"] == f"held at 0 µs ({CPU_LATENCY_DEVICE})"
 
 
 def test_a_component_that_never_comes_up_fails_the_launch_with_its_name(tmp_path):

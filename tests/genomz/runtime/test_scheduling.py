@@ -1,4 +1,5 @@
-"""SCHED_FIFO exec tasks: asked for by ``realtime_priority``, checked against the kernel."""
+"""SCHED_FIFO exec tasks: asked for by ``realtime_priority``, checked against the kernel; the CPU
+latency request, read back from the kernel."""
 
 import os
 import subprocess
@@ -10,8 +11,8 @@ import pytest
 
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
-from genomz.runtime.scheduling import check_priority, use_fifo
-from tests.support import DEMO, ROOT, hosted, unique_ns
+from genomz.runtime.scheduling import CPU_LATENCY_DEVICE, CpuLatencyRequest, check_priority, use_fifo
+from tests.support import DEMO, ROOT, cpu_latency_now_us, hosted, unique_ns
 
 
 def fifo_allowed_here(priority: int) -> bool:
@@ -83,3 +84,20 @@ def test_genomz_run_refuses_a_bad_priority_before_hosting():
     r = subprocess.run([sys.executable, "-m", "genomz.cli", "run", DEMO, "--ns", unique_ns("fifo_bad"),
                         "--priority", "0"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--priority: expected a SCHED_FIFO priority in [1, 99], got 0" in r.stderr
+
+
+@pytest.mark.skipif(not os.access(CPU_LATENCY_DEVICE, os.W_OK), reason=f"{CPU_LATENCY_DEVICE} needs root")
+def test_a_cpu_latency_request_binds_the_kernel_while_held_and_not_after():
+    before = cpu_latency_now_us()
+    with CpuLatencyRequest(0) as request:
+        assert request.held and request.text == f"held at 0 µs ({CPU_LATENCY_DEVICE})"
+        assert cpu_latency_now_us() == 0
+    assert not request.held
+    assert cpu_latency_now_us() == before
+
+
+def test_a_cpu_latency_request_without_the_device_holds_nothing_and_says_why(tmp_path):
+    request = CpuLatencyRequest(0, device=str(tmp_path / "cpu_dma_latency"))
+    assert not request.held
+    assert request.text == f"not held ({tmp_path / 'cpu_dma_latency'}: No such file or directory)"
+    request.close()  # nothing to give back: no error
