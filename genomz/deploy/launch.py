@@ -15,6 +15,7 @@ import ctypes
 import dataclasses
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -31,6 +32,10 @@ from genomz.client import Client, NoAnswer, RemoteError
 from genomz.deploy.model import Deployment, ProcessSpec, ProgressSpec
 from genomz.deploy.network import free_port, member_settings, router_settings
 from genomz.deploy.progress import ProgressPrinter
+from genomz.record.layout import META_DEPLOYMENT
+from genomz.record.tap import TAP_SUFFIX, Tap, merge_taps
+from genomz.record.writer import default_key_exprs
+from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from genomz.runtime.scheduling import CpuLatencyRequest
@@ -47,6 +52,8 @@ GRACE_S = 3.0
 BACKOFF_S = (0.5, 1.0, 2.0, 4.0)
 RECORDER_DRAIN_S = 0.3
 """Time given to the recorder for the messages still travelling to it when the run ends."""
+LAUNCHER_HOST = "127.0.0.1"
+"""A process of this ``host`` runs beside the launcher; 127.0.0.x others stand in for other hosts."""
 
 
 class LaunchError(RuntimeError):
@@ -146,10 +153,14 @@ class Launcher:
         self.client: Client | None = None
         self.master: ClockMaster | None = None
         self.recorder: subprocess.Popen | None = None
+        self.tap: Tap | None = None
+        """The launcher's own tap (the clock's ticks), when the processes record through taps."""
         self.router_port: int | None = None
         self.mission_outcome: dict | None = None
         self.cpus = CpuPlacement(d)
         self.cpu_latency: CpuLatencyRequest | None = None
+        self.clock_link = new_link_address() if d.clock == "lockstep" else None
+        """Where the clock master and the processes of the launcher's host exchange ticks."""
         self._cpu_marks: list[tuple[float, dict[str, tuple[int, float | None]]]] = []
         """(wall time, each process's (pid, CPU time)) when the clock started and when the run stopped."""
 
@@ -234,6 +245,8 @@ class Launcher:
     def _prepare(self, spec: ProcessSpec) -> Running:
         plan = ProcessPlan(
             name=spec.name, ns=self.d.namespace, clock=self.d.clock, realtime_priority=self.d.realtime_priority,
+            clock_link=self.clock_link if spec.host == LAUNCHER_HOST else None,  # others stand in for hosts
+            tap={"path": str(self._tap_path(spec.name)), "key_exprs": self.d.record.topics} if self.tap else None,
             zenoh=dataclasses.asdict(self._settings_for(spec)),
             components=[ComponentPlan(spec=c.spec, base=str(self.d.base.resolve()), params=c.params,
                                       connections=c.connections, drivers=c.drivers)
@@ -328,12 +341,17 @@ class Launcher:
 
     # -- recording, clock, mission --------------------------------------------------------
     def _start_recorder(self) -> None:
-        """Record in a process of its own: in the launcher it would take the GIL from the clock
-        master at every message (measured: the mission ran 35 % slower)."""
+        """Through taps, merged at the end; or in a process of its own that subscribes (in the
+        launcher it would take the GIL from the clock master at every message: measured, the
+        mission ran 35 % slower)."""
         rec = self.d.record
         if rec is None or not rec.enabled:
             return
         path = self.run_dir / rec.path
+        if not rec.by_subscriber:
+            self.tap = Tap(self._tap_path("launcher"), rec.topics)
+            self._say(f"recording to {path} (each process taps what it publishes; merged at the end)")
+            return
         log_file = self.run_dir / "recorder.log"
         self.recorder_log = open(log_file, "w", buffering=1)
         self.recorder = subprocess.Popen(
@@ -374,6 +392,30 @@ class Launcher:
                 self.recorder.wait()
         self.recorder_log.close()
 
+    def _tap_path(self, name: str) -> Path:
+        return self.run_dir / f"{name}{TAP_SUFFIX}"
+
+    def _merge_taps(self) -> None:
+        """Every process has stopped (its tap closed or cut short): one MCAP file of them all."""
+        if self.tap is None:
+            return
+        self.tap.close()
+        rec = self.d.record
+        assert rec is not None
+        taps = [t for t in [self.tap.path, *(self._tap_path(n) for n in self.running)] if t.exists()]
+        path = self.run_dir / rec.path
+        try:
+            stats = merge_taps(taps, path, self.d.namespace, rec.topics or default_key_exprs(self.d.namespace),
+                               metadata={META_DEPLOYMENT: {"path": str(self.run_dir / "deployment.toml"),
+                                                           "text": self.d.text}},
+                               command=shlex.join(["genomz", *sys.argv[1:]]))
+        except (OSError, ValueError) as e:
+            self._say(f"recording: merging the taps into {path} failed ({e}); they stay in {self.run_dir}")
+            return
+        for t in taps:
+            t.unlink()
+        self._say(f"recorded {stats.total} messages on {len(stats.messages)} channels into {path}")
+
     def _mark_cpu(self) -> None:
         pids = {n: r.proc.pid for n, r in self.running.items() if r.proc is not None}
         if self.recorder is not None:
@@ -400,7 +442,8 @@ class Launcher:
             return
         assert self.client is not None and self.d.rate_hz
         self.master = ClockMaster(self.client.session, self.d.namespace, list(self.d.components),
-                                  self.d.rate_hz, pace=self.d.pace, log=self._say).start()
+                                  self.d.rate_hz, pace=self.d.pace, log=self._say, link=self.clock_link,
+                                  tap=self.tap).start()
 
     def _run_mission(self) -> int:
         m = self.d.mission
@@ -461,6 +504,7 @@ class Launcher:
         self._kill_components()
         self._terminate_stragglers()
         self._stop_recorder()  # last: what the components sent before they went is still in flight to it
+        self._merge_taps()
         if self.client is not None:
             self.client.close()
         if self.router is not None:

@@ -90,11 +90,22 @@ class ProgressSpec:
     fields: list[str]
 
 
+RECORD_MODES = ("taps", "subscriber")
+
+
 @dataclass
 class RecordSpec:
     enabled: bool = True
     path: str = "session.mcap"
     topics: list[str] = field(default_factory=list)
+    mode: str = "taps"
+    """``taps``: every process records what it publishes, merged at the end (genomz.record.tap);
+    ``subscriber``: a recorder process subscribes to the namespace, as ``genomz record`` does
+    (it also records what publishers outside the deployment send)."""
+
+    @property
+    def by_subscriber(self) -> bool:
+        return self.enabled and self.mode == "subscriber"
 
 
 @dataclass
@@ -244,7 +255,8 @@ TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record
 MAX_CPU_LATENCY_US = 2_000_000_000
 """The largest CPU latency request Linux takes (its default: no constraint)."""
 PINNED_HELPERS = ("launcher", "recorder")
-"""What ``[cpus]`` may pin besides the processes: the launcher (with the clock master) and the recorder."""
+"""What ``[cpus]`` may pin besides the processes: the launcher (with the clock master) and the
+recorder (``[record] mode = "subscriber"``)."""
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> Deployment:
@@ -313,7 +325,8 @@ def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
           record: RecordSpec | None) -> dict[int, dict[str, list[int]]]:
     """``[cpus]``: ``N = { name = [core, ...], ... }`` per count of usable cores ``N``."""
     table = r.get(raw, [], "cpus", dict, {})
-    names = [p.name for p in processes] + [h for h in PINNED_HELPERS if h != "recorder" or record]
+    names = [p.name for p in processes] + [h for h in PINNED_HELPERS
+                                           if h != "recorder" or (record and record.by_subscriber)]
     clash = [h for h in PINNED_HELPERS if h in {p.name for p in processes}]
     if table and clash:
         raise r.fail(["cpus"], f"a process is named {clash[0]!r}: in [cpus] that name means the {clash[0]}")
@@ -577,6 +590,9 @@ def _record(raw: dict, r: _Reader) -> RecordSpec | None:
     if rec is None:
         return None
     path = ["record"]
-    r.known(rec, path, ("enabled", "path", "topics"))
+    r.known(rec, path, ("enabled", "path", "topics", "mode"))
+    mode = r.get(rec, path, "mode", str, "taps")
+    if mode not in RECORD_MODES:
+        raise r.fail(path + ["mode"], f"expected {' or '.join(RECORD_MODES)}, got {mode!r}")
     return RecordSpec(r.get(rec, path, "enabled", bool, True), r.get(rec, path, "path", str, "session.mcap"),
-                      r.get(rec, path, "topics", list, []))
+                      r.get(rec, path, "topics", list, []), mode)

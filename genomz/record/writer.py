@@ -23,7 +23,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import mcap.writer
 import zenoh
@@ -35,7 +35,7 @@ from genomz.record.layout import (
 )
 from genomz.transport import ZenohSettings, clock_key, default_ns, interface_key, open_session
 
-__all__ = ["Recorder", "RecordingStats", "default_key_exprs", "FLUSH_PERIOD_S"]
+__all__ = ["Recorder", "SessionWriter", "RecordingStats", "default_key_exprs", "FLUSH_PERIOD_S"]
 
 FLUSH_PERIOD_S = 0.5
 """The longest a message waits in an open chunk: what a killed recorder loses, at most."""
@@ -73,6 +73,98 @@ class _Channel:
     count: int = 0
 
 
+class SessionWriter:
+    """The MCAP file of a recording: channels, schemas and metadata (DESIGN §8), messages as
+    they are given. The recorder feeds it from zenoh; :mod:`genomz.record.tap` from taps.
+
+    ``find_interfaces(selector)`` is asked, once per component, for the declaration of a
+    component whose port or trace comes before its interface was given (None: a generic schema).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], ns: str, key_exprs: Sequence[str],
+                 metadata: Mapping[str, Mapping[str, str]] | None = None, command: str = "",
+                 find_interfaces: Callable[[str], list[dict]] | None = None):
+        self.path = os.fspath(path)
+        self.ns = ns
+        self._find_interfaces = find_interfaces
+        self._channels: dict[str, _Channel] = {}
+        self._schemas: dict[str, int] = {}
+        self._interfaces: dict[str, dict | None] = {}
+        self._last_log_ns = 0
+        self._file = open(self.path, "wb")
+        self._mcap = mcap.writer.Writer(self._file)
+        self._mcap.start(library=f"genomz {genomz.__version__}")
+        self._mcap.add_metadata(META_RECORDING, {
+            "genomz_version": genomz.__version__, "command": command, "ns": ns,
+            "key_exprs": json.dumps(list(key_exprs)),
+            "started_at": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
+        })
+        for name, data in (metadata or {}).items():
+            self._mcap.add_metadata(name, dict(data))
+
+    @property
+    def stats(self) -> RecordingStats:
+        channels = list(self._channels.values())
+        return RecordingStats({c.info.key: c.count for c in channels},
+                              {c.info.key: c.gaps.missing for c in channels})
+
+    def write(self, key: str, data: bytes, arrival_ns: int) -> None:
+        channel = self._channels.get(key) or self._open_channel(key)
+        stamp = sample_stamp(data)
+        # arrival stamps taken on several threads may come a few µs out of order
+        log_ns = self._last_log_ns = max(arrival_ns, self._last_log_ns)
+        publish_ns, seq = log_ns, 0
+        if stamp is not None:
+            publish_ns, seq = max(0, round(stamp[0] * 1e9)), stamp[1]
+            channel.gaps.observe(seq)
+        channel.count += 1
+        self._mcap.add_message(channel.id, log_time=log_ns, data=data, publish_time=publish_ns,
+                               sequence=seq & 0xFFFFFFFF)
+
+    def flush(self) -> None:
+        """Close the chunk in progress: what was written survives a kill from now on."""
+        self._mcap.flush()
+
+    def finish(self) -> RecordingStats:
+        """The gaps and the summary; the file closed."""
+        stats = self.stats
+        self._mcap.add_metadata(META_GAPS, {topic: str(n) for topic, n in stats.gaps.items()})
+        self._mcap.finish()
+        self._file.close()
+        return stats
+
+    def add_interfaces(self, ns: str, interfaces: list[dict]) -> None:
+        """Keep them by the component's key (a reply to ``<ns>/*/@interface`` may come on that
+        wildcard key: the name inside is what counts), each written once as metadata."""
+        for interface in interfaces:
+            key = interface_key(ns, str(interface.get("name", "")))
+            if self._interfaces.get(key) is None:
+                self._interfaces[key] = interface
+                self._mcap.add_metadata(META_INTERFACE, interface_metadata(ns, interface))
+
+    def _interface_of(self, info: KeyInfo) -> dict | None:
+        """The component's interface, looked for once (None if not found)."""
+        if info.interface_key not in self._interfaces:
+            self._interfaces[info.interface_key] = None
+            if self._find_interfaces is not None:
+                self.add_interfaces(info.ns, self._find_interfaces(info.interface_key))
+        return self._interfaces[info.interface_key]
+
+    def _open_channel(self, key: str) -> _Channel:
+        info = classify_key(key)
+        interface = self._interface_of(info) if info.kind in (KeyKind.PORT, KeyKind.TRACE) else None
+        name, schema = schema_for(info, interface)
+        text = json.dumps(schema, sort_keys=True)
+        schema_id = self._schemas.get(text)
+        if schema_id is None:
+            schema_id = self._schemas[text] = self._mcap.register_schema(
+                name, SCHEMA_ENCODING, text.encode())
+        channel_id = self._mcap.register_channel(
+            key, MESSAGE_ENCODING, schema_id, info.channel_metadata((interface or {}).get("digest")))
+        channel = self._channels[key] = _Channel(channel_id, info)
+        return channel
+
+
 class Recorder:
     """Records zenoh keys into the MCAP file ``path`` until :meth:`stop`.
 
@@ -98,22 +190,17 @@ class Recorder:
         self._command = command if command is not None else shlex.join(sys.argv)
         self._interface_timeout_s = interface_timeout_s
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._channels: dict[str, _Channel] = {}
-        self._schemas: dict[str, int] = {}
-        self._interfaces: dict[str, dict | None] = {}
-        self._last_log_ns = 0
+        self._sink: SessionWriter | None = None
         self._subscribers: list[zenoh.Subscriber] = []
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
 
     # -- life cycle ---------------------------------------------------------------------
     def start(self) -> "Recorder":
-        self._file = open(self.path, "wb")
-        self._mcap = mcap.writer.Writer(self._file)
-        self._mcap.start(library=f"genomz {genomz.__version__}")
-        self._write_recording_metadata()
+        self._sink = SessionWriter(self.path, self.ns, self.key_exprs, self._metadata, self._command,
+                                   find_interfaces=self._query_interfaces)
         self.session = self._given_session or open_session(self._settings)
-        self._fetch_namespace_interfaces()
+        self._sink.add_interfaces(self.ns, self._query_interfaces(f"{self.ns}/*/@interface"))
         self._thread = threading.Thread(target=self._run_writer, name="mcap-writer", daemon=True)
         self._thread.start()
         for expr in self.key_exprs:
@@ -122,7 +209,7 @@ class Recorder:
 
     def stop(self) -> RecordingStats:
         """Stop listening, write what is queued, the gaps and the summary; close the file."""
-        if self._thread is None:
+        if self._thread is None or self._sink is None:
             return self.stats
         for sub in self._subscribers:
             sub.undeclare()
@@ -130,10 +217,7 @@ class Recorder:
         self._queue.put(_STOP)
         self._thread.join()
         self._thread = None
-        stats = self.stats
-        self._mcap.add_metadata(META_GAPS, {topic: str(n) for topic, n in stats.gaps.items()})
-        self._mcap.finish()
-        self._file.close()
+        stats = self._sink.finish()
         if self._given_session is None:
             self.session.close()
         if self._error is not None:
@@ -148,85 +232,11 @@ class Recorder:
 
     @property
     def stats(self) -> RecordingStats:
-        channels = list(self._channels.values())
-        return RecordingStats({c.info.key: c.count for c in channels},
-                              {c.info.key: c.gaps.missing for c in channels})
+        return self._sink.stats if self._sink is not None else RecordingStats()
 
     # -- zenoh side -----------------------------------------------------------------------
     def _on_sample(self, sample: zenoh.Sample) -> None:
         self._queue.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
-
-    # -- writer thread ----------------------------------------------------------------------
-    def _run_writer(self) -> None:
-        next_flush = time.monotonic() + self.flush_period_s
-        try:
-            while True:
-                try:
-                    item = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None:
-                    self._write_message(*item)
-                    if self._drain_queue():
-                        break
-                    time.sleep(BATCH_S)
-                if time.monotonic() >= next_flush:
-                    self._mcap.flush()
-                    next_flush = time.monotonic() + self.flush_period_s
-        except BaseException as e:  # reported by stop(); the file keeps what was flushed
-            self._error = e
-            print(f"genomz record: writer failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
-
-    def _drain_queue(self) -> bool:
-        """Write what is queued, without waiting; True if the stop marker came."""
-        while True:
-            try:
-                item = self._queue.get_nowait()
-            except queue.Empty:
-                return False
-            if item is _STOP:
-                return True
-            self._write_message(*item)
-
-    def _write_message(self, key: str, data: bytes, arrival_ns: int) -> None:
-        channel = self._channels.get(key) or self._open_channel(key)
-        stamp = sample_stamp(data)
-        # arrival stamps taken on several zenoh threads may be enqueued a few µs out of order
-        log_ns = self._last_log_ns = max(arrival_ns, self._last_log_ns)
-        publish_ns, seq = log_ns, 0
-        if stamp is not None:
-            publish_ns, seq = max(0, round(stamp[0] * 1e9)), stamp[1]
-            channel.gaps.observe(seq)
-        channel.count += 1
-        self._mcap.add_message(channel.id, log_time=log_ns, data=data, publish_time=publish_ns,
-                               sequence=seq & 0xFFFFFFFF)
-
-    def _open_channel(self, key: str) -> _Channel:
-        info = classify_key(key)
-        interface = self._interface_of(info) if info.kind in (KeyKind.PORT, KeyKind.TRACE) else None
-        name, schema = schema_for(info, interface)
-        text = json.dumps(schema, sort_keys=True)
-        schema_id = self._schemas.get(text)
-        if schema_id is None:
-            schema_id = self._schemas[text] = self._mcap.register_schema(
-                name, SCHEMA_ENCODING, text.encode())
-        channel_id = self._mcap.register_channel(
-            key, MESSAGE_ENCODING, schema_id, info.channel_metadata((interface or {}).get("digest")))
-        channel = self._channels[key] = _Channel(channel_id, info)
-        return channel
-
-    # -- interfaces -------------------------------------------------------------------------
-    def _interface_of(self, info: KeyInfo) -> dict | None:
-        """The component's interface, asked for once (None if it did not answer)."""
-        if info.interface_key not in self._interfaces:
-            self._interfaces[info.interface_key] = None
-            self._store_interfaces(info.ns, self._query_interfaces(info.interface_key))
-        return self._interfaces[info.interface_key]
-
-    def _fetch_namespace_interfaces(self) -> None:
-        self._store_interfaces(self.ns, self._query_interfaces(f"{self.ns}/*/@interface"))
 
     def _query_interfaces(self, selector: str) -> list[dict]:
         found = []
@@ -238,20 +248,38 @@ class Recorder:
                     continue  # not a genomz interface: the key gets a generic schema
         return found
 
-    def _store_interfaces(self, ns: str, interfaces: list[dict]) -> None:
-        """Keep them by the component's key (a reply to ``<ns>/*/@interface`` may come on that
-        wildcard key: the name inside is what counts), each written once as metadata."""
-        for interface in interfaces:
-            key = interface_key(ns, str(interface.get("name", "")))
-            if self._interfaces.get(key) is None:
-                self._interfaces[key] = interface
-                self._mcap.add_metadata(META_INTERFACE, interface_metadata(ns, interface))
+    # -- writer thread ----------------------------------------------------------------------
+    def _run_writer(self) -> None:
+        assert self._sink is not None
+        next_flush = time.monotonic() + self.flush_period_s
+        try:
+            while True:
+                try:
+                    item = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if item is not None:
+                    self._sink.write(*item)
+                    if self._drain_queue():
+                        break
+                    time.sleep(BATCH_S)
+                if time.monotonic() >= next_flush:
+                    self._sink.flush()
+                    next_flush = time.monotonic() + self.flush_period_s
+        except BaseException as e:  # reported by stop(); the file keeps what was flushed
+            self._error = e
+            print(f"genomz record: writer failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
 
-    def _write_recording_metadata(self) -> None:
-        self._mcap.add_metadata(META_RECORDING, {
-            "genomz_version": genomz.__version__, "command": self._command, "ns": self.ns,
-            "key_exprs": json.dumps(self.key_exprs),
-            "started_at": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
-        })
-        for name, data in self._metadata.items():
-            self._mcap.add_metadata(name, data)
+    def _drain_queue(self) -> bool:
+        """Write what is queued, without waiting; True if the stop marker came."""
+        assert self._sink is not None
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return False
+            if item is _STOP:
+                return True
+            self._sink.write(*item)

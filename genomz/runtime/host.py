@@ -21,6 +21,7 @@ import zenoh
 from genomz.model import (
     STATE_PORT, Activity, Attribute, Codel, Component, Function, Service, Throw,
 )
+from genomz.record.tap import Tap
 from genomz.runtime.activity import ActivityInstance, done_reply, exception_reply
 from genomz.runtime.clock import Clock, RealtimeClock
 from genomz.runtime.codels import CodelCaller, IdsStore
@@ -50,7 +51,8 @@ class ComponentHost:
 
     ``params`` sets initial ids values; ``connections`` maps in ports to ``COMP/PORT`` sources
     (default: the port's declared ``source``). ``clock`` is ``"realtime"`` (the default),
-    ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`), or a clock.
+    ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`, through its
+    ``clock_link`` when given: :mod:`genomz.runtime.clock_link`), or a clock.
     ``realtime_priority`` (1-99, realtime clock only) puts the periodic exec tasks on SCHED_FIFO
     (:mod:`genomz.runtime.scheduling`).
     """
@@ -61,13 +63,16 @@ class ComponentHost:
                  settings: ZenohSettings | None = None, clock: Clock | str | None = None,
                  session: zenoh.Session | None = None,
                  log: Callable[[str], None] | None = None,
-                 drivers: Mapping[str, Any] | None = None, realtime_priority: int | None = None):
+                 drivers: Mapping[str, Any] | None = None, realtime_priority: int | None = None,
+                 clock_link: str | None = None, tap: Tap | None = None):
         self.component = component.check()
         self._priority = check_priority(realtime_priority)
         if self._priority is not None and clock not in (None, "realtime"):
             raise ValueError("realtime_priority is for the realtime clock (lockstep needs no deadlines kept)")
         self.ns = ns or default_ns()
         self._clock_choice = clock
+        self._clock_link = clock_link
+        self._tap = tap
         self._settings = settings
         self._given_session = session
         self._params = dict(params or {})
@@ -91,11 +96,13 @@ class ComponentHost:
         self.session = self._given_session or open_session(self._settings)
         self.clock = self._make_clock()
         lockstep = isinstance(self.clock, LockstepClock)
+        if self._tap is not None:  # first: the schemas of the samples to come
+            self._tap.interface(interface_key(self.ns, c.name), self.interface)
         self.ids = IdsStore(c, self._params)
         self.ports: dict[str, OutPort | InPort] = {}
         for p in c.ports:
             self.ports[p.name] = (
-                OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=not lockstep)
+                OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=not lockstep, tap=self._tap)
                 if p.direction == "out"
                 else InPort(p, self.session, self.ns, self.clock.port_changed if lockstep else None))
         for p in c.ports:
@@ -148,7 +155,7 @@ class ComponentHost:
         if choice is None or choice == "realtime":
             return RealtimeClock()
         if choice == "lockstep":
-            return LockstepClock(self.session, self.ns, self.component.name)
+            return LockstepClock(self.session, self.ns, self.component.name, link=self._clock_link)
         if isinstance(choice, str):
             raise ValueError(f"unknown clock {choice!r} (realtime or lockstep)")
         return choice
@@ -207,7 +214,7 @@ class ComponentHost:
                 zbytes = query.payload  # one conversion: each read of it builds a new object
                 payload = zbytes.to_bytes() if zbytes is not None else b""
                 reply = self.handle(name, payload)
-                if name in self._traced:
+                if name in self._traced or self._tap:
                     self._trace(name, payload, reply)
             except Exception as e:  # never let a request kill the control context
                 reply = exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}")
@@ -224,16 +231,15 @@ class ComponentHost:
             self._reply(query, exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}"))
 
     def _trace(self, service: str, payload: bytes, reply: dict) -> None:
-        """Tell recorders, if any listen, what was asked and answered."""
-        pub = self._tracers[service]
+        """Tell recorders, if any listen or tap, what was asked and answered."""
         now = self.clock.now_s()
         try:
             message = decode(payload) if payload else {}
         except ValueError:
             message = {"raw": payload}
         self._trace_seq[service] += 1
-        pub.put(pack_sample(now, self._trace_seq[service], {"event": "request", "input": message.get("input", message)
-                                                   if isinstance(message, dict) else message}))
+        self._publish_trace(service, pack_sample(now, self._trace_seq[service], {
+            "event": "request", "input": message.get("input", message) if isinstance(message, dict) else message}))
         self._trace_reply(service, reply.get("id"), reply)
 
     def _on_matching(self, service: str) -> Callable[[zenoh.MatchingStatus], None]:
@@ -242,12 +248,18 @@ class ComponentHost:
         return update
 
     def _trace_reply(self, service: str, rq_id: int | None, reply: dict) -> None:
-        pub = self._tracers.get(service)
-        if pub is None or service not in self._traced:
+        if service not in self._tracers or not (service in self._traced or self._tap):
             return
         self._trace_seq[service] += 1
-        pub.put(pack_sample(self.clock.now_s(), self._trace_seq[service],
-                            {"event": "reply", "id": rq_id, "reply": reply}))
+        self._publish_trace(service, pack_sample(self.clock.now_s(), self._trace_seq[service],
+                                                 {"event": "reply", "id": rq_id, "reply": reply}))
+
+    def _publish_trace(self, service: str, data: bytes) -> None:
+        """To the subscribers if any, into the tap if any."""
+        if service in self._traced:
+            self._tracers[service].put(data)
+        if self._tap is not None:
+            self._tap.sample(trace_key(self.ns, self.component.name, service), data)
 
     def _reply(self, query: zenoh.Query, reply: dict) -> None:
         try:

@@ -41,6 +41,8 @@ from typing import Callable, Mapping
 
 import zenoh
 
+from genomz.record.tap import Tap
+from genomz.runtime.clock_link import MasterLink, ParticipantLink
 from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample, unpack_sample
 from genomz.types import decode, encode
 
@@ -92,7 +94,8 @@ class PinnedPorts:
 class LockstepClock:
     """A participant's clock: time advances only with the master's ticks."""
 
-    def __init__(self, session: zenoh.Session, ns: str, comp: str):
+    def __init__(self, session: zenoh.Session, ns: str, comp: str, link: str | None = None):
+        """``link``: the master's link address (same machine), else ticks come through Zenoh."""
         self._session = session
         self._comp = comp
         self._cond = threading.Condition()
@@ -106,9 +109,11 @@ class LockstepClock:
         self._stopped = False
         self._ports = PinnedPorts({})
         self._out_seqs: Callable[[], dict[str, int]] = dict
-        self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
         self._clock_key = clock_key(ns)
-        self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
+        self._link = ParticipantLink(link, comp) if link else None
+        if self._link is None:
+            self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
+            self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
         self._receiving = False
 
     def attach(self, periodic_tasks: list[str], ports: Mapping[str, object],
@@ -159,10 +164,16 @@ class LockstepClock:
             self._stopped = True
             self._cond.notify_all()
             if self._receiving:  # wake it with an empty message (ignored), then let it go
-                self._session.put(self._clock_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+                if self._link:
+                    self._link.wake()
+                else:
+                    self._session.put(self._clock_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
                 self._cond.wait_for(lambda: not self._receiving, STOP_WAKE_TIMEOUT_S)
-        self._ticks.undeclare()
-        self._done_pub.undeclare()
+        if self._link:
+            self._link.close()
+        else:
+            self._ticks.undeclare()
+            self._done_pub.undeclare()
 
     # -- inside the condition -------------------------------------------------------------
     def _turn(self) -> str | None:
@@ -184,7 +195,10 @@ class LockstepClock:
 
     def _send_report(self) -> None:
         """Tell the master the tick we are at is done, with the out seqs reached."""
-        self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
+        if self._link:
+            self._link.report(self._tick, self._out_seqs())
+        else:
+            self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
 
     def _advance_if_ready(self) -> None:
         if self._pending is None or not self._reported:
@@ -204,19 +218,19 @@ class LockstepClock:
         self._receiving = True
         self._cond.release()
         try:
-            sample = self._ticks.recv()  # blocks without the GIL
+            data = self._link.recv() if self._link else self._ticks.recv().payload.to_bytes()  # without the GIL
         except Exception:  # the subscriber was undeclared: stop() follows
-            sample = None
+            data = None
         finally:
             self._cond.acquire()
             self._receiving = False
-        if sample is not None:
-            self._take_tick(sample)
+        if data:
+            self._take_tick(data)
         self._cond.notify_all()
 
-    def _take_tick(self, sample: zenoh.Sample) -> None:
+    def _take_tick(self, data: bytes) -> None:
         try:
-            _, _, body = unpack_sample(sample.payload.to_bytes())
+            _, _, body = unpack_sample(data)
             tick, t_s, seqs = int(body["tick"]), float(body["t_s"]), dict(body.get("seqs") or {})
         except (ValueError, KeyError, TypeError):
             return
@@ -231,13 +245,17 @@ class ClockMaster:
     """Publishes ticks at ``rate_hz`` of simulated time once all participants reported.
 
     ``participants`` are component names; ticking starts when all are alive. ``pace``
-    bounds the speed: None runs as fast as the CPUs allow, 1.0 at real time.
+    bounds the speed: None runs as fast as the CPUs allow, 1.0 at real time. ``link``: an
+    address (:func:`genomz.runtime.clock_link.new_link_address`) where participants of this
+    machine given it exchange ticks and reports over Unix datagrams; the others use Zenoh.
+    ``tap``: where the ticks are recorded (:mod:`genomz.record.tap`).
     """
 
     RESEND_AFTER_S = 0.5
 
     def __init__(self, session: zenoh.Session, ns: str, participants: list[str], rate_hz: float,
-                 pace: float | None = None, log: Callable[[str], None] | None = None):
+                 pace: float | None = None, log: Callable[[str], None] | None = None,
+                 link: str | None = None, tap: Tap | None = None):
         if rate_hz <= 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         self._session = session
@@ -255,8 +273,15 @@ class ClockMaster:
         self._budget: int | None = None
         self.history: deque[float] = deque(maxlen=1000)
         """Wall-clock durations of the last ticks, seconds."""
-        self._pub = session.declare_publisher(clock_key(ns), congestion_control=RELIABLE, express=True)
+        self._clock_key = clock_key(ns)
+        self._pub = session.declare_publisher(self._clock_key, congestion_control=RELIABLE, express=True)
         self._sub = session.declare_subscriber(done_key(ns), self._on_done)
+        self._slowest_first: list[str] = []
+        """The participants in the reverse order of their reports of the last tick."""
+        self._outstanding: tuple[int, bytes] | None = None
+        """The tick published and not yet reported by all, with its message (for late hellos)."""
+        self._link = MasterLink(link, self._on_link_message) if link else None
+        self._tap = tap
         self.lost: list[str] = []
         """Participants dropped because their liveliness token went away while ticking."""
         self._ticking = False
@@ -291,6 +316,8 @@ class ClockMaster:
             self._cond.notify_all()
         if self._thread.is_alive():
             self._thread.join(5)
+        if self._link:
+            self._link.close()
         self._alive_sub.undeclare()
         self._sub.undeclare()
         self._pub.undeclare()
@@ -341,7 +368,9 @@ class ClockMaster:
         """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included)."""
         body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
         data = pack_sample(body["t_s"], tick, body)
-        self._pub.put(data)
+        with self._cond:
+            self._outstanding = (tick, data)
+        self._send_tick(data)
         waited = 0.0
         with self._cond:
             while not self._stop.is_set():
@@ -349,6 +378,8 @@ class ClockMaster:
                 if self._all_reported(got):
                     for comp, seqs in self._reports.pop(tick).items():
                         self._seqs.update({f"{comp}/{p}": s for p, s in seqs.items()})
+                    self._slowest_first = list(reversed(got))  # reports keep their arrival order
+                    self._outstanding = None
                     return True
                 if self._cond.wait(self.RESEND_AFTER_S):
                     continue
@@ -356,8 +387,19 @@ class ClockMaster:
                 missing = sorted(set(self.participants) - set(got))
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
                     self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
-                self._pub.put(data)
+                self._send_tick(data)
         return False
+
+    def _send_tick(self, data: bytes) -> None:
+        """To the participants on the link first (they wait on it), then on Zenoh for the others
+        and for everyone watching the clock. On the link, the one that reported last at the
+        previous tick gets it first: a participant woken on the master's core may run its whole
+        tick before the master sends the next datagram, and the slowest must not wait for that."""
+        if self._link:
+            self._link.send_all(data, first=self._slowest_first)
+        self._pub.put(data)
+        if self._tap:
+            self._tap.sample(self._clock_key, data)
 
     def _all_reported(self, reports: Mapping[str, dict]) -> bool:
         """Whether ``reports`` (component -> seqs) holds every participant's (under ``_cond``)."""
@@ -377,9 +419,26 @@ class ClockMaster:
         self._log(f"lockstep: {name} is gone (liveliness lost at tick {self.tick}); ticking on without it")
 
     def _on_done(self, sample: zenoh.Sample) -> None:
-        comp = str(sample.key_expr).rsplit("/", 1)[1]
         try:
             body = decode(sample.payload.to_bytes())
+        except (ValueError, TypeError):
+            return
+        self._take_report(str(sample.key_expr).rsplit("/", 1)[1], body)
+
+    def _on_link_message(self, comp: str, body: dict) -> None:
+        """A hello (a participant joined the link, or heard nothing for a while: send it the
+        tick it may have missed) or a report."""
+        if not body.get("hello"):
+            self._take_report(comp, body)
+            return
+        with self._cond:
+            outstanding = self._outstanding
+            if outstanding is None or comp in self._reports.get(outstanding[0], {}):
+                return
+        self._link.send(comp, outstanding[1])
+
+    def _take_report(self, comp: str, body: dict) -> None:
+        try:
             tick, seqs = int(body["tick"]), dict(body["seqs"])
         except (ValueError, KeyError, TypeError):
             return

@@ -16,6 +16,7 @@ from typing import Any, Callable
 import zenoh
 
 from genomz.model import Port
+from genomz.record.tap import Tap
 from genomz.transport import LOSSY, RELIABLE, alive_key, pack_sample, port_key, unpack_sample
 
 __all__ = ["Sample", "OutPort", "InPort"]
@@ -32,8 +33,10 @@ class Sample:
 
 class OutPort:
     def __init__(self, decl: Port, session: zenoh.Session, ns: str, comp: str,
-                 now_s: Callable[[], float], may_drop: bool = True):
+                 now_s: Callable[[], float], may_drop: bool = True, tap: Tap | None = None):
+        """``tap``: where this process records what it publishes (:mod:`genomz.record.tap`)."""
         self.decl = decl
+        self._tap = tap
         self.key = port_key(ns, comp, decl.name)
         self._now_s = now_s
         self._lock = threading.Lock()
@@ -54,6 +57,8 @@ class OutPort:
             data = pack_sample(t, self._seq, value)
             self._last, self._last_sample = data, Sample(value, t, self._seq)
             self._publisher.put(data)
+            if self._tap is not None:
+                self._tap.sample(self.key, data)
             return self._seq
 
     def read(self) -> Sample | None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from genomz.record.tap import Tap
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
 from genomz.transport import ZenohSettings, open_session
@@ -42,6 +43,11 @@ class ProcessPlan:
     """SCHED_FIFO priority of the periodic exec tasks (realtime clock), None: the normal scheduler."""
     zenoh: dict[str, Any] = field(default_factory=dict)
     components: list[ComponentPlan] = field(default_factory=list)
+    clock_link: str | None = None
+    """Lockstep: the master's link address on this machine (genomz.runtime.clock_link)."""
+    tap: dict[str, Any] | None = None
+    """``{"path": ..., "key_exprs": [...]}``: record what this process publishes there
+    (genomz.record.tap), for the launcher to merge."""
 
     @classmethod
     def from_json(cls, text: str) -> "ProcessPlan":
@@ -62,6 +68,7 @@ def _log(process: str, comp: str):
 def run_plan(plan: ProcessPlan) -> int:
     session = open_session(ZenohSettings(**plan.zenoh) if plan.zenoh else None)
     hosts: list[ComponentHost] = []
+    tap = Tap(plan.tap["path"], plan.tap.get("key_exprs", [])) if plan.tap else None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
@@ -70,6 +77,8 @@ def run_plan(plan: ProcessPlan) -> int:
             host = ComponentHost(comp, ns=plan.ns, params=c.params, connections=c.connections,
                                  drivers=c.drivers, clock=plan.clock, session=session,
                                  realtime_priority=plan.realtime_priority,
+                                 clock_link=plan.clock_link,
+                                 tap=tap,
                                  log=_log(plan.name, comp.name))
             hosts.append(host.start())
             print(f"[{plan.name}] {comp.name} up ({plan.clock})", file=sys.stderr, flush=True)
@@ -81,6 +90,8 @@ def run_plan(plan: ProcessPlan) -> int:
     finally:
         for h in reversed(hosts):
             h.shutdown()
+        if tap is not None:
+            tap.close()
         session.close()
     return 0
 

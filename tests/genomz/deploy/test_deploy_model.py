@@ -25,6 +25,7 @@ CASES = [
     ("bad_rate.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got 0.0"),
     ("bad_priority.toml", "clock.priority", "priority", "expected a SCHED_FIFO priority in [1, 99], got 100"),
     ("bad_cpu_latency.toml", "clock.cpu_latency_us", "cpu_latency_us", "expected a wake-up latency in [0, 2000000000] µs, got -1"),
+    ("bad_record_mode.toml", "record.mode", "mode", "expected taps or subscriber, got 'tap'"),
     ("lockstep_priority.toml", "clock.priority", "priority", 'a SCHED_FIFO priority is for mode = "realtime"'),
     ("bad_period.toml", "component.bad_period.spec", "spec", "period_s must be > 0"),
     ("unknown_driver.toml", "component.driven.drivers.motor", "drivers", "unknown driver 'warp' for motor (one of fake, noisy, stuck)"),
@@ -80,7 +81,7 @@ def test_check_verb_exit_codes_and_message():
 def test_the_blackboard_placement_puts_the_twin_apart_and_set_removes_it():
     d = load(ROOT / "deploy" / "blackboard.toml")
     together = {core: sorted(n for n, cores in d.cpus[2].items() if core in cores) for core in (0, 1)}
-    assert together == {0: ["locomotion", "recorder", "twin"], 1: ["arm", "force", "launcher", "supervisor"]}
+    assert together == {0: ["locomotion", "twin"], 1: ["arm", "force", "launcher", "supervisor"]}
     assert load(ROOT / "deploy" / "blackboard.toml", ["cpus={}"]).cpus == {}
 
 

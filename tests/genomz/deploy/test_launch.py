@@ -284,6 +284,49 @@ def test_two_lockstep_runs_of_a_deployment_give_identical_port_data(tmp_path):
         assert_all_gone(summary(tmp_path / f"run{k}"))
     assert set(runs[0]) == {"sink/port/Y"} and len(runs[0]["sink/port/Y"]) == 200
     assert runs[0] == runs[1]  # value by value, timestamps and sequence numbers included
+    plans = [json.loads((tmp_path / "run0" / f"{name}.plan.json").read_text()) for name in ("a", "b")]
+    assert plans[0]["clock_link"] and plans[0]["clock_link"] == plans[1]["clock_link"]  # ticks over the link
+
+
+def recorded(mcap_path: Path) -> tuple[dict[str, list[bytes]], dict[str, str]]:
+    """Every message of every channel (bytes), and each channel's schema name."""
+    messages: dict[str, list[bytes]] = {}
+    schemas: dict[str, str] = {}
+    with open(mcap_path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            messages.setdefault(channel.topic, []).append(message.data)
+            schemas[channel.topic] = schema.name
+    return messages, schemas
+
+
+def test_taps_record_what_a_subscribing_recorder_records(tmp_path):
+    runs, said = {}, {}
+    for mode in ("taps", "subscriber"):
+        text = LOCKSTEP.format(ns=f"launch_rec_{mode}_{os.getpid()}") + f'mode = "{mode}"\n'
+        out = launch(write(tmp_path, f"{mode}.toml", text), tmp_path / mode)
+        assert out.returncode == 0, out.stdout + out.stderr
+        runs[mode], said[mode] = recorded(tmp_path / mode / "session.mcap"), out.stdout
+    (taps, tap_schemas), (subscribed, sub_schemas) = runs["taps"], runs["subscriber"]
+    assert not list((tmp_path / "taps").glob("*.tap"))  # merged, then removed
+    total = sum(len(v) for v in taps.values())
+    assert f"recorded {total} messages on {len(taps)} channels into {tmp_path / 'taps' / 'session.mcap'}" in said["taps"]
+    strip = lambda topic: topic.split("/", 1)[1]  # without the namespace
+    assert {strip(t): s for t, s in tap_schemas.items()} == {strip(t): s for t, s in sub_schemas.items()}
+    for topic, data in taps.items():
+        other = subscribed[topic.replace("launch_rec_taps", "launch_rec_subscriber")]
+        if "genom_state" in topic or "@clock" in topic or "trace/kill" in topic:  # wall-clock rate,
+            continue  # ticks until shutdown, the kill when it comes
+        assert data == other, topic  # bit for bit: lockstep, and the bytes as published
+    assert len(taps[f"launch_rec_taps_{os.getpid()}/@clock"]) >= 200
+
+
+def test_processes_standing_in_for_other_hosts_take_their_ticks_through_zenoh(tmp_path):
+    text = LOCKSTEP.format(ns=f"launch_lshost_{os.getpid()}").replace('name = "b"\n', 'name = "b"\nhost = "127.0.0.2"\n')
+    out = launch(write(tmp_path, "d.toml", text), tmp_path / "run")
+    assert out.returncode == 0, out.stdout + out.stderr
+    plans = {n: json.loads((tmp_path / "run" / f"{n}.plan.json").read_text()) for n in ("a", "b")}
+    assert plans["a"]["clock_link"] and plans["b"]["clock_link"] is None
+    assert len(port_values(tmp_path / "run" / "session.mcap")["sink/port/Y"]) == 200
 
 
 def test_multi_host_through_the_router_on_three_loopback_addresses(tmp_path):

@@ -1,4 +1,5 @@
-"""Lockstep across processes: deterministic to the bit, and readers pinned to the tick."""
+"""Lockstep across processes: deterministic to the bit, and readers pinned to the tick, with the
+ticks through Zenoh, through the clock link (Unix datagrams) or a mix of both."""
 
 import subprocess
 import sys
@@ -8,6 +9,7 @@ import time
 import pytest
 
 import genomz
+from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from tests.support import ROOT, unique_ns
@@ -17,17 +19,31 @@ SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
 TICKS = 120  # at 200 Hz: 0.6 s of simulated time
 
 
-def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None = None) -> subprocess.Popen:
-    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec, params=params or {})])
+TRANSPORTS = ("zenoh", "link", "mixed")
+"""How the ticks travel: all through Zenoh, all through the link, the source's through the link."""
+
+
+def links_of(transport: str) -> tuple[str | None, str | None, str | None]:
+    """The master's link address, the source process's and the sink process's."""
+    address = None if transport == "zenoh" else new_link_address()
+    return address, address, address if transport == "link" else None
+
+
+def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None = None,
+                  link: str | None = None) -> subprocess.Popen:
+    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec, params=params or {})],
+                       clock_link=link)
     path = tmp_path / f"{name}.json"
     path.write_text(plan.to_json())
     return subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)], cwd=ROOT)
 
 
-def run_chain(tmp_path, ns: str, sink_params: dict | None = None) -> tuple[list[bytes], list[bytes], list[int]]:
+def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
+              transport: str = "zenoh") -> tuple[list[bytes], list[bytes], list[int]]:
     """Run source and sink in two lockstep processes for TICKS ticks; their raw port samples."""
-    procs = [start_process(tmp_path, ns, "p_source", SOURCE),
-             start_process(tmp_path, ns, "p_sink", SINK, sink_params)]
+    master_link, source_link, sink_link = links_of(transport)
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE, link=source_link),
+             start_process(tmp_path, ns, "p_sink", SINK, sink_params, link=sink_link)]
     got: dict[str, list[bytes]] = {"source": [], "sink": []}
     lock = threading.Lock()
 
@@ -43,7 +59,7 @@ def run_chain(tmp_path, ns: str, sink_params: dict | None = None) -> tuple[list[
             time.sleep(0.5)  # let the subscriptions reach the writers before tick 0
             rq_source = source.Run(n=TICKS // 2, wait=False)
             rq_sink = sink.Run(n=TICKS, wait=False)
-            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start(ticks=TICKS)
+            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200, link=master_link).start(ticks=TICKS)
             assert master.wait_tick(TICKS - 1, timeout_s=60)
             rq_source.wait(timeout=10)
             seen = rq_sink.wait(timeout=10)["seen"]
@@ -70,28 +86,39 @@ def test_two_lockstep_runs_give_the_same_port_data_bit_for_bit(tmp_path):
     assert first == second
 
 
-def test_a_reader_sees_the_value_of_the_previous_tick(tmp_path):
-    _, _, seen = run_chain(tmp_path, unique_ns("lockstep_pin"))
+@pytest.mark.parametrize("transport", ["link", "mixed"])
+def test_ticks_through_the_link_give_the_port_data_of_ticks_through_zenoh_bit_for_bit(tmp_path, transport):
+    assert run_chain(tmp_path, unique_ns(f"lockstep_{transport}"), transport=transport) == \
+        run_chain(tmp_path, unique_ns("lockstep_zenoh"))
+
+
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_a_reader_sees_the_value_of_the_previous_tick(tmp_path, transport):
+    _, _, seen = run_chain(tmp_path, unique_ns("lockstep_pin"), transport=transport)
     # sink runs every tick (5 ms), source every other tick (10 ms) from tick 0: at tick k the
     # sink sees what the source had written by the end of tick k-1, i.e. ceil(k/2) samples
     assert seen == [(k + 1) // 2 for k in range(TICKS)]
 
 
-def test_at_tick_0_a_slow_reader_does_not_see_what_its_writer_wrote_during_tick_0(tmp_path):
+@pytest.mark.parametrize("transport", ["zenoh", "link"])
+def test_at_tick_0_a_slow_reader_does_not_see_what_its_writer_wrote_during_tick_0(tmp_path, transport):
     """The census before tick 0 pins tick 0's reads like any other tick's."""
-    _, _, seen = run_chain(tmp_path, unique_ns("lockstep_t0"), {"first_read_delay_s": 0.2})
+    _, _, seen = run_chain(tmp_path, unique_ns("lockstep_t0"), {"first_read_delay_s": 0.2}, transport)
     assert seen == [(k + 1) // 2 for k in range(TICKS)]
 
 
-def test_a_participant_that_dies_is_dropped_and_the_others_tick_on(tmp_path):
+@pytest.mark.parametrize("transport", ["zenoh", "link"])
+def test_a_participant_that_dies_is_dropped_and_the_others_tick_on(tmp_path, transport):
     ns = unique_ns("lockstep_lost")
-    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    master_link, source_link, sink_link = links_of(transport)
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE, link=source_link),
+             start_process(tmp_path, ns, "p_sink", SINK, link=sink_link)]
     with genomz.connect(ns=ns) as g:
         master = None
         try:
             sink = g.component("sink", timeout=15)
             g.component("source", timeout=15)
-            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start()
+            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200, link=master_link).start()
             assert master.wait_tick(20, timeout_s=30)
             procs[0].kill()  # the source's process dies without a word
             procs[0].wait(10)

@@ -1,0 +1,147 @@
+"""The lockstep's ticks and reports between the processes of one machine, over Unix datagrams.
+
+Through Zenoh a tick crosses four threads: the master's, its session's sending thread, the
+participant session's receiving thread and the participant's task; a report the same four
+back. Both are on every tick's critical path. A Unix datagram goes from one Python thread to
+the other through the kernel alone: a ping-pong between two processes here took 50 µs a round
+trip and 7 µs of CPU a side, against 470 µs and 77 µs through Zenoh. The launcher gives its
+processes a link address; the master still publishes every tick on ``<ns>/@clock`` for
+recorders, tools and participants elsewhere, and takes reports from both.
+
+A participant says hello (its component name) until the master answers, and again whenever it
+has heard nothing for ``HELLO_EVERY_S``: the master, which may start after it, learns where to
+send ticks, and sends the tick it waits on again to one that missed it. Addresses are Linux
+abstract socket names: no file to clean up, gone with the socket.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import uuid
+from typing import Callable, Sequence
+
+from genomz.types import decode, encode
+
+__all__ = ["ParticipantLink", "MasterLink", "new_link_address"]
+
+HELLO_EVERY_S = 0.2
+"""A participant that heard nothing from the master for this long says hello again."""
+MAX_DATAGRAM = 1 << 16
+"""A tick carries every out port's sequence number: a few kB for a whole deployment."""
+
+
+def new_link_address() -> str:
+    """A fresh address for a master (an abstract socket name, without its leading NUL)."""
+    return f"genomz-clock-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+def _abstract(name: str) -> str:
+    return "\0" + name
+
+
+class ParticipantLink:
+    """One component's end: receives ticks, sends hellos and reports."""
+
+    def __init__(self, address: str, comp: str):
+        self.comp = comp
+        self._master = _abstract(address)
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self._sock.bind(_abstract(f"{address}/{comp}/{os.getpid()}-{uuid.uuid4().hex[:6]}"))
+        self._sock.settimeout(HELLO_EVERY_S)
+        self._hello = encode({"comp": comp, "hello": True})
+        self._send(self._hello)
+
+    def report(self, tick: int, seqs: dict[str, int]) -> None:
+        self._send(encode({"comp": self.comp, "tick": tick, "seqs": seqs}))
+
+    def recv(self) -> bytes | None:
+        """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,
+        None once closed."""
+        while True:
+            try:
+                return self._sock.recv(MAX_DATAGRAM)
+            except socket.timeout:
+                self._send(self._hello)  # the master may not be listening yet, or missed us
+            except OSError:
+                return None
+
+    def wake(self) -> None:
+        """Make a blocked :meth:`recv` return ``b""``."""
+        try:
+            self._sock.sendto(b"", self._sock.getsockname())
+        except OSError:  # closed already: nobody to wake
+            pass
+
+    def close(self) -> None:
+        self._sock.close()
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self._sock.sendto(data, self._master)
+        except OSError:  # no master (yet, or any more), or it is not reading: the hello repeats
+            pass
+
+
+class MasterLink:
+    """The master's end: learns participants from their hellos, sends them ticks, hands every
+    hello and report to ``on_message(comp, body)`` from a thread of its own."""
+
+    def __init__(self, address: str, on_message: Callable[[str, dict], None]):
+        self.address = address
+        self._on_message = on_message
+        self._peers: dict[str, bytes | str] = {}
+        self._lock = threading.Lock()
+        self._closed = False
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self._sock.bind(_abstract(address))
+        self._thread = threading.Thread(target=self._serve, name="clock-link", daemon=True)
+        self._thread.start()
+
+    def send(self, comp: str, data: bytes) -> None:
+        with self._lock:
+            peer = self._peers.get(comp)
+        if peer is not None:
+            self._send_to(peer, data)
+
+    def send_all(self, data: bytes, first: Sequence[str] = ()) -> None:
+        """To every participant heard, those named in ``first`` first, in that order."""
+        with self._lock:
+            peers = [self._peers[c] for c in first if c in self._peers]
+            peers += [p for c, p in self._peers.items() if c not in first]
+        for peer in peers:
+            self._send_to(peer, data)
+
+    def close(self) -> None:
+        self._closed = True
+        try:
+            self._sock.sendto(b"", _abstract(self.address))  # wake the serving thread
+        except OSError:
+            pass
+        self._thread.join(2)
+        self._sock.close()
+
+    def _send_to(self, peer: bytes | str, data: bytes) -> None:
+        try:
+            self._sock.sendto(data, socket.MSG_DONTWAIT, peer)
+        except OSError:  # gone, or not reading: a lost participant is dropped by its liveliness
+            pass
+
+    def _serve(self) -> None:
+        while not self._closed:
+            try:
+                data, peer = self._sock.recvfrom(MAX_DATAGRAM)
+            except OSError:
+                return
+            if not data:  # the wake-up
+                continue
+            try:
+                body = decode(data)
+                comp = str(body["comp"])
+            except (ValueError, KeyError, TypeError):  # not ours
+                continue
+            if body.get("hello"):
+                with self._lock:
+                    self._peers[comp] = peer
+            self._on_message(comp, body)

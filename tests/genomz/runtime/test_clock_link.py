@@ -1,0 +1,62 @@
+"""The clock link: hellos until the master listens, ticks out, reports back, a wake-up."""
+
+import queue
+import threading
+
+from genomz.runtime.clock_link import HELLO_EVERY_S, MasterLink, ParticipantLink, new_link_address
+
+
+def start_master(address: str) -> tuple[MasterLink, "queue.Queue[tuple[str, dict]]"]:
+    heard: queue.Queue[tuple[str, dict]] = queue.Queue()
+    return MasterLink(address, lambda comp, body: heard.put((comp, body))), heard
+
+
+def receive_in_thread(link: ParticipantLink) -> "queue.Queue[bytes | None]":
+    got: queue.Queue[bytes | None] = queue.Queue()
+    threading.Thread(target=lambda: got.put(link.recv()), daemon=True).start()
+    return got
+
+
+def test_a_participant_up_before_its_master_is_heard_once_the_master_listens():
+    address = new_link_address()
+    participant = ParticipantLink(address, "arm")  # its first hello goes nowhere
+    got = receive_in_thread(participant)  # says hello again every HELLO_EVERY_S while it waits
+    master, heard = start_master(address)
+    try:
+        assert heard.get(timeout=5 * HELLO_EVERY_S) == ("arm", {"comp": "arm", "hello": True})
+        master.send("arm", b"tick 0")
+        assert got.get(timeout=2) == b"tick 0"
+        participant.report(0, {"joint_state": 3})
+        comp, body = heard.get(timeout=2)
+        while body.get("hello"):  # a hello sent before the tick arrived may come first
+            comp, body = heard.get(timeout=2)
+        assert (comp, body) == ("arm", {"comp": "arm", "tick": 0, "seqs": {"joint_state": 3}})
+    finally:
+        participant.close()
+        master.close()
+
+
+def test_send_all_reaches_every_participant_heard_and_a_gone_one_costs_nothing():
+    address = new_link_address()
+    master, heard = start_master(address)
+    participants = [ParticipantLink(address, name) for name in ("arm", "force", "gone")]
+    try:
+        assert {heard.get(timeout=2)[0] for _ in participants} == {"arm", "force", "gone"}
+        participants[2].close()
+        waiting = [receive_in_thread(p) for p in participants[:2]]
+        master.send_all(b"tick 7")  # the closed one's address refuses: ignored
+        assert [w.get(timeout=2) for w in waiting] == [b"tick 7", b"tick 7"]
+    finally:
+        for p in participants:
+            p.close()
+        master.close()
+
+
+def test_wake_returns_an_empty_message_to_a_blocked_receiver():
+    participant = ParticipantLink(new_link_address(), "twin")  # no master at all
+    try:
+        got = receive_in_thread(participant)
+        participant.wake()
+        assert got.get(timeout=2) == b""
+    finally:
+        participant.close()
