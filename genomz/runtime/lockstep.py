@@ -82,7 +82,10 @@ class PinnedPorts:
         return out
 
     def caught_up(self, targets: Mapping[str, int]) -> bool:
-        return all(self.ports[n].seq_received() >= seq for n, seq in targets.items())
+        """Whether each port received what its writer reported, or its writer died (what it
+        had published, or had still in flight, will not come: the report can outrun it)."""
+        return all(self.ports[n].seq_received() >= seq or not self.ports[n].writer_alive()
+                   for n, seq in targets.items())
 
     def pin(self, targets: Mapping[str, int]) -> None:
         """Pin each port fed by a participant; one fed from outside the lockstep (a person at

@@ -10,7 +10,7 @@ import pytest
 
 import genomz
 from genomz.runtime.clock_link import new_link_address
-from genomz.runtime.lockstep import ClockMaster
+from genomz.runtime.lockstep import ClockMaster, PinnedPorts
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from tests.support import ROOT, unique_ns
 
@@ -175,3 +175,27 @@ def test_the_master_sends_a_tick_again_to_a_participant_that_missed_it():
             if proc.poll() is None:
                 proc.kill()
             proc.wait(10)
+
+
+class FakeInPort:
+    """An in port as PinnedPorts sees it: what it received, whether its writer lives."""
+
+    def __init__(self, received: int, alive: bool):
+        self.remote, self.received, self.alive = "source/X", received, alive
+
+    def pin(self, seq):
+        pass
+
+    def seq_received(self) -> int:
+        return self.received
+
+    def writer_alive(self) -> bool:
+        return self.alive
+
+
+def test_a_tick_does_not_wait_for_samples_of_a_writer_that_died_after_its_report():
+    """Its report can outrun its last samples (the link is quicker than Zenoh): they never come."""
+    targets = {"X": 5}
+    assert not PinnedPorts({"X": FakeInPort(received=3, alive=True)}).caught_up(targets)
+    assert PinnedPorts({"X": FakeInPort(received=3, alive=False)}).caught_up(targets)
+    assert PinnedPorts({"X": FakeInPort(received=5, alive=True)}).caught_up(targets)
