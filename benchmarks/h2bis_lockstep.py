@@ -6,8 +6,10 @@ A clock master ticks at 200 Hz (one tick = one 5 ms twin tick) as fast as the co
 while locomotion drives an arc and the arm moves to the writing pose (so that every loop works).
 Rows: one process per component (as a deployment runs them), all four in one process, and four
 idle components, one process each, whose 5 ms task runs an empty codel: the lockstep's own cost,
-which the last column sets against the first row's tick. Real-time factor = simulated time /
-wall time. Prints one table, then one JSON object.
+which the last column sets against the first row's tick. The rows of one process per component
+come twice: ticks and reports over the clock link (Unix datagrams, as the launcher sets it up on
+one machine) and over Zenoh (as for processes on other machines). Real-time factor = simulated
+time / wall time. Prints one table, then one JSON object.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 import genomz  # noqa: E402
 from codels.control.model import NOMINAL_WRITING_Q_ARM  # noqa: E402
+from genomz.runtime.clock_link import new_link_address  # noqa: E402
 from genomz.runtime.lockstep import ClockMaster  # noqa: E402
 from genomz.runtime.process import ComponentPlan, ProcessPlan  # noqa: E402
 
@@ -48,10 +51,10 @@ component = Component(name={name!r}, doc="an idle lockstep participant (benchmar
 
 
 def start(folder: Path, ns: str, groups: dict[str, list[str]],
-          specs: dict[str, str]) -> list[subprocess.Popen]:
+          specs: dict[str, str], link: str | None) -> list[subprocess.Popen]:
     procs = []
     for name, members in groups.items():
-        plan = ProcessPlan(name=name, ns=ns, clock="lockstep",
+        plan = ProcessPlan(name=name, ns=ns, clock="lockstep", clock_link=link,
                            components=[ComponentPlan(specs[m], base=str(ROOT)) for m in members])
         path = folder / f"{name}.json"
         path.write_text(plan.to_json())
@@ -61,16 +64,19 @@ def start(folder: Path, ns: str, groups: dict[str, list[str]],
 
 
 def measure(groups: dict[str, list[str]], specs: dict[str, str], seconds: float,
-            set_in_motion: Callable[[dict[str, genomz.ComponentProxy]], None] = lambda proxies: None) -> dict:
+            set_in_motion: Callable[[dict[str, genomz.ComponentProxy]], None] = lambda proxies: None,
+            link: bool = True) -> dict:
     """Host ``groups`` (process -> components, found in ``specs``), tick them 20 times, call
-    ``set_in_motion`` with their proxies, then time ``seconds`` of simulated time."""
+    ``set_in_motion`` with their proxies, then time ``seconds`` of simulated time; the ticks
+    over the clock link, or over Zenoh."""
     ns = f"bench_h2bis_{len(groups)}_{int(time.time() * 1e3) % 100000}"
     names = [n for members in groups.values() for n in members]
+    address = new_link_address() if link else None
     with tempfile.TemporaryDirectory() as folder, genomz.connect(ns=ns) as g:
-        procs = start(Path(folder), ns, groups, specs)
+        procs = start(Path(folder), ns, groups, specs, address)
         try:
             proxies = {n: g.component(n, timeout=30) for n in names}
-            master = ClockMaster(g.session, ns, names, rate_hz=TICK_HZ).start(ticks=20)
+            master = ClockMaster(g.session, ns, names, rate_hz=TICK_HZ, link=address).start(ticks=20)
             master.wait_tick(19, 30)
             set_in_motion(proxies)
             ticks = int(seconds * TICK_HZ)
@@ -100,7 +106,7 @@ def drive_and_move(seconds: float) -> Callable[[dict[str, genomz.ComponentProxy]
     return set_in_motion
 
 
-def measure_idle(count: int, seconds: float) -> dict:
+def measure_idle(count: int, seconds: float, link: bool = True) -> dict:
     """``count`` idle components, one process each, ticked for ``seconds`` of simulated time."""
     with tempfile.TemporaryDirectory() as folder:
         specs = {}
@@ -108,7 +114,7 @@ def measure_idle(count: int, seconds: float) -> dict:
             name = f"idle{i}"
             specs[name] = str(Path(folder) / f"{name}.py")
             Path(specs[name]).write_text(IDLE_SPEC.format(name=name, period_s=1.0 / TICK_HZ))
-        return measure({n: [n] for n in specs}, specs, seconds)
+        return measure({n: [n] for n in specs}, specs, seconds, link=link)
 
 
 def main() -> None:
@@ -116,14 +122,18 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per row")
     args = parser.parse_args()
     moving = drive_and_move(args.seconds)
-    rows = [("one process each", measure({n: [n] for n in COMPONENTS}, COMPONENTS, args.seconds, moving)),
+    each = {n: [n] for n in COMPONENTS}
+    rows = [("one process each", measure(each, COMPONENTS, args.seconds, moving)),
+            ("one process each, ticks over Zenoh", measure(each, COMPONENTS, args.seconds, moving, link=False)),
             ("all in one process", measure({"all": list(COMPONENTS)}, COMPONENTS, args.seconds, moving)),
-            (f"{len(COMPONENTS)} idle components", measure_idle(len(COMPONENTS), args.seconds))]
+            (f"{len(COMPONENTS)} idle components", measure_idle(len(COMPONENTS), args.seconds)),
+            (f"{len(COMPONENTS)} idle components, ticks over Zenoh", measure_idle(len(COMPONENTS), args.seconds, link=False))]
     first_ms = 1e3 / rows[0][1]["ticks_per_s"]
-    print(f"{'layout':<20} {'ticks/s':>8} {'RTF':>6} {'ms/tick':>8} {'/ first row':>12}")
+    width = max(len(label) for label, _ in rows)
+    print(f"{'layout':<{width}} {'ticks/s':>8} {'RTF':>6} {'ms/tick':>8} {'/ first row':>12}")
     for label, r in rows:
         ms = 1e3 / r["ticks_per_s"]
-        print(f"{label:<20} {r['ticks_per_s']:8.0f} {r['rtf']:6.2f} {ms:8.2f} {ms / first_ms:12.2f}")
+        print(f"{label:<{width}} {r['ticks_per_s']:8.0f} {r['rtf']:6.2f} {ms:8.2f} {ms / first_ms:12.2f}")
     print(json.dumps({label: {k: round(v, 3) for k, v in r.items()} for label, r in rows}))
 
 
