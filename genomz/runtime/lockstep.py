@@ -4,8 +4,8 @@ The master publishes tick ``k`` on ``<ns>/@clock`` as a sample ``[t_s, k, {"tick
 t_s, "seqs": {"comp/port": seq}}]``, where ``seqs`` are the out-port sequence numbers every
 participant reached at the end of tick ``k - 1``. Each participant:
 
-1. waits until each of its in ports has received what its writer reached (``seqs``), and pins
-   the port there: during tick ``k`` a reader sees the value as of the end of tick ``k - 1``,
+1. waits until each of its in ports has received what its writer reached (``seqs``), or its
+   writer is gone (what it still had in flight will not come), and pins the port there: during tick ``k`` a reader sees the value as of the end of tick ``k - 1``,
    never a newer one, whatever the processes' speeds;
 2. runs the periodic tasks due at ``t_s``, one at a time in declaration order (so that tasks
    sharing ids fields interleave the same way every run);
@@ -25,6 +25,10 @@ The master re-sends the current tick when a participant stays silent for a while
 declared late may have missed it); participants ignore ticks they have already run. A
 participant whose liveliness token goes away once ticking started (its process died) is dropped:
 the others tick on without it, and its in-port readers see its ports go stale.
+
+Between the launcher and the processes of its host, ticks and reports travel over the clock link
+(:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
+instead of four; the master still publishes each tick on ``<ns>/@clock`` for everyone else.
 
 Threads: a participant runs no Python callback per message. The task that reports a tick last
 waits for the next clock message itself, blocked in the subscriber's ring channel without the
