@@ -28,7 +28,7 @@ under ``--out``; its ``summary.json`` gives the figures (codels/mission/figures.
 (e) cores (not in the default parts): the nominal mission with the whole deployment confined to
     1, 2, ... of this machine's cores (``sched_setaffinity``, inherited by every process), and
     on all of them with and without the deployment's ``[cpus]`` placement, and with the CPUs
-    left free to sleep in idle states (no ``clock.cpu_latency_us`` request): wall time over
+    kept out of idle states (``clock.cpu_latency_us = 0``, which needs root): wall time over
     simulated time, CPU over simulated time, and the speed-up over one core, i.e. how far the
     wall time is bound by the CPU and what pinning gains; and whether each run's figures are
     those of the pinned run (lockstep: they must be).
@@ -224,16 +224,16 @@ FIGURES_OF_A_RUN = ("outcome", "peak_force_over_fstar", "force_rms_error_n", "pa
 
 def cores(folder: Path, message: str, baseline: dict) -> dict:
     """The nominal on 1 .. CORES of the cores this process may use, and on all of them without
-    the deployment's ``[cpus]`` placement, or without its CPU latency request (``baseline``: on
-    all, with both)."""
+    the deployment's ``[cpus]`` placement, or with the CPUs kept awake (``baseline``: on all,
+    pinned, the CPUs left to sleep)."""
     allowed = sorted(os.sched_getaffinity(0))
     runs = {}
     for n in range(1, len(allowed)):
         runs[f"{n} core{'s' if n > 1 else ''}"] = launch(folder, f"cores{n}", message_args(message),
                                                          cpus=set(allowed[:n]))
     runs[f"{len(allowed)} cores, nothing pinned"] = launch(folder, "cores_unpinned", message_args(message) + ["cpus={}"])
-    runs[f"{len(allowed)} cores, pinned, CPUs left to sleep"] = launch(
-        folder, "cores_asleep", message_args(message) + ["clock.cpu_latency_us=null"])
+    runs[f"{len(allowed)} cores, pinned, CPUs kept awake"] = launch(
+        folder, "cores_awake", message_args(message) + ["clock.cpu_latency_us=0"])
     runs[f"{len(allowed)} cores, pinned as [cpus] says"] = baseline
     one = runs["1 core"].get("wall_time_s") if len(allowed) > 1 else baseline.get("wall_time_s")
     return {label: {"wall_over_sim": s.get("wall_over_sim"), "cpu_over_sim": s.get("cpu_over_sim"),
