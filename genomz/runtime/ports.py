@@ -69,6 +69,11 @@ class OutPort:
     def seq(self) -> int:
         return self._seq
 
+    def has_subscribers(self) -> bool:
+        """Whether this writer's session knows of a subscriber (it learns of them asynchronously:
+        what is published before then reaches nobody)."""
+        return self._publisher.matching_status.matching
+
     def _answer_last(self, query: zenoh.Query) -> None:
         last = self._last
         if last is not None:

@@ -40,6 +40,9 @@ def test_a_reader_that_does_not_read_keeps_the_latest_samples_and_never_holds_up
     port = InPort(MOBILE, reader_session, ns)
     try:
         port.connect("w/Mobile")
+        # the writer's session learns of the subscriber asynchronously: on a busy machine a burst
+        # sent before it has would reach the reader in part, or not at all
+        assert wait_for(out.has_subscribers, 5.0)
         burst = 4 * InPort.HISTORY
         started = time.monotonic()
         for i in range(burst):
