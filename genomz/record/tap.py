@@ -109,7 +109,8 @@ def merge_taps(taps: Iterable[str | os.PathLike[str]], path: str | os.PathLike[s
     read = [read_tap(t) for t in taps]
     writer = SessionWriter(path, ns, key_exprs, metadata=metadata, command=command)
     for interfaces, _ in read:
-        writer.add_interfaces(ns, list(interfaces.values()))
+        for key, interface in interfaces.items():
+            writer.add_interface(key, interface)
     for log_ns, key, data in heapq.merge(*(samples for _, samples in read)):
         writer.write(key, data, log_ns)
     return writer.finish()

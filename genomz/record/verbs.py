@@ -1,4 +1,4 @@
-"""The recording verbs of the ``genomz`` command: record, info, replay, export, plot."""
+"""The recording verbs of the ``genomz`` command: record, merge, info, replay, export, plot."""
 
 from __future__ import annotations
 
@@ -21,8 +21,9 @@ NS_HELP = "namespace (default $GENOMZ_NS or h2bis)"
 
 
 def add_verbs(subparsers: argparse._SubParsersAction) -> None:
-    """Define record, info, replay, export and plot on the ``genomz`` command's subparsers."""
+    """Define record, merge, info, replay, export and plot on the ``genomz`` command's subparsers."""
     _add_record(subparsers)
+    _add_merge(subparsers)
     _add_info(subparsers)
     _add_replay(subparsers)
     _add_export(subparsers)
@@ -38,6 +39,13 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
     p.add_argument("key_exprs", nargs="*", metavar="KEYEXPR",
                    help="zenoh key expressions (default: <ns>/** and <ns>/@clock)")
     p.set_defaults(func=_record)
+
+
+def _add_merge(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("merge", help="merge the taps a run left in its folder into an MCAP file")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run folder (with its *.tap and deployment.toml)")
+    p.add_argument("-o", "--output", help="the MCAP file to write (default: the deployment's [record] path there)")
+    p.set_defaults(func=_merge)
 
 
 def _add_info(sub: argparse._SubParsersAction) -> None:
@@ -99,6 +107,39 @@ def _record(args: argparse.Namespace) -> int:
     gaps = sum(stats.gaps.values())
     print(f"recorded {stats.total} messages on {len(stats.messages)} channels, {gaps} missing "
           f"(sequence gaps), into {args.output}", file=sys.stderr, flush=True)
+    return 0
+
+
+def _merge(args: argparse.Namespace) -> int:
+    """What ``genomz launch`` does at shutdown, for taps it could not merge (it was killed)."""
+    import tomllib
+
+    from genomz.record.tap import TAP_SUFFIX, merge_taps
+    from genomz.record.writer import default_key_exprs
+
+    run_dir = Path(args.run_dir)
+    taps = sorted(run_dir.glob(f"*{TAP_SUFFIX}"))
+    if not taps:
+        print(f"genomz merge: no {TAP_SUFFIX} files in {run_dir}", file=sys.stderr)
+        return 2
+    deployment_file = run_dir / "deployment.toml"
+    text = deployment_file.read_text() if deployment_file.exists() else ""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        print(f"genomz merge: {deployment_file}: not TOML: {e}", file=sys.stderr)
+        return 2
+    record = raw.get("record") if isinstance(raw.get("record"), dict) else {}
+    ns = raw.get("namespace", "h2bis")  # the deployment's default
+    output = Path(args.output) if args.output else run_dir / record.get("path", "session.mcap")
+    if output.exists():
+        print(f"genomz merge: {output} exists: give another --output, or remove it", file=sys.stderr)
+        return 2
+    metadata = {META_DEPLOYMENT: {"path": str(deployment_file), "text": text}} if text else {}
+    stats = merge_taps(taps, output, ns, record.get("topics") or default_key_exprs(ns), metadata=metadata,
+                       command=shlex.join(["genomz", *sys.argv[1:]]))
+    print(f"merged {stats.total} messages on {len(stats.messages)} channels from {len(taps)} taps "
+          f"into {output} (the taps stay)", file=sys.stderr)
     return 0
 
 

@@ -137,10 +137,14 @@ class SessionWriter:
         """Keep them by the component's key (a reply to ``<ns>/*/@interface`` may come on that
         wildcard key: the name inside is what counts), each written once as metadata."""
         for interface in interfaces:
-            key = interface_key(ns, str(interface.get("name", "")))
-            if self._interfaces.get(key) is None:
-                self._interfaces[key] = interface
-                self._mcap.add_metadata(META_INTERFACE, interface_metadata(ns, interface))
+            self.add_interface(interface_key(ns, str(interface.get("name", ""))), interface)
+
+    def add_interface(self, key: str, interface: dict) -> None:
+        """The interface a component answers on ``key`` (``<ns>/<comp>/@interface``), written
+        once as metadata."""
+        if self._interfaces.get(key) is None:
+            self._interfaces[key] = interface
+            self._mcap.add_metadata(META_INTERFACE, interface_metadata(key.rsplit("/", 2)[0], interface))
 
     def _interface_of(self, info: KeyInfo) -> dict | None:
         """The component's interface, looked for once (None if not found)."""

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import msgpack
 import pytest
 from mcap.reader import make_reader
 
@@ -263,8 +264,6 @@ path = "session.mcap"
 
 
 def port_values(mcap_path: Path) -> dict[str, list]:
-    import msgpack
-
     values: dict[str, list] = {}
     with open(mcap_path, "rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
@@ -318,6 +317,33 @@ def test_taps_record_what_a_subscribing_recorder_records(tmp_path):
             continue  # ticks until shutdown, the kill when it comes
         assert data == other, topic  # bit for bit: lockstep, and the bytes as published
     assert len(taps[f"launch_rec_taps_{os.getpid()}/@clock"]) >= 200
+
+
+def test_the_taps_of_a_killed_launcher_merge_afterwards_with_genomz_merge(tmp_path):
+    text = LOCKSTEP.format(ns=f"launch_merge_{os.getpid()}").replace("n = 200", "n = 1000000")
+    proc = start_launch(write(tmp_path, "d.toml", text), tmp_path / "run")
+    try:
+        sink_tap = tmp_path / "run" / "b.tap"
+        assert wait_for(lambda: sink_tap.exists() and sink_tap.stat().st_size > 20_000, 60)  # ticking
+    finally:
+        proc.kill()  # no shutdown, no merge; its children die with it
+        proc.wait()
+        proc.stdout.close()
+    pids = [p["pid"] for p in json.loads((tmp_path / "run" / "status.json").read_text()).values()]
+    assert wait_for(lambda: not any(Path(f"/proc/{pid}").exists() for pid in pids), 20)  # taps closed
+    assert not (tmp_path / "run" / "session.mcap").exists()
+    done = subprocess.run([sys.executable, "-m", "genomz.cli", "merge", str(tmp_path / "run")], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    messages, schemas = recorded(tmp_path / "run" / "session.mcap")
+    y = messages[f"launch_merge_{os.getpid()}/sink/port/Y"]
+    assert len(y) > 100 and schemas[f"launch_merge_{os.getpid()}/sink/port/Y"] == "sink.Y"  # the interface came too
+    seqs = [msgpack.unpackb(m)[1] for m in y]
+    assert seqs == list(range(1, len(seqs) + 1))  # all of it, in order, up to the kill
+    assert f"from 3 taps into {tmp_path / 'run' / 'session.mcap'}" in done.stderr
+    again = subprocess.run([sys.executable, "-m", "genomz.cli", "merge", str(tmp_path / "run")], cwd=ROOT,
+                           capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "exists" in again.stderr  # never overwrites a recording
 
 
 def test_processes_standing_in_for_other_hosts_take_their_ticks_through_zenoh(tmp_path):
