@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 import genomz
+from genomz.runtime.scheduling import CPU_LATENCY_DEVICE
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = str(ROOT / "tests" / "fixtures" / "components" / "probe.py")
@@ -32,7 +33,7 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0, every_s: fl
 
 def cpu_latency_now_us() -> int:
     """The CPU latency bound Linux applies now: the smallest request held (/dev/cpu_dma_latency)."""
-    with open("/dev/cpu_dma_latency", "rb") as f:
+    with open(CPU_LATENCY_DEVICE, "rb") as f:
         return struct.unpack("i", f.read(4))[0]
 
 

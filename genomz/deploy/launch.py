@@ -34,7 +34,6 @@ from genomz.deploy.network import free_port, member_settings, router_settings
 from genomz.deploy.progress import ProgressPrinter
 from genomz.record.layout import META_DEPLOYMENT
 from genomz.record.tap import TAP_SUFFIX, Tap, merge_taps
-from genomz.record.writer import default_key_exprs
 from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
@@ -405,7 +404,7 @@ class Launcher:
         taps = [t for t in [self.tap.path, *(self._tap_path(n) for n in self.running)] if t.exists()]
         path = self.run_dir / rec.path
         try:
-            stats = merge_taps(taps, path, self.d.namespace, rec.topics or default_key_exprs(self.d.namespace),
+            stats = merge_taps(taps, path, self.d.namespace, rec.topics,
                                metadata={META_DEPLOYMENT: {"path": str(self.run_dir / "deployment.toml"),
                                                            "text": self.d.text}},
                                command=shlex.join(["genomz", *sys.argv[1:]]))

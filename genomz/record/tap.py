@@ -27,7 +27,7 @@ from typing import Iterable, Mapping, Sequence
 import msgpack
 import zenoh
 
-from genomz.record.writer import FLUSH_PERIOD_S, RecordingStats, SessionWriter
+from genomz.record.writer import FLUSH_PERIOD_S, RecordingStats, SessionWriter, default_key_exprs
 
 __all__ = ["Tap", "read_tap", "merge_taps", "TAP_SUFFIX"]
 
@@ -103,11 +103,12 @@ def read_tap(path: str | os.PathLike[str]) -> tuple[dict[str, dict], list[tuple[
 
 
 def merge_taps(taps: Iterable[str | os.PathLike[str]], path: str | os.PathLike[str], ns: str,
-               key_exprs: Sequence[str], metadata: Mapping[str, Mapping[str, str]] | None = None,
+               key_exprs: Sequence[str] = (), metadata: Mapping[str, Mapping[str, str]] | None = None,
                command: str = "") -> RecordingStats:
-    """Write the taps' samples, in time order, into the MCAP file ``path``."""
+    """Write the taps' samples, in time order, into the MCAP file ``path``; ``key_exprs`` are
+    what the taps kept (default: everything of ``ns``), stored as the recording's."""
     read = [read_tap(t) for t in taps]
-    writer = SessionWriter(path, ns, key_exprs, metadata=metadata, command=command)
+    writer = SessionWriter(path, ns, list(key_exprs) or default_key_exprs(ns), metadata=metadata, command=command)
     for interfaces, _ in read:
         for key, interface in interfaces.items():
             writer.add_interface(key, interface)

@@ -115,7 +115,6 @@ def _merge(args: argparse.Namespace) -> int:
     import tomllib
 
     from genomz.record.tap import TAP_SUFFIX, merge_taps
-    from genomz.record.writer import default_key_exprs
 
     run_dir = Path(args.run_dir)
     taps = sorted(run_dir.glob(f"*{TAP_SUFFIX}"))
@@ -136,7 +135,7 @@ def _merge(args: argparse.Namespace) -> int:
         print(f"genomz merge: {output} exists: give another --output, or remove it", file=sys.stderr)
         return 2
     metadata = {META_DEPLOYMENT: {"path": str(deployment_file), "text": text}} if text else {}
-    stats = merge_taps(taps, output, ns, record.get("topics") or default_key_exprs(ns), metadata=metadata,
+    stats = merge_taps(taps, output, ns, record.get("topics", []), metadata=metadata,
                        command=shlex.join(["genomz", *sys.argv[1:]]))
     print(f"merged {stats.total} messages on {len(stats.messages)} channels from {len(taps)} taps "
           f"into {output} (the taps stay)", file=sys.stderr)

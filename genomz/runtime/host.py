@@ -214,7 +214,7 @@ class ComponentHost:
                 zbytes = query.payload  # one conversion: each read of it builds a new object
                 payload = zbytes.to_bytes() if zbytes is not None else b""
                 reply = self.handle(name, payload)
-                if name in self._traced or self._tap:
+                if self._wants_trace(name):
                     self._trace(name, payload, reply)
             except Exception as e:  # never let a request kill the control context
                 reply = exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}")
@@ -248,11 +248,15 @@ class ComponentHost:
         return update
 
     def _trace_reply(self, service: str, rq_id: int | None, reply: dict) -> None:
-        if service not in self._tracers or not (service in self._traced or self._tap):
+        if service not in self._tracers or not self._wants_trace(service):
             return
         self._trace_seq[service] += 1
         self._publish_trace(service, pack_sample(self.clock.now_s(), self._trace_seq[service],
                                                  {"event": "reply", "id": rq_id, "reply": reply}))
+
+    def _wants_trace(self, service: str) -> bool:
+        """Someone subscribes to the service's trace, or this process taps what it publishes."""
+        return service in self._traced or self._tap is not None
 
     def _publish_trace(self, service: str, data: bytes) -> None:
         """To the subscribers if any, into the tap if any."""

@@ -5,7 +5,8 @@ t_s, "seqs": {"comp/port": seq}}]``, where ``seqs`` are the out-port sequence nu
 participant reached at the end of tick ``k - 1``. Each participant:
 
 1. waits until each of its in ports has received what its writer reached (``seqs``), or its
-   writer is gone (what it still had in flight will not come), and pins the port there: during tick ``k`` a reader sees the value as of the end of tick ``k - 1``,
+   writer is gone (what it still had in flight will not come), and pins the port there:
+   during tick ``k`` a reader sees the value as of the end of tick ``k - 1``,
    never a newer one, whatever the processes' speeds;
 2. runs the periodic tasks due at ``t_s``, one at a time in declaration order (so that tasks
    sharing ids fields interleave the same way every run);
@@ -98,12 +99,41 @@ class PinnedPorts:
             port.pin(targets.get(name))
 
 
+class ZenohTicks:
+    """A participant's end of the clock through Zenoh: the twin of
+    :class:`~genomz.runtime.clock_link.ParticipantLink`, for participants off the master's host."""
+
+    def __init__(self, session: zenoh.Session, ns: str, comp: str):
+        self._session = session
+        self._clock_key = clock_key(ns)
+        self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
+        self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
+
+    def report(self, tick: int, seqs: dict[str, int]) -> None:
+        self._done_pub.put(encode({"tick": tick, "seqs": seqs}))
+
+    def recv(self) -> bytes | None:
+        """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,
+        None once closed."""
+        try:
+            return self._ticks.recv().payload.to_bytes()
+        except Exception:  # the subscriber was undeclared
+            return None
+
+    def wake(self) -> None:
+        """Make a blocked :meth:`recv` return ``b""``."""
+        self._session.put(self._clock_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+
+    def close(self) -> None:
+        self._ticks.undeclare()
+        self._done_pub.undeclare()
+
+
 class LockstepClock:
     """A participant's clock: time advances only with the master's ticks."""
 
     def __init__(self, session: zenoh.Session, ns: str, comp: str, link: str | None = None):
         """``link``: the master's link address (same machine), else ticks come through Zenoh."""
-        self._session = session
         self._comp = comp
         self._cond = threading.Condition()
         self._tick = -1
@@ -116,11 +146,7 @@ class LockstepClock:
         self._stopped = False
         self._ports = PinnedPorts({})
         self._out_seqs: Callable[[], dict[str, int]] = dict
-        self._clock_key = clock_key(ns)
-        self._link = ParticipantLink(link, comp) if link else None
-        if self._link is None:
-            self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
-            self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
+        self._ticks: ParticipantLink | ZenohTicks = ParticipantLink(link, comp) if link else ZenohTicks(session, ns, comp)
         self._receiving = False
 
     def attach(self, periodic_tasks: list[str], ports: Mapping[str, object],
@@ -171,16 +197,9 @@ class LockstepClock:
             self._stopped = True
             self._cond.notify_all()
             if self._receiving:  # wake it with an empty message (ignored), then let it go
-                if self._link:
-                    self._link.wake()
-                else:
-                    self._session.put(self._clock_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+                self._ticks.wake()
                 self._cond.wait_for(lambda: not self._receiving, STOP_WAKE_TIMEOUT_S)
-        if self._link:
-            self._link.close()
-        else:
-            self._ticks.undeclare()
-            self._done_pub.undeclare()
+        self._ticks.close()
 
     # -- inside the condition -------------------------------------------------------------
     def _turn(self) -> str | None:
@@ -202,10 +221,7 @@ class LockstepClock:
 
     def _send_report(self) -> None:
         """Tell the master the tick we are at is done, with the out seqs reached."""
-        if self._link:
-            self._link.report(self._tick, self._out_seqs())
-        else:
-            self._done_pub.put(encode({"tick": self._tick, "seqs": self._out_seqs()}))
+        self._ticks.report(self._tick, self._out_seqs())
 
     def _advance_if_ready(self) -> None:
         if self._pending is None or not self._reported:
@@ -225,9 +241,7 @@ class LockstepClock:
         self._receiving = True
         self._cond.release()
         try:
-            data = self._link.recv() if self._link else self._ticks.recv().payload.to_bytes()  # without the GIL
-        except Exception:  # the subscriber was undeclared: stop() follows
-            data = None
+            data = self._ticks.recv()  # None once closed: stop() follows
         finally:
             self._cond.acquire()
             self._receiving = False
