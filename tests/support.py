@@ -21,6 +21,15 @@ PROBE = str(ROOT / "tests" / "fixtures" / "components" / "probe.py")
 DEMO = "components/demo.py"
 
 
+def has_exited(pid: int) -> bool:
+    """Whether a process ended: gone, or a zombie. An orphan (its parent killed) stays a zombie
+    until init reaps it, which may take seconds, or, on some machines, forever."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z"
+    except OSError:
+        return True
+
+
 def wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0, every_s: float = 0.01) -> bool:
     """Poll ``predicate`` until it holds (True) or ``timeout_s`` passed (its last value)."""
     end = time.monotonic() + timeout_s

@@ -16,7 +16,7 @@ from mcap.reader import make_reader
 
 import genomz
 from genomz.runtime.scheduling import CPU_LATENCY_DEVICE
-from tests.support import ROOT, cpu_latency_now_us, wait_for
+from tests.support import ROOT, cpu_latency_now_us, has_exited, wait_for
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
 
@@ -330,7 +330,7 @@ def test_the_taps_of_a_killed_launcher_merge_afterwards_with_genomz_merge(tmp_pa
         proc.wait()
         proc.stdout.close()
     pids = [p["pid"] for p in json.loads((tmp_path / "run" / "status.json").read_text()).values()]
-    assert wait_for(lambda: not any(Path(f"/proc/{pid}").exists() for pid in pids), 20)  # taps closed
+    assert wait_for(lambda: all(has_exited(pid) for pid in pids), 20)  # taps closed
     assert not (tmp_path / "run" / "session.mcap").exists()
     done = subprocess.run([sys.executable, "-m", "genomz.cli", "merge", str(tmp_path / "run")], cwd=ROOT,
                           capture_output=True, text=True, timeout=60)
