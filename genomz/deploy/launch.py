@@ -29,7 +29,7 @@ import zenoh
 
 import genomz
 from genomz.client import Client, NoAnswer, RemoteError
-from genomz.deploy.model import Deployment, ProcessSpec, ProgressSpec
+from genomz.deploy.model import Cores, Deployment, ProcessSpec, ProgressSpec
 from genomz.deploy.network import free_port, member_settings, router_settings
 from genomz.deploy.progress import ProgressPrinter
 from genomz.record.layout import META_DEPLOYMENT
@@ -83,17 +83,27 @@ class CpuPlacement:
     The placement is the one the deployment gives for the number of cores this launcher may use
     (``sched_getaffinity``), its core numbers being indices among those; with none for that
     number, nothing is pinned. A process the placement does not name may use every core, even
-    when the launcher, whose mask children inherit, is pinned."""
+    when the launcher, whose mask children inherit, is pinned. A process whose placement splits
+    its threads starts on its ``others`` cores; its execution tasks move to their ``tasks``
+    cores as they start (:class:`~genomz.runtime.task.ExecTask`)."""
 
     def __init__(self, d: Deployment, usable: list[int] | None = None):
         self.usable = sorted(os.sched_getaffinity(0)) if usable is None else usable
         self.counts = sorted(d.cpus)
-        self.cores = {name: [self.usable[i] for i in indices]
-                      for name, indices in d.cpus.get(len(self.usable), {}).items()}
+        self.cores = {name: Cores(tuple(self.usable[i] for i in c.tasks), tuple(self.usable[i] for i in c.others))
+                      for name, c in d.cpus.get(len(self.usable), {}).items()}
 
     def of(self, name: str) -> set[int]:
-        """The cores ``name`` (a process, ``launcher`` or ``recorder``) may run on."""
-        return set(self.cores.get(name, self.usable))
+        """The cores ``name`` (a process, ``launcher`` or ``recorder``) starts on: all its
+        threads, or those that are not execution tasks."""
+        c = self.cores.get(name)
+        return set(c.others) if c else set(self.usable)
+
+    def tasks_of(self, name: str) -> list[int] | None:
+        """The cores the execution tasks of process ``name`` move to; None: they stay where
+        the process runs."""
+        c = self.cores.get(name)
+        return list(c.tasks) if c and c.split else None
 
     def preexec(self, name: str) -> Callable[[], None]:
         """The child's set-up before exec: die with the launcher, run on its cores."""
@@ -113,11 +123,21 @@ class CpuPlacement:
         """The placement in words, or None when the deployment has none."""
         if not self.counts:
             return None
-        counts = ", ".join(map(str, self.counts))
         if not self.cores:
+            counts = ", ".join(map(str, self.counts))
             return f"cpus: nothing pinned ({len(self.usable)} usable cores; placements for {counts})"
-        pins = ", ".join(f"{n} {','.join(map(str, c))}" for n, c in self.cores.items())
+        pins = ", ".join(f"{n} {_cores_text(c)}" for n, c in self.cores.items())
         return f"cpus (the placement for {len(self.usable)} cores): {pins}"
+
+    def pinned(self) -> dict[str, list[int] | dict[str, list[int]]]:
+        """The placement as ``launch.json`` keeps it: cores per name, or its tasks' and others'."""
+        return {n: {"tasks": list(c.tasks), "others": list(c.others)} if c.split else list(c.tasks)
+                for n, c in self.cores.items()}
+
+
+def _cores_text(c: Cores) -> str:
+    join = lambda cores: ",".join(map(str, cores))
+    return f"{join(c.tasks)} (tasks; others {join(c.others)})" if c.split else join(c.tasks)
 
 
 @dataclass
@@ -245,6 +265,7 @@ class Launcher:
         plan = ProcessPlan(
             name=spec.name, ns=self.d.namespace, clock=self.d.clock, realtime_priority=self.d.realtime_priority,
             clock_link=self.clock_link if spec.host == LAUNCHER_HOST else None,  # others stand in for hosts
+            task_cpus=self.cpus.tasks_of(spec.name),
             tap={"path": str(self._tap_path(spec.name)), "key_exprs": self.d.record.topics} if self.tap else None,
             zenoh=dataclasses.asdict(self._settings_for(spec)),
             components=[ComponentPlan(spec=c.spec, base=str(self.d.base.resolve()), params=c.params,
@@ -547,7 +568,7 @@ class Launcher:
                           for n, r in self.running.items()},
             "ticks": self.master.tick if self.master else None,
             "cpu_while_running": self._cpu_while_running(),
-            "cpus": {"usable": self.cpus.usable, "pinned": self.cpus.cores},
+            "cpus": {"usable": self.cpus.usable, "pinned": self.cpus.pinned()},
             "cpu_latency": self.cpu_latency.text if self.cpu_latency else None,
         }
         path = self.run_dir / "launch.json"

@@ -108,6 +108,23 @@ class RecordSpec:
         return self.enabled and self.mode == "subscriber"
 
 
+@dataclass(frozen=True)
+class Cores:
+    """Where a pinned process's threads run, as indices among the usable cores: its execution
+    tasks' threads on ``tasks``, its other threads (Zenoh's, the main thread, the tap's) on
+    ``others``. A plain list in ``[cpus]`` gives both."""
+
+    tasks: tuple[int, ...]
+    others: tuple[int, ...]
+
+    @property
+    def split(self) -> bool:
+        return self.tasks != self.others
+
+    def all(self) -> set[int]:
+        return set(self.tasks) | set(self.others)
+
+
 @dataclass
 class Deployment:
     file: Path
@@ -125,7 +142,7 @@ class Deployment:
     """A module whose ``report(run_dir, deployment, outcome)`` runs after the deployment stopped."""
     realtime_priority: int | None = None
     """``clock.priority``: SCHED_FIFO priority of every periodic exec task (realtime clock)."""
-    cpus: dict[int, dict[str, list[int]]] = field(default_factory=dict)
+    cpus: dict[int, dict[str, Cores]] = field(default_factory=dict)
     """``[cpus]``: for a machine with that many usable cores, the cores (indices among the
     usable ones) each named process, the ``launcher`` and the ``recorder`` are pinned to."""
     cpu_latency_us: int | None = None
@@ -322,15 +339,16 @@ def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
 
 
 def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
-          record: RecordSpec | None) -> dict[int, dict[str, list[int]]]:
-    """``[cpus]``: ``N = { name = [core, ...], ... }`` per count of usable cores ``N``."""
+          record: RecordSpec | None) -> dict[int, dict[str, Cores]]:
+    """``[cpus]``: ``N = { name = [core, ...], ... }`` per count of usable cores ``N``; a
+    process may take ``{ tasks = [core, ...], others = [core, ...] }`` instead of a list."""
     table = r.get(raw, [], "cpus", dict, {})
-    names = [p.name for p in processes] + [h for h in PINNED_HELPERS
-                                           if h != "recorder" or (record and record.by_subscriber)]
-    clash = [h for h in PINNED_HELPERS if h in {p.name for p in processes}]
+    process_names = [p.name for p in processes]
+    names = process_names + [h for h in PINNED_HELPERS if h != "recorder" or (record and record.by_subscriber)]
+    clash = [h for h in PINNED_HELPERS if h in process_names]
     if table and clash:
         raise r.fail(["cpus"], f"a process is named {clash[0]!r}: in [cpus] that name means the {clash[0]}")
-    out: dict[int, dict[str, list[int]]] = {}
+    out: dict[int, dict[str, Cores]] = {}
     for key, placement in table.items():
         path = ["cpus", key]
         if not (key.isdigit() and int(key) >= 1):
@@ -339,15 +357,27 @@ def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
         if not isinstance(placement, dict):
             raise r.fail(path, "expected a table: name = [core, ...]")
         out[count] = {}
-        for name in placement:
+        for name, value in placement.items():
             if name not in names:
                 raise r.fail(path + [name], f"unknown process {name!r}"
                              + (_did_you_mean(name, names) or f" (one of {', '.join(names)})"))
-            cores = r.get(placement, path, name, list)
-            if not cores or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < count for c in cores):
-                raise r.fail(path + [name], f"expected cores among 0..{count - 1} (a {count}-core machine), got {cores!r}")
-            out[count][name] = sorted(set(cores))
+            if isinstance(value, dict) and name in process_names:
+                r.known(value, path + [name], ("tasks", "others"))
+                out[count][name] = Cores(_core_list(value, path + [name], "tasks", count, r),
+                                         _core_list(value, path + [name], "others", count, r))
+            elif isinstance(value, dict):
+                raise r.fail(path + [name], "expected a list of cores: only a process splits into tasks and others")
+            else:
+                cores = _core_list(placement, path, name, count, r)
+                out[count][name] = Cores(cores, cores)
     return out
+
+
+def _core_list(table: dict, path: list[str], key: str, count: int, r: _Reader) -> tuple[int, ...]:
+    cores = r.get(table, path, key, list)
+    if not cores or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < count for c in cores):
+        raise r.fail(path + [key], f"expected cores among 0..{count - 1} (a {count}-core machine), got {cores!r}")
+    return tuple(sorted(set(cores)))
 
 
 def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int | None, int | None]:

@@ -54,7 +54,8 @@ class ComponentHost:
     ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`, through its
     ``clock_link`` when given: :mod:`genomz.runtime.clock_link`), or a clock.
     ``realtime_priority`` (1-99, realtime clock only) puts the periodic exec tasks on SCHED_FIFO
-    (:mod:`genomz.runtime.scheduling`).
+    (:mod:`genomz.runtime.scheduling`); ``task_cpus`` runs every exec task's thread on those
+    cores, the session's and the host's other threads staying on the process's.
     """
 
     def __init__(self, component: Component, ns: str | None = None,
@@ -64,8 +65,10 @@ class ComponentHost:
                  session: zenoh.Session | None = None,
                  log: Callable[[str], None] | None = None,
                  drivers: Mapping[str, Any] | None = None, realtime_priority: int | None = None,
-                 clock_link: str | None = None, tap: Tap | None = None):
+                 clock_link: str | None = None, tap: Tap | None = None,
+                 task_cpus: list[int] | None = None):
         self.component = component.check()
+        self._task_cpus = task_cpus
         self._priority = check_priority(realtime_priority)
         if self._priority is not None and clock not in (None, "realtime"):
             raise ValueError("realtime_priority is for the realtime clock (lockstep needs no deadlines kept)")
@@ -114,7 +117,8 @@ class ComponentHost:
                                        self._caller(t.stop, f"task {t.name} stop"),
                                        self._on_finished, self._log,
                                        self._caller(t.cycle, f"task {t.name} cycle"),
-                                       self._priority if t.period_s is not None else None)
+                                       self._priority if t.period_s is not None else None,
+                                       self._task_cpus)
                       for t in c.tasks}
         self._plans = {s.name: _plan(c, s, self._caller) for s in c.services}
         self._standard = {"kill": self._kill, "abort_activity": self._abort,

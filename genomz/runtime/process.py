@@ -48,6 +48,8 @@ class ProcessPlan:
     tap: dict[str, Any] | None = None
     """``{"path": ..., "key_exprs": [...]}``: record what this process publishes there
     (genomz.record.tap), for the launcher to merge."""
+    task_cpus: list[int] | None = None
+    """The cores the execution tasks' threads run on; None: the process's own (``[cpus]``)."""
 
     @classmethod
     def from_json(cls, text: str) -> "ProcessPlan":
@@ -77,6 +79,7 @@ def run_plan(plan: ProcessPlan) -> int:
             host = ComponentHost(comp, ns=plan.ns, params=c.params, connections=c.connections,
                                  drivers=c.drivers, clock=plan.clock, session=session,
                                  realtime_priority=plan.realtime_priority,
+                                 task_cpus=plan.task_cpus,
                                  clock_link=plan.clock_link,
                                  tap=tap,
                                  log=_log(plan.name, comp.name))

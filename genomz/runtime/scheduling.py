@@ -23,7 +23,7 @@ import os
 import struct
 
 __all__ = ["MIN_PRIORITY", "MAX_PRIORITY", "NORMAL", "CPU_LATENCY_DEVICE", "CpuLatencyRequest",
-           "check_priority", "use_fifo"]
+           "check_priority", "pin_thread", "use_fifo"]
 
 MIN_PRIORITY, MAX_PRIORITY = 1, 99
 NORMAL = "other"
@@ -50,6 +50,18 @@ def use_fifo(priority: int | None) -> str:
     except OSError as e:
         return f"{NORMAL} (fifo:{priority} refused: {e.strerror or e})"
     return f"fifo:{priority}"
+
+
+def pin_thread(cores: list[int] | None) -> str | None:
+    """Run the calling thread on ``cores`` only (None: leave it where it is). Returns None, or
+    why the kernel refused."""
+    if cores is None:
+        return None
+    try:
+        os.sched_setaffinity(0, cores)  # 0: the calling thread (Linux)
+    except (OSError, ValueError) as e:
+        return f"cores {','.join(map(str, cores))} refused: {getattr(e, 'strerror', None) or e}"
+    return None
 
 
 class CpuLatencyRequest:

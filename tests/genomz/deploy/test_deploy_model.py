@@ -37,6 +37,8 @@ CASES = [
     ("bad_cpus_core.toml", "cpus.2.p", "p = [2]", "expected cores among 0..1 (a 2-core machine), got [2]"),
     ("bad_cpus_name.toml", "cpus.2.motoin", "motoin", "unknown process 'motoin' (did you mean 'motion'?)"),
     ("bad_cpus_count.toml", "cpus.two", "two", "expected a number of cores (1, 2, ...), got 'two'"),
+    ("bad_cpus_split.toml", "cpus.2.p.other", "other = [1]", "unknown key (did you mean 'others'?)"),
+    ("bad_cpus_launcher_split.toml", "cpus.2.launcher", "launcher", "expected a list of cores: only a process splits into tasks and others"),
     ("bad_progress_field.toml", "mission.progress.fields.0", "progress", "demo/Mobile has no field 'postion' (did you mean 'position'?)"),
 ]
 
@@ -80,7 +82,7 @@ def test_check_verb_exit_codes_and_message():
 
 def test_the_blackboard_placement_puts_the_twin_apart_and_set_removes_it():
     d = load(ROOT / "deploy" / "blackboard.toml")
-    together = {core: sorted(n for n, cores in d.cpus[2].items() if core in cores) for core in (0, 1)}
+    together = {core: sorted(n for n, cores in d.cpus[2].items() if core in cores.tasks) for core in (0, 1)}
     assert together == {0: ["launcher", "locomotion", "twin"], 1: ["arm", "force", "supervisor"]}
     assert load(ROOT / "deploy" / "blackboard.toml", ["cpus={}"]).cpus == {}
 

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import msgpack
@@ -175,6 +176,26 @@ def test_cpus_pins_the_named_processes_and_the_launcher_and_leaves_the_others_ev
     assert f"cpus (the placement for {n} cores): first {usable[-1]}, launcher {usable[0]}" in out
     assert summary(tmp_path / "run")["cpus"] == {"usable": usable, "pinned": {"first": [usable[-1]],
                                                                             "launcher": [usable[0]]}}
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="splitting a process's threads needs two cores")
+def test_cpus_can_put_a_process_s_execution_tasks_apart_from_its_other_threads(tmp_path):
+    usable = sorted(os.sched_getaffinity(0))
+    n = len(usable)
+    text = TWO_PROCESSES.format(ns=f"launch_split_{os.getpid()}").split("[mission]")[0]
+    path = write(tmp_path, "d.toml", text + f"[cpus]\n{n} = {{ first = {{ tasks = [{n - 1}], others = [0] }} }}\n")
+    proc = start_launch(path, tmp_path / "run")
+    try:
+        assert wait_for((tmp_path / "run" / "status.json").exists, 30)
+        pid = json.loads((tmp_path / "run" / "status.json").read_text())["first"]["pid"]
+        masks = Counter(frozenset(os.sched_getaffinity(int(t.name))) for t in Path(f"/proc/{pid}/task").iterdir())
+        assert masks[frozenset({usable[-1]})] == 1  # the probe's one exec task, "fast"
+        assert set(masks) == {frozenset({usable[-1]}), frozenset({usable[0]})}  # Zenoh's, the main thread...
+        assert masks[frozenset({usable[0]})] > 3
+    finally:
+        out = stop_launch(proc)
+    assert f"cpus (the placement for {n} cores): first {usable[-1]} (tasks; others {usable[0]})" in out
+    assert summary(tmp_path / "run")["cpus"]["pinned"] == {"first": {"tasks": [usable[-1]], "others": [usable[0]]}}
 
 
 @pytest.mark.skipif(not os.access(CPU_LATENCY_DEVICE, os.W_OK), reason=f"{CPU_LATENCY_DEVICE} needs root")
