@@ -25,6 +25,7 @@ import numpy as np
 
 from codels.control.kinematics import frame_pose
 from codels.control.model import PEN_FRAME, MobileManipulator, configuration, load_h2bis
+from codels.control.vec3 import cross3
 from codels.hardware.faults import call_or_count
 from genomz.model import Throw
 
@@ -72,7 +73,7 @@ def sensor_rotation(q_arm: list[float], theta_rad: float) -> np.ndarray:
 def weight_wrench(rotation: np.ndarray, mass_kg: float, com_m: list[float]) -> np.ndarray:
     """The tool's weight as the sensor feels it: [f; moment about the sensor origin], sensor frame."""
     force = rotation.T @ np.array([0.0, 0.0, -GRAVITY_M_S2 * mass_kg])
-    return np.concatenate((force, np.cross(com_m, force)))
+    return np.concatenate((force, cross3(com_m, force)))
 
 
 def lowpass(previous: np.ndarray, sample: np.ndarray, cutoff_hz: float, dt_s: float) -> np.ndarray:
@@ -85,7 +86,7 @@ def pen_wrench_world(rotation: np.ndarray, contact: np.ndarray, pen_m: list[floa
     """The wrench the pen exerts on the world, at the pen tip, world frame, from the contact
     load the sensor feels (sensor frame, moment about the sensor origin)."""
     force, torque = contact[:3], contact[3:]
-    torque_at_tip = torque - np.cross(pen_m, force)
+    torque_at_tip = torque - cross3(pen_m, force)
     return -(rotation @ force), -(rotation @ torque_at_tip)
 
 

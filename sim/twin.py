@@ -43,6 +43,7 @@ from pybullet_utils.bullet_client import BulletClient
 from codels.hardware.arm import JointAngles
 from codels.hardware.force_sensor import WrenchSample
 from codels.hardware.platform import WheelAngles
+from sim.bullet import BoundClient
 from sim.board import BoardParams, create_board
 from sim.sensors import (ArmEncoderParams, ForceSensorParams, ForceTorqueSensor,
                          OdometryErrorParams, WheelEncoderParams, WheelOdometrySensor, quantized,
@@ -124,7 +125,7 @@ class Twin:
         self.params = params
         self.board = params.board
         self.paused = False
-        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        self._client = BoundClient(connection_mode=pybullet.DIRECT)
         self._build_world(params.initial_base_pose, params.initial_arm_q_rad)
 
     # -- life cycle -----------------------------------------------------------------------

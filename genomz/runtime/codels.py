@@ -10,14 +10,13 @@ concurrently and no two codels touching the same field ever interleave.
 from __future__ import annotations
 
 import threading
-from contextlib import ExitStack
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 from genomz.model import Codel, Component, codel_parameters
 from genomz.runtime.ports import InPort, OutPort, Sample
 from genomz.types import Field
 
-__all__ = ["CodelCaller", "IdsStore"]
+__all__ = ["CodelCaller", "HeldLocks", "IdsStore"]
 
 
 class IdsStore:
@@ -28,15 +27,38 @@ class IdsStore:
         self.values: dict[str, Any] = component.ids.validate(dict(initial or {}), "ids")
         self.locks = {name: threading.Lock() for name in self.fields}
 
-    def locked(self, names: set[str]) -> ExitStack:
-        stack = ExitStack()
-        for name in sorted(names):
-            stack.enter_context(self.locks[name])
-        return stack
+    def locked(self, names: set[str]) -> "HeldLocks":
+        """The locks of ``names``, to hold with ``with``: reusable, and cheap to enter (a
+        codel's are built once, and its task enters them every cycle)."""
+        return HeldLocks([self.locks[name] for name in sorted(names)])
 
     def snapshot(self, names: set[str]) -> dict[str, Any]:
         with self.locked(names):
             return {n: self.values[n] for n in names}
+
+
+class HeldLocks:
+    """Locks taken in their order on entering a ``with`` block, released in the reverse order."""
+
+    __slots__ = ("_locks",)
+
+    def __init__(self, locks: Sequence[threading.Lock]):
+        self._locks = tuple(locks)
+
+    def __enter__(self) -> None:
+        taken = 0
+        try:
+            for lock in self._locks:
+                lock.acquire()
+                taken += 1
+        except BaseException:  # interrupted while waiting: give back what was taken
+            for lock in reversed(self._locks[:taken]):
+                lock.release()
+            raise
+
+    def __exit__(self, *exc: object) -> None:
+        for lock in reversed(self._locks):
+            lock.release()
 
 
 class _Access(NamedTuple):
@@ -114,7 +136,7 @@ class CodelCaller:
         self.codel = codel
         self.label = f"{label}: codel {codel.name}"
         self._ids = ids
-        self._lock_fields = codel.ids_fields()
+        self._locks = ids.locked(codel.ids_fields())
         reads = {ns: _split(codel.reads, ns) for ns in ("ids", "input", "output", "local", "port", "driver")}
         writes = {ns: _split(codel.writes, ns) for ns in ("ids", "output", "local", "port")}
         namespaces = codel.namespaces()
@@ -155,7 +177,7 @@ class CodelCaller:
                 kw[ns] = _View(store if store is not None else {}, access)
         if not self._uses_ids:
             return self.codel.fn(**kw)
-        with self._ids.locked(self._lock_fields):  # the ids view reads and writes under its locks
+        with self._locks:  # the ids view reads and writes under them
             return self.codel.fn(**kw)
 
     def _check_ids(self, name: str, value: Any) -> Any:
