@@ -27,8 +27,10 @@ under ``--out``; its ``summary.json`` gives the figures (codels/mission/figures.
     forces, so its measured peak is the board's c v + k v T and does not see the arm's inertia.
 (e) cores (not in the default parts): the nominal mission with the whole deployment confined to
     1, 2, ... of this machine's cores (``sched_setaffinity``, inherited by every process), and
-    on all of them with and without the deployment's ``[cpus]`` placement, and with the CPUs
-    kept out of idle states (``clock.cpu_latency_us = 0``, which needs root): wall time over
+    on all of them with and without the deployment's ``[cpus]`` placement, with each process's
+    threads kept together where the placement splits them into tasks and others, and with the
+    CPUs left free to idle (the deployment keeps them out of idle states, ``clock.cpu_latency_us
+    = 0``, when run as root): wall time over
     simulated time, CPU over simulated time, and the speed-up over one core, i.e. how far the
     wall time is bound by the CPU and what pinning gains; and whether each run's figures are
     those of the pinned run (lockstep: they must be).
@@ -224,22 +226,34 @@ FIGURES_OF_A_RUN = ("outcome", "peak_force_over_fstar", "force_rms_error_n", "pa
 
 def cores(folder: Path, message: str, baseline: dict) -> dict:
     """The nominal on 1 .. CORES of the cores this process may use, and on all of them without
-    the deployment's ``[cpus]`` placement, or with the CPUs kept awake (``baseline``: on all,
-    pinned, the CPUs left to sleep)."""
+    the deployment's ``[cpus]`` placement, without its split of threads, or with the CPUs left
+    to sleep (``baseline``: the deployment as it is, on all cores)."""
     allowed = sorted(os.sched_getaffinity(0))
     runs = {}
     for n in range(1, len(allowed)):
         runs[f"{n} core{'s' if n > 1 else ''}"] = launch(folder, f"cores{n}", message_args(message),
                                                          cpus=set(allowed[:n]))
     runs[f"{len(allowed)} cores, nothing pinned"] = launch(folder, "cores_unpinned", message_args(message) + ["cpus={}"])
-    runs[f"{len(allowed)} cores, pinned, CPUs kept awake"] = launch(
-        folder, "cores_awake", message_args(message) + ["clock.cpu_latency_us=0"])
+    together = unsplit(len(allowed))
+    if together:
+        runs[f"{len(allowed)} cores, pinned, each process's threads together"] = launch(
+            folder, "cores_together", message_args(message) + together)
+    runs[f"{len(allowed)} cores, pinned, CPUs left to sleep"] = launch(
+        folder, "cores_asleep", message_args(message) + ["clock.cpu_latency_us=null"])
     runs[f"{len(allowed)} cores, pinned as [cpus] says"] = baseline
     one = runs["1 core"].get("wall_time_s") if len(allowed) > 1 else baseline.get("wall_time_s")
     return {label: {"wall_over_sim": s.get("wall_over_sim"), "cpu_over_sim": s.get("cpu_over_sim"),
                     "speed_up_over_one_core": round(one / s["wall_time_s"], 2) if one and s.get("wall_time_s") else None,
                     "same_figures_as_pinned": all(s.get(k) == baseline.get(k) for k in FIGURES_OF_A_RUN)}
             for label, s in runs.items()}
+
+
+def unsplit(count: int) -> list[str]:
+    """``--set`` overrides that keep every thread of a process on its tasks' cores, for the
+    processes the deployment's placement for ``count`` cores splits (none: an empty list)."""
+    from genomz.deploy.model import load
+    return [f"cpus.{count}.{name}=[{','.join(map(str, c.tasks))}]"
+            for name, c in load(DEPLOYMENT).cpus.get(count, {}).items() if c.split]
 
 
 # -- the table ----------------------------------------------------------------------------------------------

@@ -88,9 +88,9 @@ def test_the_blackboard_placement_puts_the_twin_apart_and_set_removes_it():
 
 
 def test_set_null_removes_a_key_and_its_default_applies():
-    assert load(ROOT / "deploy" / "blackboard.toml", ["clock.cpu_latency_us=0"]).cpu_latency_us == 0
-    d = load(ROOT / "deploy" / "blackboard.toml", ["clock.rate_hz=null", "mission.progress=null"])
-    assert d.rate_hz == 200.0 and d.clock == "lockstep" and d.mission.progress is None
+    assert load(ROOT / "deploy" / "blackboard.toml").cpu_latency_us == 0
+    d = load(ROOT / "deploy" / "blackboard.toml", ["clock.cpu_latency_us=null", "mission.progress=null"])
+    assert d.cpu_latency_us is None and d.rate_hz == 200.0 and d.clock == "lockstep" and d.mission.progress is None
 
 
 def test_set_overrides_any_key_with_json_values():
