@@ -34,6 +34,7 @@ from typing import Any, Callable, Iterator, Sequence, TextIO
 from genomz.client import (
     Client, ComponentProxy, NoAnswer, PortReader, RemoteError, Request, Sample, connect, remote_error,
 )
+from genomz.runtime.signals import forward_signals
 from genomz.transport import default_ns
 
 __all__ = [
@@ -426,7 +427,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"genomz run: --priority: {e}", file=sys.stderr)
         return 2
     host.start()
-    signal.signal(signal.SIGTERM, lambda *_: host.shutdown())
+    forward_signals([signal.SIGTERM], lambda _: host.shutdown())  # for the process's life
     print(f"{comp.name} running in namespace {host.ns}", file=sys.stderr, flush=True)
     try:
         host.wait()

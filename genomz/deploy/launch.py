@@ -38,6 +38,7 @@ from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from genomz.runtime.scheduling import CpuLatencyRequest
+from genomz.runtime.signals import forward_signals
 from genomz.transport import ZenohSettings, open_session
 
 __all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LAUNCH_FAILED"]
@@ -188,8 +189,8 @@ class Launcher:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "deployment.toml").write_text(self.d.text)
         code = EXIT_OK
-        previous = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
         self.cpus.pin_launcher()  # first: the threads started from now on inherit its cores
+        restore_sigterm = forward_signals([signal.SIGTERM], lambda _: self._stop.set())
         if self.d.cpu_latency_us is not None:
             self.cpu_latency = CpuLatencyRequest(self.d.cpu_latency_us)
         try:
@@ -217,7 +218,7 @@ class Launcher:
             finally:
                 if self.cpu_latency:
                     self.cpu_latency.close()
-                signal.signal(signal.SIGTERM, previous)
+                restore_sigterm()
                 signal.signal(signal.SIGINT, previous_int)
         self._run_report()
         return code

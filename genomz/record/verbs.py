@@ -11,6 +11,7 @@ import threading
 from pathlib import Path
 
 from genomz.record.layout import META_DEPLOYMENT
+from genomz.runtime.signals import forward_signals
 from genomz.transport import default_ns
 
 __all__ = ["add_verbs"]
@@ -219,6 +220,5 @@ def _or_usage_error(verb: str, action):
 def _stop_on_signals() -> threading.Event:
     """An event set by SIGINT or SIGTERM (instead of KeyboardInterrupt at a random place)."""
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    forward_signals([signal.SIGINT, signal.SIGTERM], lambda _: stop.set())  # for the process's life
     return stop

@@ -20,6 +20,7 @@ from typing import Any
 from genomz.record.tap import Tap
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
+from genomz.runtime.signals import forward_signals
 from genomz.transport import ZenohSettings, open_session
 
 __all__ = ["ProcessPlan", "ComponentPlan", "run_plan"]
@@ -72,7 +73,7 @@ def run_plan(plan: ProcessPlan) -> int:
     hosts: list[ComponentHost] = []
     tap = Tap(plan.tap["path"], plan.tap.get("key_exprs", [])) if plan.tap else None
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    restore_signals = forward_signals([signal.SIGTERM], lambda _: stop.set())
     try:
         for c in plan.components:
             comp = load_component(c.spec, Path(c.base))
@@ -96,6 +97,7 @@ def run_plan(plan: ProcessPlan) -> int:
         if tap is not None:
             tap.close()
         session.close()
+        restore_signals()
     return 0
 
 
