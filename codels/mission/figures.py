@@ -196,7 +196,7 @@ def summarize(s: Session, mission: Mission, board: Board, f_star: float, outcome
     truth_span = _between(s.truth_t, start_s, end_s)
     all_distances = (board.point_m[:2] - s.truth_base[:, :2]) @ -board.normal[:2]
     distance = all_distances[truth_span]
-    wall_s = s.state_log_s[-1] - s.state_log_s[0] if len(s.state_log_s) > 1 else 0.0
+    wall_s = _wall_time_s(s, outcome)
     sim_s = end_s - start_s
     summary = {
         "outcome": state["outcome"] if state["outcome"] != "running" else "premature_stop",
@@ -235,6 +235,16 @@ def _min(x: np.ndarray, digits: int) -> float | None:
 
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
+
+
+def _wall_time_s(s: Session, outcome: dict | None) -> float:
+    """The mission's wall time: the launcher's, on its monotonic clock, around the mission call
+    (``outcome["wall_s"]``); without it, the span of the mission states' log times. Those are
+    the realtime clock's, which the system may step while a mission runs: a run here logged a
+    28 s mission over 42 s."""
+    if outcome and outcome.get("wall_s") is not None:
+        return float(outcome["wall_s"])
+    return s.state_log_s[-1] - s.state_log_s[0] if len(s.state_log_s) > 1 else 0.0
 
 
 def _outcome_reason(outcome: dict | None) -> str:

@@ -70,6 +70,11 @@ def cpu_time_s(pid: int) -> float | None:
         return None
 
 
+def _since(started_s: float) -> float:
+    """Seconds since ``started_s`` (``time.monotonic``), to the millisecond."""
+    return round(time.monotonic() - started_s, 3)
+
+
 def _die_with_parent() -> None:
     """In the child, before exec: receive SIGTERM when the launcher dies (Linux)."""
     try:
@@ -480,15 +485,17 @@ class Launcher:
                 outcome = (reply.wait(timeout=m.timeout_s, on_progress=self._raise_if_stopped)
                            if isinstance(reply, genomz.Request) else reply)
         except RemoteError as e:
-            self.mission_outcome = {"status": "error", "exception": e.name, "detail": e.detail}
-            self._say(f"mission failed after {time.monotonic() - started:.1f} s: {e}")
+            self.mission_outcome = {"status": "error", "exception": e.name, "detail": e.detail,
+                                    "wall_s": _since(started)}
+            self._say(f"mission failed after {_since(started):.1f} s: {e}")
             return EXIT_MISSION_FAILED
         except (NoAnswer, TimeoutError) as e:
-            self.mission_outcome = {"status": "error", "exception": type(e).__name__, "detail": str(e)}
+            self.mission_outcome = {"status": "error", "exception": type(e).__name__, "detail": str(e),
+                                    "wall_s": _since(started)}
             self._say(f"mission failed: {e}")
             return EXIT_MISSION_FAILED
-        self.mission_outcome = {"status": "done", "output": outcome}
-        self._say(f"mission done in {time.monotonic() - started:.1f} s: {outcome}")
+        self.mission_outcome = {"status": "done", "output": outcome, "wall_s": _since(started)}
+        self._say(f"mission done in {_since(started):.1f} s: {outcome}")
         return EXIT_OK
 
     def _progress_printer(self, progress: ProgressSpec | None) -> contextlib.AbstractContextManager:

@@ -105,6 +105,8 @@ def test_the_nominal_mission_writes_its_message_within_the_issues_figures(tmp_pa
     assert s["path_error_rms_mm"] <= 2.0
     assert s["min_board_distance_m"] > 0.5 and s["min_manipulability"] > 0.0
     assert s["sim_time_s"] > 20.0 and s["wall_time_s"] > 0.0
+    mission = json.loads((launch.run_dir / "launch.json").read_text())["mission"]
+    assert s["wall_time_s"] == mission["wall_s"]  # the launcher's monotonic clock, not the log times
     for picture in ("mission.png", "written.png", "session.mcap"):
         assert (launch.run_dir / picture).stat().st_size > 10_000
     progress = re.findall(r"^ +[0-9.]+ s simulated, +[0-9.]+ s wall: mode (\w+), stroke (\d+)$", launch.output(), re.M)
