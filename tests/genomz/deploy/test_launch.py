@@ -87,7 +87,8 @@ def test_up_mission_down_in_after_order_with_nothing_left(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert "mission done" in out.stdout and "'position': 0.2" in out.stdout
     s = summary(tmp_path / "run")
-    assert s["mission"] == {"status": "done", "output": {"position": 0.2}}
+    wall_s = s["mission"].pop("wall_s")
+    assert s["mission"] == {"status": "done", "output": {"position": 0.2}} and 0.0 < wall_s < 60.0
     assert s["processes"]["second"]["started"][0] >= s["processes"]["first"]["alive_at"]
     assert_all_gone(s)
     assert (tmp_path / "run" / "first.log").read_text().strip()
