@@ -43,8 +43,8 @@ from pybullet_utils.bullet_client import BulletClient
 from codels.hardware.arm import JointAngles
 from codels.hardware.force_sensor import WrenchSample
 from codels.hardware.platform import WheelAngles
-from sim.bullet import BoundClient
 from sim.board import BoardParams, create_board
+from sim.bullet import BoundClient
 from sim.sensors import (ArmEncoderParams, ForceSensorParams, ForceTorqueSensor,
                          OdometryErrorParams, WheelEncoderParams, WheelOdometrySensor, quantized,
                          wrench_transform)

@@ -485,17 +485,18 @@ class Launcher:
                 outcome = (reply.wait(timeout=m.timeout_s, on_progress=self._raise_if_stopped)
                            if isinstance(reply, genomz.Request) else reply)
         except RemoteError as e:
-            self.mission_outcome = {"status": "error", "exception": e.name, "detail": e.detail,
-                                    "wall_s": _since(started)}
-            self._say(f"mission failed after {_since(started):.1f} s: {e}")
+            wall_s = _since(started)
+            self.mission_outcome = {"status": "error", "exception": e.name, "detail": e.detail, "wall_s": wall_s}
+            self._say(f"mission failed after {wall_s:.1f} s: {e}")
             return EXIT_MISSION_FAILED
         except (NoAnswer, TimeoutError) as e:
             self.mission_outcome = {"status": "error", "exception": type(e).__name__, "detail": str(e),
                                     "wall_s": _since(started)}
             self._say(f"mission failed: {e}")
             return EXIT_MISSION_FAILED
-        self.mission_outcome = {"status": "done", "output": outcome, "wall_s": _since(started)}
-        self._say(f"mission done in {_since(started):.1f} s: {outcome}")
+        wall_s = _since(started)
+        self.mission_outcome = {"status": "done", "output": outcome, "wall_s": wall_s}
+        self._say(f"mission done in {wall_s:.1f} s: {outcome}")
         return EXIT_OK
 
     def _progress_printer(self, progress: ProgressSpec | None) -> contextlib.AbstractContextManager:

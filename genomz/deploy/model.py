@@ -121,9 +121,6 @@ class Cores:
     def split(self) -> bool:
         return self.tasks != self.others
 
-    def all(self) -> set[int]:
-        return set(self.tasks) | set(self.others)
-
 
 @dataclass
 class Deployment:
