@@ -8,6 +8,15 @@ trip and 7 µs of CPU a side, against 470 µs and 77 µs through Zenoh. The laun
 processes a link address; the master still publishes every tick on ``<ns>/@clock`` for
 recorders, tools and participants elsewhere, and takes reports from both.
 
+Between participants of the link, port samples travel with the clock too: a report carries the
+last sample of each out port written during the tick, and the master hands them all to every
+participant with the next tick. A reader then has, when the tick arrives, the sample it must
+read at that tick, without waiting for zenoh to bring it (two more threads a side, ten
+deliveries a tick in the blackboard deployment); its in port drops its zenoh subscription once
+the link brings its writer's samples (:meth:`genomz.runtime.ports.InPort.take_relayed`). Only
+ports whose samples have a size bound (:func:`relayed`) go this way; the others, and everything
+to or from elsewhere, stay on zenoh, where every sample is published as before.
+
 A participant says hello (its component name) until the master answers, and again whenever it
 has heard nothing for ``HELLO_EVERY_S``: the master, which may start after it, learns where to
 send ticks, and sends the tick it waits on again to one that missed it. Addresses are Linux
@@ -22,14 +31,43 @@ import threading
 import uuid
 from typing import Callable, Sequence
 
-from genomz.types import decode, encode
+from genomz.transport import pack_sample
+from genomz.types import Type, decode, encode, max_packed_bytes
 
-__all__ = ["ParticipantLink", "MasterLink", "new_link_address"]
+__all__ = ["ParticipantLink", "MasterLink", "new_link_address", "relayed", "tick_datagrams"]
 
 HELLO_EVERY_S = 0.2
 """A participant that heard nothing from the master for this long says hello again."""
 MAX_DATAGRAM = 1 << 16
 """A tick carries every out port's sequence number: a few kB for a whole deployment."""
+RELAYED_SAMPLE_MAX_BYTES = 16 * 1024
+"""A port whose samples may be larger is not relayed (its samples stay on zenoh alone)."""
+TICK_PART_BYTES = 32 * 1024
+"""Relayed samples are sent in datagrams of about this size: a sample at most more."""
+SAMPLE_HEADER_MAX_BYTES = 1 + 9 + 9
+"""``[timestamp_s, seq, value]`` around a value: an array marker, a float64, an integer."""
+
+
+def relayed(port_type: Type) -> bool:
+    """Whether samples of this type travel with the ticks (their size has a small bound)."""
+    bound = max_packed_bytes(port_type)
+    return bound is not None and SAMPLE_HEADER_MAX_BYTES + bound <= RELAYED_SAMPLE_MAX_BYTES
+
+
+def tick_datagrams(t_s: float, tick: int, body: dict, samples: dict[str, bytes]) -> list[bytes]:
+    """A tick for the link: the tick with ``samples`` (``"COMP/PORT"`` -> sample bytes) under
+    ``"samples"``, the samples beyond :data:`TICK_PART_BYTES` in ``"part"`` datagrams before it
+    (datagrams from one socket to another keep their order)."""
+    parts: list[dict[str, bytes]] = [{}]
+    size = 0
+    for key, data in samples.items():
+        if size > TICK_PART_BYTES:
+            parts.append({})
+            size = 0
+        parts[-1][key] = data
+        size += len(key) + len(data)
+    head = [pack_sample(t_s, tick, {"tick": tick, "part": True, "samples": part}) for part in parts[:-1]]
+    return head + [pack_sample(t_s, tick, {**body, "samples": parts[-1]})]
 
 
 def new_link_address() -> str:
@@ -53,8 +91,9 @@ class ParticipantLink:
         self._hello = encode({"comp": comp, "hello": True})
         self._send(self._hello)
 
-    def report(self, tick: int, seqs: dict[str, int]) -> None:
-        self._send(encode({"comp": self.comp, "tick": tick, "seqs": seqs}))
+    def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes]) -> None:
+        """``samples``: the last sample of each out port written since the last report."""
+        self._send(encode({"comp": self.comp, "tick": tick, "seqs": seqs, "samples": samples}))
 
     def recv(self) -> bytes | None:
         """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,
@@ -66,6 +105,13 @@ class ParticipantLink:
                 self._send(self._hello)  # the master may not be listening yet, or missed us
             except OSError:
                 return None
+
+    def poll(self) -> bytes | None:
+        """The master's next message if one is there, else None (never waits)."""
+        try:
+            return self._sock.recv(MAX_DATAGRAM, socket.MSG_DONTWAIT)
+        except OSError:  # nothing there (BlockingIOError), or closed
+            return None
 
     def wake(self) -> None:
         """Make a blocked :meth:`recv` return ``b""``."""
@@ -99,19 +145,21 @@ class MasterLink:
         self._thread = threading.Thread(target=self._serve, name="clock-link", daemon=True)
         self._thread.start()
 
-    def send(self, comp: str, data: bytes) -> None:
+    def send(self, comp: str, datagrams: Sequence[bytes]) -> None:
         with self._lock:
             peer = self._peers.get(comp)
         if peer is not None:
-            self._send_to(peer, data)
+            for data in datagrams:
+                self._send_to(peer, data)
 
-    def send_all(self, data: bytes, first: Sequence[str] = ()) -> None:
+    def send_all(self, datagrams: Sequence[bytes], first: Sequence[str] = ()) -> None:
         """To every participant heard, those named in ``first`` first, in that order."""
         with self._lock:
             peers = [self._peers[c] for c in first if c in self._peers]
             peers += [p for c, p in self._peers.items() if c not in first]
         for peer in peers:
-            self._send_to(peer, data)
+            for data in datagrams:
+                self._send_to(peer, data)
 
     def close(self) -> None:
         self._closed = True

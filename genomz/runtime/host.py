@@ -126,7 +126,7 @@ class ComponentHost:
         """The standard functions the runtime carries out itself (when no codel replaces them)."""
         if lockstep:
             self.clock.attach([t.name for t in c.tasks if t.period_s is not None], self.ports,
-                              self._out_seqs)
+                              self._out_samples)
         self._rq_prefix = request_key(self.ns, c.name, "")
         # one queryable per service: zenoh routes exact keys faster than a wildcard, and the
         # callback needs no key parsing (a client learns unknown services from the interface)
@@ -164,10 +164,10 @@ class ComponentHost:
             raise ValueError(f"unknown clock {choice!r} (realtime or lockstep)")
         return choice
 
-    def _out_seqs(self) -> dict[str, int]:
-        """Out-port sequence numbers, for lockstep reports (the state port is wall-clock
-        diagnostics and takes no part)."""
-        return {n: p.seq for n, p in self.ports.items()
+    def _out_samples(self) -> dict[str, tuple[int, bytes | None]]:
+        """Out-port sequence numbers and last samples, for lockstep reports (the state port is
+        wall-clock diagnostics and takes no part)."""
+        return {n: p.last() for n, p in self.ports.items()
                 if isinstance(p, OutPort) and n != STATE_PORT.name}
 
     def wait(self, timeout_s: float | None = None) -> bool:

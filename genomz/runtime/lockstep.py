@@ -30,6 +30,8 @@ the others tick on without it, and its in-port readers see its ports go stale.
 Between the launcher and the processes of its host, ticks and reports travel over the clock link
 (:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
 instead of four; the master still publishes each tick on ``<ns>/@clock`` for everyone else.
+On the link, reports also carry the samples written during the tick, and the master relays them
+with the next tick: step 1 then finds them there and waits for nothing.
 
 Threads: a participant runs no Python callback per message. The task that reports a tick last
 waits for the next clock message itself, blocked in the subscriber's ring channel without the
@@ -47,7 +49,7 @@ from typing import Callable, Mapping
 import zenoh
 
 from genomz.record.tap import Tap
-from genomz.runtime.clock_link import MasterLink, ParticipantLink
+from genomz.runtime.clock_link import MasterLink, ParticipantLink, relayed, tick_datagrams
 from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample, unpack_sample
 from genomz.types import decode, encode
 
@@ -92,6 +94,13 @@ class PinnedPorts:
         return all(self.ports[n].seq_received() >= seq or not self.ports[n].writer_alive()
                    for n, seq in targets.items())
 
+    def take_relayed(self, samples: Mapping[str, bytes]) -> None:
+        """Hand each in port the sample of its writer that a tick brought, if any."""
+        for port in self.ports.values():
+            data = samples.get(getattr(port, "remote", None))
+            if data is not None:
+                port.take_relayed(data)
+
     def pin(self, targets: Mapping[str, int]) -> None:
         """Pin each port fed by a participant; one fed from outside the lockstep (a person at
         the shell, a replay) reads its latest value, as it comes."""
@@ -109,7 +118,8 @@ class ZenohTicks:
         self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
         self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
 
-    def report(self, tick: int, seqs: dict[str, int]) -> None:
+    def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes]) -> None:
+        """``samples`` are not sent: a participant off the link reads its ports through zenoh."""
         self._done_pub.put(encode({"tick": tick, "seqs": seqs}))
 
     def recv(self) -> bytes | None:
@@ -119,6 +129,14 @@ class ZenohTicks:
             return self._ticks.recv().payload.to_bytes()
         except Exception:  # the subscriber was undeclared
             return None
+
+    def poll(self) -> bytes | None:
+        """The master's next message if one is there, else None (never waits)."""
+        try:
+            sample = self._ticks.try_recv()
+        except Exception:  # the subscriber was undeclared
+            return None
+        return None if sample is None else sample.payload.to_bytes()
 
     def wake(self) -> None:
         """Make a blocked :meth:`recv` return ``b""``."""
@@ -145,17 +163,24 @@ class LockstepClock:
         self._reported = True
         self._stopped = False
         self._ports = PinnedPorts({})
-        self._out_seqs: Callable[[], dict[str, int]] = dict
+        self._out_samples: Callable[[], dict[str, tuple[int, bytes | None]]] = dict
+        self._relayed_ports: frozenset[str] = frozenset()
+        self._sent_seqs: dict[str, int] = {}
+        self._report: tuple[int, dict[str, int], dict[str, bytes]] | None = None
+        """The last report sent, for a resend: the samples it carries are in no other."""
         self._ticks: ParticipantLink | ZenohTicks = ParticipantLink(link, comp) if link else ZenohTicks(session, ns, comp)
         self._receiving = False
 
     def attach(self, periodic_tasks: list[str], ports: Mapping[str, object],
-               out_seqs: Callable[[], dict[str, int]]) -> None:
-        """Called by the host before its tasks start: who takes turns, which ports to pin."""
+               out_samples: Callable[[], dict[str, tuple[int, bytes | None]]]) -> None:
+        """Called by the host before its tasks start: who takes turns, which ports to pin, and
+        where the out ports' sequence numbers and last sample bytes are."""
         with self._cond:
             self._order = list(periodic_tasks)
             self._ports = PinnedPorts(ports)
-            self._out_seqs = out_seqs
+            self._out_samples = out_samples
+            self._relayed_ports = frozenset(n for n, p in ports.items()
+                                            if p.decl.direction == "out" and relayed(p.decl.type))
 
     def now_s(self) -> float:
         return self._t_s
@@ -177,6 +202,8 @@ class LockstepClock:
                 if self._reported and self._pending is None and not self._receiving:
                     self._receive_tick()
                     continue
+                if self._pending is not None and not self._receiving:
+                    self._take_waiting_message()  # a tick sent again, if one of ours was lost
                 self._cond.wait(CATCH_UP_POLL_S if self._pending is not None else 0.5)
             return False
 
@@ -220,8 +247,22 @@ class LockstepClock:
             self._send_report()
 
     def _send_report(self) -> None:
-        """Tell the master the tick we are at is done, with the out seqs reached."""
-        self._ticks.report(self._tick, self._out_seqs())
+        """Tell the master the tick we are at is done, with the out seqs reached and the last
+        sample of each relayed port written since the last report."""
+        last = self._out_samples()
+        seqs = {n: seq for n, (seq, _) in last.items()}
+        samples = {n: data for n, (seq, data) in last.items()
+                   if n in self._relayed_ports and data is not None and seq != self._sent_seqs.get(n)}
+        self._sent_seqs = seqs
+        self._report = (self._tick, seqs, samples)
+        self._ticks.report(*self._report)
+
+    def _resend_report(self) -> None:
+        """The report of this tick again (the master missed it), or a first one (the census)."""
+        if self._report is not None and self._report[0] == self._tick:
+            self._ticks.report(*self._report)
+        else:
+            self._send_report()
 
     def _advance_if_ready(self) -> None:
         if self._pending is None or not self._reported:
@@ -249,15 +290,25 @@ class LockstepClock:
             self._take_tick(data)
         self._cond.notify_all()
 
+    def _take_waiting_message(self) -> None:
+        """Take a message already there, without waiting: a pending tick waits for samples,
+        and those that travel with the ticks come again only with the tick, sent again."""
+        data = self._ticks.poll()
+        if data:
+            self._take_tick(data)
+
     def _take_tick(self, data: bytes) -> None:
         try:
             _, _, body = unpack_sample(data)
+            self._ports.take_relayed(body.get("samples") or {})
+            if body.get("part"):  # more samples of the tick that follows
+                return
             tick, t_s, seqs = int(body["tick"]), float(body["t_s"]), dict(body.get("seqs") or {})
-        except (ValueError, KeyError, TypeError):
+        except (ValueError, KeyError, TypeError, AttributeError):
             return
         if tick <= self._tick:
             if tick == self._tick and self._reported:  # the master missed our report: resend
-                self._send_report()
+                self._resend_report()
             return
         self._pending = (tick, t_s, seqs)
 
@@ -286,8 +337,11 @@ class ClockMaster:
         self._pace = pace
         self._log = log or (lambda msg: None)
         self._cond = threading.Condition()
-        self._reports: dict[int, dict[str, dict]] = {}
+        self._reports: dict[int, dict[str, tuple[dict, dict]]] = {}
         self._seqs: dict[str, int] = {}
+        self._relayed: dict[str, bytes] = {}
+        """``COMP/PORT`` -> the sample the reports of the last tick brought, for the next tick
+        on the link."""
         self.tick = 0
         self._stop = threading.Event()
         self._running = threading.Event()
@@ -299,8 +353,8 @@ class ClockMaster:
         self._sub = session.declare_subscriber(done_key(ns), self._on_done)
         self._slowest_first: list[str] = []
         """The participants in the reverse order of their reports of the last tick."""
-        self._outstanding: tuple[int, bytes] | None = None
-        """The tick published and not yet reported by all, with its message (for late hellos)."""
+        self._outstanding: tuple[int, list[bytes]] | None = None
+        """The tick published and not yet reported by all, with its link datagrams (for late hellos)."""
         self._link = MasterLink(link, self._on_link_message) if link else None
         self._tap = tap
         self.lost: list[str] = []
@@ -389,16 +443,19 @@ class ClockMaster:
         """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included)."""
         body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
         data = pack_sample(body["t_s"], tick, body)
+        link_data = tick_datagrams(body["t_s"], tick, body, self._relayed) if self._link else []
         with self._cond:
-            self._outstanding = (tick, data)
-        self._send_tick(data)
+            self._outstanding = (tick, link_data)
+        self._send_tick(data, link_data)
         waited = 0.0
         with self._cond:
             while not self._stop.is_set():
                 got = self._reports.get(tick, {})
                 if self._all_reported(got):
-                    for comp, seqs in self._reports.pop(tick).items():
+                    self._relayed = {}
+                    for comp, (seqs, samples) in self._reports.pop(tick).items():
                         self._seqs.update({f"{comp}/{p}": s for p, s in seqs.items()})
+                        self._relayed.update({f"{comp}/{p}": d for p, d in samples.items()})
                     self._slowest_first = list(reversed(got))  # reports keep their arrival order
                     self._outstanding = None
                     return True
@@ -408,16 +465,17 @@ class ClockMaster:
                 missing = sorted(set(self.participants) - set(got))
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
                     self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
-                self._send_tick(data)
+                self._send_tick(data, link_data)
         return False
 
-    def _send_tick(self, data: bytes) -> None:
-        """To the participants on the link first (they wait on it), then on Zenoh for the others
-        and for everyone watching the clock. On the link, the one that reported last at the
+    def _send_tick(self, data: bytes, link_data: list[bytes]) -> None:
+        """To the participants on the link first (they wait on it), the samples of the last tick
+        with it (``link_data``), then on Zenoh for the others and for everyone watching the
+        clock. On the link, the one that reported last at the
         previous tick gets it first: a participant woken on the master's core may run its whole
         tick before the master sends the next datagram, and the slowest must not wait for that."""
         if self._link:
-            self._link.send_all(data, first=self._slowest_first)
+            self._link.send_all(link_data, first=self._slowest_first)
         self._pub.put(data)
         if self._tap:
             self._tap.sample(self._clock_key, data)
@@ -461,11 +519,12 @@ class ClockMaster:
     def _take_report(self, comp: str, body: dict) -> None:
         try:
             tick, seqs = int(body["tick"]), dict(body["seqs"])
+            samples = {str(p): bytes(d) for p, d in (body.get("samples") or {}).items()}
         except (ValueError, KeyError, TypeError):
             return
         with self._cond:
             if tick >= self.tick or (tick == CENSUS_TICK and not self._ticking):
                 reports = self._reports.setdefault(tick, {})
-                reports[comp] = seqs
+                reports[comp] = (seqs, samples)
                 if self._all_reported(reports):  # the last one: wake the master once
                     self._cond.notify_all()

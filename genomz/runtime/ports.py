@@ -69,6 +69,11 @@ class OutPort:
     def seq(self) -> int:
         return self._seq
 
+    def last(self) -> tuple[int, bytes | None]:
+        """The sequence number reached and that sample's bytes, read together."""
+        with self._lock:
+            return self._seq, self._last
+
     def has_subscribers(self) -> bool:
         """Whether this writer's session knows of a subscriber (it learns of them asynchronously:
         what is published before then reaches nobody)."""
@@ -94,7 +99,9 @@ class InPort:
 
     Under lockstep the clock *pins* the port at the start of each tick to the sequence number
     its writer reached at the end of the previous tick: ``read()`` then returns that sample,
-    even when newer ones have already arrived (see :mod:`genomz.runtime.lockstep`).
+    even when newer ones have already arrived (see :mod:`genomz.runtime.lockstep`). When the
+    writer is on the same clock link, its samples come with the ticks instead
+    (:meth:`take_relayed`), and the zenoh subscription goes.
     """
 
     HISTORY = 256
@@ -163,6 +170,26 @@ class InPort:
                     return sample
             return None
 
+    def take_relayed(self, data: bytes) -> None:
+        """A sample of our writer that came with a lockstep tick (:mod:`genomz.runtime.clock_link`):
+        its writer relays every sample of this port from now on, so the zenoh subscription (a
+        delivery through two more threads a side) goes. A sample already here is not taken twice."""
+        try:
+            t, seq, value = unpack_sample(data)
+        except (ValueError, TypeError):
+            return
+        with self._lock:
+            self._drain()
+            subscriber, self._subscriber = self._subscriber, None
+            if subscriber is not None:  # the first: zenoh may have brought it, and newer ones
+                known = any(s.seq == seq for s in self._history)
+            else:
+                known = bool(self._history) and self._history[-1].seq == seq
+            if not known:
+                self._history.append(Sample(value, t, seq))
+        if subscriber is not None:
+            subscriber.undeclare()
+
     def seq_received(self) -> int:
         with self._lock:
             self._drain()
@@ -199,3 +226,4 @@ class InPort:
 
     def close(self) -> None:
         self.disconnect()
+

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from genomz.types import (
-    REQUIRED, Array, Bool, Enum, Field, Float, Int, Optional, Str, Struct, ValidationError, as_type,
-    decode, encode,
+    REQUIRED, Array, Bool, Enum, Field, Float, Int, Opaque, Optional, Str, Struct, ValidationError,
+    as_type, decode, encode, max_packed_bytes,
 )
 
 
@@ -130,3 +130,14 @@ def test_struct_refusals_name_an_unknown_field_first_and_paths_nest_through_arra
     assert refused(t, {"a": 1.0}).path == "x.b"
     assert refused(Array(Struct(a=float)), [{"a": 1}, {"a": "no"}]).path == "x[1].a"
     assert refused(Optional(Struct(a=float)), {"z": 1}).path == "x.z"
+
+
+def test_max_packed_bytes_bounds_the_largest_values_and_is_none_when_unbounded():
+    t = Struct(q=Array(float, size=6), n=int, ok=bool, mode=Enum("IDLE", "WRITING"),
+               name=Str(max_length=8), tags=Array(Str(max_length=3), max_size=4), maybe=Optional(float))
+    largest = {"q": [-1.7976931348623157e308] * 6, "n": -(2 ** 63), "ok": True, "mode": "WRITING",
+               "name": "\U0001F600" * 8, "tags": ["\u00e9\u00e9\u00e9"] * 4, "maybe": 1e300}
+    assert len(encode(t.validate(largest))) <= max_packed_bytes(t)
+    assert max_packed_bytes(t) < 2 * len(encode(t.validate(largest)))  # a bound, not a guess
+    for unbounded in (Str(), Array(float), Struct(a=float, b=Array(int)), Optional(Str()), Opaque()):
+        assert max_packed_bytes(unbounded) is None

@@ -3,7 +3,13 @@
 import queue
 import threading
 
-from genomz.runtime.clock_link import HELLO_EVERY_S, MasterLink, ParticipantLink, new_link_address
+from genomz.model import Port
+from genomz.runtime.clock_link import (
+    HELLO_EVERY_S, MAX_DATAGRAM, TICK_PART_BYTES, MasterLink, ParticipantLink, new_link_address,
+    relayed, tick_datagrams,
+)
+from genomz.transport import unpack_sample
+from genomz.types import Array, Str, Struct
 
 
 def start_master(address: str) -> tuple[MasterLink, "queue.Queue[tuple[str, dict]]"]:
@@ -24,13 +30,14 @@ def test_a_participant_up_before_its_master_is_heard_once_the_master_listens():
     master, heard = start_master(address)
     try:
         assert heard.get(timeout=5 * HELLO_EVERY_S) == ("arm", {"comp": "arm", "hello": True})
-        master.send("arm", b"tick 0")
+        master.send("arm", [b"tick 0"])
         assert got.get(timeout=2) == b"tick 0"
-        participant.report(0, {"joint_state": 3})
+        participant.report(0, {"joint_state": 3}, {"joint_state": b"sample 3"})
         comp, body = heard.get(timeout=2)
         while body.get("hello"):  # a hello sent before the tick arrived may come first
             comp, body = heard.get(timeout=2)
-        assert (comp, body) == ("arm", {"comp": "arm", "tick": 0, "seqs": {"joint_state": 3}})
+        assert (comp, body) == ("arm", {"comp": "arm", "tick": 0, "seqs": {"joint_state": 3},
+                                         "samples": {"joint_state": b"sample 3"}})
     finally:
         participant.close()
         master.close()
@@ -44,7 +51,7 @@ def test_send_all_reaches_every_participant_heard_and_a_gone_one_costs_nothing()
         assert {heard.get(timeout=2)[0] for _ in participants} == {"arm", "force", "gone"}
         participants[2].close()
         waiting = [receive_in_thread(p) for p in participants[:2]]
-        master.send_all(b"tick 7")  # the closed one's address refuses: ignored
+        master.send_all([b"tick 7"])  # the closed one's address refuses: ignored
         assert [w.get(timeout=2) for w in waiting] == [b"tick 7", b"tick 7"]
     finally:
         for p in participants:
@@ -60,3 +67,31 @@ def test_wake_returns_an_empty_message_to_a_blocked_receiver():
         assert got.get(timeout=2) == b""
     finally:
         participant.close()
+
+
+def test_samples_beyond_a_part_go_in_datagrams_before_the_tick_and_all_arrive_in_order():
+    samples = {f"arm/p{i}": bytes([i]) * 5000 for i in range(20)}  # 100 kB in all
+    datagrams = tick_datagrams(0.05, 10, {"tick": 10, "t_s": 0.05, "seqs": {"arm/p0": 3}}, samples)
+    assert len(datagrams) >= 100_000 // TICK_PART_BYTES
+    assert all(len(d) < MAX_DATAGRAM for d in datagrams)
+    address = new_link_address()
+    master, heard = start_master(address)
+    participant = ParticipantLink(address, "force")
+    try:
+        assert heard.get(timeout=2)[0] == "force"
+        master.send("force", datagrams)
+        bodies = [unpack_sample(participant.recv())[2] for _ in datagrams]
+        assert [b.get("part", False) for b in bodies] == [True] * (len(datagrams) - 1) + [False]
+        assert bodies[-1]["seqs"] == {"arm/p0": 3}  # the tick itself comes last
+        assert {k: v for b in bodies for k, v in b["samples"].items()} == samples
+        assert participant.poll() is None  # nothing more, and poll does not wait
+    finally:
+        participant.close()
+        master.close()
+
+
+def test_only_ports_whose_samples_have_a_small_size_bound_are_relayed():
+    assert relayed(Port.out("q", Array(float, size=6)).type)
+    assert relayed(Struct(mode=Str(max_length=32), q=Array(float, size=6)))
+    assert not relayed(Struct(message=Str()))  # no bound: the mission state, a log line
+    assert not relayed(Array(float, size=100_000))  # bounded, but too large for a datagram

@@ -9,9 +9,10 @@ import time
 import pytest
 
 import genomz
-from genomz.runtime.clock_link import new_link_address
-from genomz.runtime.lockstep import ClockMaster, PinnedPorts
+from genomz.runtime.clock_link import ParticipantLink, new_link_address
+from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, PinnedPorts
 from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.transport import alive_key, open_session, unpack_sample
 from tests.support import ROOT, unique_ns
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
@@ -199,3 +200,37 @@ def test_a_tick_does_not_wait_for_samples_of_a_writer_that_died_after_its_report
     assert not PinnedPorts({"X": FakeInPort(received=3, alive=True)}).caught_up(targets)
     assert PinnedPorts({"X": FakeInPort(received=3, alive=False)}).caught_up(targets)
     assert PinnedPorts({"X": FakeInPort(received=5, alive=True)}).caught_up(targets)
+
+
+def next_tick(link: ParticipantLink, after: int) -> dict:
+    """The body of the first tick after ``after`` the link brings (a hello may bring a copy)."""
+    while True:
+        body = unpack_sample(link.recv())[2]
+        if body["tick"] > after:
+            return body
+
+
+def test_on_the_link_each_tick_brings_the_samples_its_participants_reported_with_the_last_one():
+    ns, address = unique_ns("relay"), new_link_address()
+    tokens_session = open_session()
+    tokens = [tokens_session.liveliness().declare_token(alive_key(ns, c)) for c in ("a", "b")]
+    a, b = ParticipantLink(address, "a"), ParticipantLink(address, "b")
+    with genomz.connect(ns=ns) as g:
+        master = ClockMaster(g.session, ns, ["a", "b"], rate_hz=200, link=address).start(ticks=2)
+        try:
+            assert [next_tick(p, CENSUS_TICK - 1)["tick"] for p in (a, b)] == [CENSUS_TICK] * 2
+            a.report(CENSUS_TICK, {"X": 1}, {"X": b"x1"})  # written before ticking began
+            b.report(CENSUS_TICK, {"Y": 0}, {})
+            for body in (next_tick(p, CENSUS_TICK) for p in (a, b)):
+                assert body["seqs"] == {"a/X": 1, "b/Y": 0} and body["samples"] == {"a/X": b"x1"}
+            a.report(0, {"X": 1}, {})
+            b.report(0, {"Y": 1}, {"Y": b"y1"})
+            for body in (next_tick(p, 0) for p in (a, b)):
+                assert body["seqs"] == {"a/X": 1, "b/Y": 1} and body["samples"] == {"b/Y": b"y1"}
+        finally:
+            master.stop()
+            a.close()
+            b.close()
+            for token in tokens:
+                token.undeclare()
+            tokens_session.close()

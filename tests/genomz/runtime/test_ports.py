@@ -1,12 +1,13 @@
 """In ports against a writer in another process: its samples, and its death known at once."""
 
+import contextlib
 import os
 import signal
 import time
 
 from genomz.model import Field, Port
-from genomz.runtime.ports import InPort, OutPort
-from genomz.transport import open_session
+from genomz.runtime.ports import InPort, OutPort, Sample
+from genomz.transport import open_session, pack_sample
 from tests.support import DEMO, hosted, unique_ns, wait_for
 
 MOBILE_FIELDS = {"position": Field(float), "speed": Field(float)}
@@ -31,18 +32,30 @@ def test_the_writer_s_death_is_known_from_its_liveliness_within_a_second():
             port.close()
 
 
-def test_a_reader_that_does_not_read_keeps_the_latest_samples_and_never_holds_up_the_writer():
-    """Samples wait in the reader's ring channel until it reads: a burst of four times what it
-    keeps neither blocks the writer nor hides the newest sample; the oldest are dropped."""
-    ns = unique_ns("ring")
+@contextlib.contextmanager
+def writer_and_reader(name: str):
+    """An out port ``w/Mobile`` and an in port reading it, each on a session of its own, once
+    the writer's session knows of the subscriber (it learns of it asynchronously: on a busy
+    machine samples sent before then would reach the reader in part, or not at all)."""
     writer_session, reader_session = open_session(), open_session()
+    ns = unique_ns(name)
     out = OutPort(Port.out("Mobile", MOBILE_FIELDS), writer_session, ns, "w", time.monotonic)
     port = InPort(MOBILE, reader_session, ns)
     try:
         port.connect("w/Mobile")
-        # the writer's session learns of the subscriber asynchronously: on a busy machine a burst
-        # sent before it has would reach the reader in part, or not at all
         assert wait_for(out.has_subscribers, 5.0)
+        yield out, port
+    finally:
+        port.close()
+        out.close()
+        writer_session.close()
+        reader_session.close()
+
+
+def test_a_reader_that_does_not_read_keeps_the_latest_samples_and_never_holds_up_the_writer():
+    """Samples wait in the reader's ring channel until it reads: a burst of four times what it
+    keeps neither blocks the writer nor hides the newest sample; the oldest are dropped."""
+    with writer_and_reader("ring") as (out, port):
         burst = 4 * InPort.HISTORY
         started = time.monotonic()
         for i in range(burst):
@@ -54,8 +67,21 @@ def test_a_reader_that_does_not_read_keeps_the_latest_samples_and_never_holds_up
         assert port.read().seq == burst - InPort.HISTORY // 2  # a pinned read finds what it kept
         port.pin(1)
         assert port.read() is None  # the first samples went when the ring was full
-    finally:
-        port.close()
-        out.close()
-        writer_session.close()
-        reader_session.close()
+
+
+def test_a_relayed_sample_is_read_like_one_from_zenoh_and_ends_the_zenoh_subscription():
+    """Once the lockstep brings the writer's samples with its ticks, zenoh's copies would be a
+    second delivery of each: the port stops taking them."""
+    with writer_and_reader("relayed") as (out, port):
+        out.write({"position": 1.0, "speed": 0.0})
+        assert wait_for(lambda: port.seq_received() == 1, 5.0)  # through zenoh
+        port.take_relayed(out.last()[1])  # the same sample, relayed: already here
+        port.pin(1)
+        assert port.read().seq == 1
+        port.pin(None)
+        port.take_relayed(pack_sample(2.0, 2, {"position": 2.0, "speed": 0.5}))
+        assert port.read() == Sample({"position": 2.0, "speed": 0.5}, 2.0, 2)
+        assert wait_for(lambda: not out.has_subscribers(), 5.0)  # the subscription went
+        out.write({"position": 3.0, "speed": 0.0})
+        time.sleep(0.3)
+        assert port.seq_received() == 2  # zenoh's copy of sample 3 did not come
