@@ -83,7 +83,7 @@ def test_check_verb_exit_codes_and_message():
 def test_the_blackboard_placement_puts_the_twin_apart_and_set_removes_it():
     d = load(ROOT / "deploy" / "blackboard.toml")
     together = {core: sorted(n for n, cores in d.cpus[2].items() if core in cores.tasks) for core in (0, 1)}
-    assert together == {0: ["launcher", "locomotion", "twin"], 1: ["arm", "force", "supervisor"]}
+    assert together == {0: ["launcher", "twin"], 1: ["arm", "force", "locomotion", "supervisor"]}
     assert load(ROOT / "deploy" / "blackboard.toml", ["cpus={}"]).cpus == {}
 
 
