@@ -47,6 +47,8 @@ EXIT_OK = 0
 EXIT_MISSION_FAILED = 1
 EXIT_LAUNCH_FAILED = 3
 EXIT_INTERRUPTED = 130
+NAMESPACE_CHECK_S = 0.5
+"""How long the launcher looks for components of its own already alive in its namespace."""
 ALIVE_TIMEOUT_S = 30.0
 GRACE_S = 3.0
 BACKOFF_S = (0.5, 1.0, 2.0, 4.0)
@@ -68,6 +70,10 @@ def cpu_time_s(pid: int) -> float | None:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return None
+
+
+def _ignore(*_: object) -> None:
+    """A Python-level handler that does nothing: the signal still reaches the wake-up fd."""
 
 
 def _since(started_s: float) -> float:
@@ -173,6 +179,10 @@ class Launcher:
         self.run_dir = run_dir or Path("runs") / f"{stamp}-{d.file.stem}"
         self.running: dict[str, Running] = {}
         self._stop = threading.Event()
+        self._shutting_down = False
+        self._ctrl_c = 0
+        self._interrupted = False
+        """Whether a Ctrl-C interrupted the run (the main thread's KeyboardInterrupt)."""
         self._lock = threading.Lock()
         self.router: zenoh.Session | None = None
         self.client: Client | None = None
@@ -195,7 +205,8 @@ class Launcher:
         (self.run_dir / "deployment.toml").write_text(self.d.text)
         code = EXIT_OK
         self.cpus.pin_launcher()  # first: the threads started from now on inherit its cores
-        restore_sigterm = forward_signals([signal.SIGTERM], lambda _: self._stop.set())
+        restore_signals = forward_signals([signal.SIGTERM, signal.SIGINT], self._on_signal)
+        signal.signal(signal.SIGINT, self._interrupt_once)
         if self.d.cpu_latency_us is not None:
             self.cpu_latency = CpuLatencyRequest(self.d.cpu_latency_us)
         try:
@@ -216,17 +227,37 @@ class Launcher:
         finally:
             # a Ctrl-C now (a second one, or the first one racing the run's own end) must not
             # cut the shutdown short nor lose the summary: the shutdown escalates by itself
-            previous_int = signal.signal(signal.SIGINT, lambda *_: self._say("stopping already"))
+            signal.signal(signal.SIGINT, _ignore)  # first: no KeyboardInterrupt from here on
+            self._shutting_down = True
             try:
                 self._shutdown()
                 self._write_summary(code)
             finally:
                 if self.cpu_latency:
                     self.cpu_latency.close()
-                restore_sigterm()
-                signal.signal(signal.SIGINT, previous_int)
+                restore_signals()
         self._run_report()
         return code
+
+    def _interrupt_once(self, *_: object) -> None:
+        """SIGINT's handler: the first Ctrl-C interrupts the run; a second one, even while the
+        first is being handled, must not cut the shutdown short (the signals thread says so)."""
+        signal.signal(signal.SIGINT, _ignore)
+        self._interrupted = True
+        raise KeyboardInterrupt
+
+    def _on_signal(self, signum: int) -> None:
+        """From the signals thread: SIGTERM stops the run (the first Ctrl-C is the main thread's
+        KeyboardInterrupt, :meth:`_interrupt_once`); any later one only says so."""
+        if signum == signal.SIGINT:
+            self._ctrl_c += 1
+            again = self._ctrl_c > 1 or (self._shutting_down and not self._interrupted)
+        else:
+            again = self._shutting_down or self._stop.is_set()
+        if again:
+            self._say("stopping already")
+        elif signum == signal.SIGTERM:
+            self._stop.set()
 
     def _run_report(self) -> None:
         """The deployment's own post-processing (pictures, figures), once everything stopped."""
@@ -262,10 +293,28 @@ class Launcher:
 
     # -- processes -------------------------------------------------------------------------
     def _start_processes(self) -> None:
+        self._refuse_a_namespace_in_use()
         for spec in self.d.start_order():
             self.running[spec.name] = self._prepare(spec)
             self._spawn(self.running[spec.name])
             self._wait_alive(spec)
+
+    def _refuse_a_namespace_in_use(self) -> None:
+        """Components of ours already alive in our namespace belong to another run: the two would
+        read each other's ports and answer each other's requests, and each one's shutdown
+        would kill the other's components."""
+        assert self.client is not None
+        ours = {c for spec in self.d.processes for c in spec.components}
+        alive: set[str] = set()
+        until = time.monotonic() + NAMESPACE_CHECK_S
+        while time.monotonic() < until:  # a fresh session hears of the others' tokens over a while
+            alive |= set(self.client.components(timeout_s=NAMESPACE_CHECK_S))
+            time.sleep(0.1)
+        taken = sorted(ours & alive)
+        if taken:
+            raise LaunchError(f"namespace {self.d.namespace} is in use: {', '.join(taken)} already "
+                              f"alive there (another deployment running?); stop it, or launch "
+                              f"with --set namespace=OTHER")
 
     def _prepare(self, spec: ProcessSpec) -> Running:
         plan = ProcessPlan(
@@ -540,10 +589,13 @@ class Launcher:
             self.router.close()
 
     def _kill_components(self) -> None:
-        if self.client is None:
+        """Ask the components of the processes we started to stop (only those: one of the same
+        name elsewhere is someone else's)."""
+        ours = {c for r in self.running.values() if r.proc is not None for c in r.spec.components}
+        if self.client is None or not ours:
             return
         alive = set(self.client.components(timeout_s=0.5))
-        for name in self.d.components:
+        for name in sorted(ours):
             if name in alive:
                 try:
                     self.client.component(name, timeout=0.5).kill()

@@ -154,6 +154,29 @@ def test_sigterm_during_a_mission_stops_the_run_at_once_and_keeps_the_summary(tm
     assert_all_gone(s)
 
 
+def test_ctrl_c_during_the_shutdown_only_says_so_and_the_shutdown_finishes(tmp_path):
+    path = write(tmp_path, "d.toml", TWO_PROCESSES.format(ns=f"launch_int_{os.getpid()}"))
+    proc = start_launch(path, tmp_path / "run", "--set", "component.demo.params.speed=0.01")  # a 20 s mission
+    lines: list[str] = []
+    try:
+        assert wait_for((tmp_path / "run" / "status.json").exists, 30)
+        proc.send_signal(signal.SIGINT)
+        while not lines or "interrupted: stopping" not in lines[-1]:
+            lines.append(proc.stdout.readline())
+            assert lines[-1], "".join(lines)
+        for _ in range(5):  # while it stops its processes
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.02)
+        proc.wait(30)
+    finally:
+        out = "".join(lines) + stop_launch(proc)
+    assert proc.returncode == 130, out
+    assert "stopping already" in out and "Traceback" not in out
+    s = summary(tmp_path / "run")
+    assert s["exit_code"] == 130
+    assert_all_gone(s)
+
+
 def cores_of(pid: int) -> set[frozenset[int]]:
     """The CPU masks of every thread of process ``pid`` (Linux)."""
     return {frozenset(os.sched_getaffinity(int(task.name))) for task in Path(f"/proc/{pid}/task").iterdir()}
@@ -230,6 +253,28 @@ drivers = {{ motor = "stuck" }}
     assert "driven (process stuck) did not come up within 3 s" in out.stdout
     assert "stuck motor: waiting for the board to answer" in out.stdout  # its last log lines
     assert_all_gone(summary(tmp_path / "run"))
+
+
+def test_a_second_launch_in_the_namespace_of_a_running_one_is_refused_and_the_first_goes_on(tmp_path):
+    ns = f"launch_twice_{os.getpid()}"
+    path = write(tmp_path, "d.toml", TWO_PROCESSES.format(ns=ns).split("[mission]")[0])
+    first = start_launch(path, tmp_path / "first")
+    try:
+        with genomz.connect(ns=ns) as g:
+            assert wait_for(lambda: set(g.components(timeout_s=0.5)) == {"probe", "demo"}, 60)
+            try:
+                out = launch(path, tmp_path / "second", timeout=40)
+            except subprocess.TimeoutExpired as e:
+                raise AssertionError(f"the second launch ran: {e.stdout}") from None
+            assert out.returncode == 3, out.stdout + out.stderr
+            assert re.search(f"namespace {ns} is in use: (demo|probe|demo, probe) already alive there", out.stdout)
+            assert not (tmp_path / "second" / "first.log").exists()  # it started nothing
+            assert set(g.components(timeout_s=0.5)) == {"probe", "demo"}  # and killed nothing
+            assert first.poll() is None
+    finally:
+        stop_launch(first)
+    assert first.returncode == 130  # stopped by its Ctrl-C, as it would have been alone
+    assert_all_gone(summary(tmp_path / "first"))
 
 
 def test_a_killed_process_is_restarted_per_policy_and_counted(tmp_path):
