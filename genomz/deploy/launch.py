@@ -180,6 +180,8 @@ class Launcher:
         self.running: dict[str, Running] = {}
         self._stop = threading.Event()
         self._shutting_down = False
+        self._ran = False
+        """Whether the deployment came up and its mission (or its wait for Ctrl-C) began."""
         self._ctrl_c = 0
         self._interrupted = False
         """Whether a Ctrl-C interrupted the run (the main thread's KeyboardInterrupt)."""
@@ -236,7 +238,8 @@ class Launcher:
                 if self.cpu_latency:
                     self.cpu_latency.close()
                 restore_signals()
-        self._run_report()
+        if self._ran:  # else the launch failed before anything ran: a report would describe nothing
+            self._run_report()
         return code
 
     def _interrupt_once(self, *_: object) -> None:
@@ -524,6 +527,7 @@ class Launcher:
         m = self.d.mission
         assert m is not None and self.client is not None
         comp, _, service = m.call.partition(".")
+        self._ran = True
         proxy = self.client.component(comp, timeout=5)
         self._say(f"mission: {m.call}({', '.join(f'{k}={v!r}' for k, v in m.args.items())})")
         started = time.monotonic()
@@ -562,6 +566,7 @@ class Launcher:
             raise KeyboardInterrupt
 
     def _wait_for_stop(self) -> int:
+        self._ran = True
         self._start_clock()
         self._say("running; Ctrl-C stops")
         while not self._stop.wait(0.2):

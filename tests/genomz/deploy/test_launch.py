@@ -257,7 +257,8 @@ drivers = {{ motor = "stuck" }}
 
 def test_a_second_launch_in_the_namespace_of_a_running_one_is_refused_and_the_first_goes_on(tmp_path):
     ns = f"launch_twice_{os.getpid()}"
-    path = write(tmp_path, "d.toml", TWO_PROCESSES.format(ns=ns).split("[mission]")[0])
+    with_report = TWO_PROCESSES.format(ns=ns).split("[mission]")[0] + '[report]\nmodule = "codels.mission.report"\n'
+    path = write(tmp_path, "d.toml", with_report)
     first = start_launch(path, tmp_path / "first")
     try:
         with genomz.connect(ns=ns) as g:
@@ -269,6 +270,7 @@ def test_a_second_launch_in_the_namespace_of_a_running_one_is_refused_and_the_fi
             assert out.returncode == 3, out.stdout + out.stderr
             assert re.search(f"namespace {ns} is in use: (demo|probe|demo, probe) already alive there", out.stdout)
             assert not (tmp_path / "second" / "first.log").exists()  # it started nothing
+            assert out.stdout.startswith("launch failed:") and "report" not in out.stdout  # nor reported on nothing
             assert set(g.components(timeout_s=0.5)) == {"probe", "demo"}  # and killed nothing
             assert first.poll() is None
     finally:
