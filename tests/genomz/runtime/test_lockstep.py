@@ -1,18 +1,20 @@
 """Lockstep across processes: deterministic to the bit, and readers pinned to the tick, with the
 ticks through Zenoh, through the clock link (Unix datagrams) or a mix of both."""
 
+import queue
 import subprocess
 import sys
 import threading
 import time
+from types import SimpleNamespace
 
 import pytest
 
 import genomz
-from genomz.runtime.clock_link import ParticipantLink, new_link_address
-from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, PinnedPorts
+from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_address, tick_datagrams
+from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts
 from genomz.runtime.process import ComponentPlan, ProcessPlan
-from genomz.transport import alive_key, open_session, unpack_sample
+from genomz.transport import alive_key, open_session, pack_sample, unpack_sample
 from tests.support import ROOT, unique_ns
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
@@ -234,3 +236,55 @@ def test_on_the_link_each_tick_brings_the_samples_its_participants_reported_with
             for token in tokens:
                 token.undeclare()
             tokens_session.close()
+
+
+class RelayedInPort:
+    """An in port whose writer's samples come only with the ticks (its zenoh subscription gone)."""
+
+    decl = SimpleNamespace(direction="in")
+    remote = "w/X"
+
+    def __init__(self):
+        self.received = 0
+
+    def take_relayed(self, data: bytes) -> None:
+        self.received = max(self.received, unpack_sample(data)[1])
+
+    def seq_received(self) -> int:
+        return self.received
+
+    def writer_alive(self) -> bool:
+        return True
+
+    def pin(self, seq) -> None:
+        pass
+
+
+def test_a_tick_whose_samples_were_lost_waits_for_the_tick_sent_again_and_then_runs():
+    """The tick's datagram came but not the part with its samples: the participant must keep
+    reading the link while it waits (the master sends the whole tick again), or wait forever."""
+    address = new_link_address()
+    heard: queue.Queue[tuple[str, dict]] = queue.Queue()
+    master = MasterLink(address, lambda comp, body: heard.put((comp, body)))
+    clock = LockstepClock(None, "ns", "r", link=address)
+    port = RelayedInPort()
+    clock.attach(["main"], {"X": port}, dict)
+    ran = threading.Event()
+    task = threading.Thread(target=lambda: clock.wait_until("main", 0.0) and ran.set(), daemon=True)
+    try:
+        assert heard.get(timeout=2)[1].get("hello")
+        task.start()
+        master.send("r", [pack_sample(0.0, CENSUS_TICK, {"tick": CENSUS_TICK, "t_s": 0.0, "seqs": {}})])
+        while heard.get(timeout=2)[1].get("tick") != CENSUS_TICK:
+            pass
+        body = {"tick": 0, "t_s": 0.0, "seqs": {"w/X": 1}}
+        master.send("r", [pack_sample(0.0, 0, body)])  # as if the part before it was lost
+        assert not ran.wait(0.5) and port.received == 0
+        master.send("r", tick_datagrams(0.0, 0, body, {"w/X": pack_sample(0.0, 1, 1.0)}))
+        assert ran.wait(2), "the participant did not take the tick sent again"
+        assert port.received == 1 and clock.tick == 0
+    finally:
+        clock.cycle_done("main", 0.0)
+        clock.stop()
+        task.join(2)
+        master.close()
