@@ -28,6 +28,7 @@ from __future__ import annotations
 import os
 import socket
 import threading
+import time
 import uuid
 from typing import Callable, Sequence
 
@@ -44,6 +45,9 @@ RELAYED_SAMPLE_MAX_BYTES = 16 * 1024
 """A port whose samples may be larger is not relayed (its samples stay on zenoh alone)."""
 TICK_PART_BYTES = 32 * 1024
 """Relayed samples are sent in datagrams of about this size: a sample at most more."""
+QUEUE_FULL_WAIT_S = 0.02
+"""How long the master keeps trying a datagram to a participant whose queue is full (the kernel
+queues 10 datagrams a socket: a tick in many parts can outrun a reader that is draining them)."""
 SAMPLE_HEADER_MAX_BYTES = 1 + 9 + 9
 """``[timestamp_s, seq, value]`` around a value: an array marker, a float64, an integer."""
 
@@ -171,10 +175,17 @@ class MasterLink:
         self._sock.close()
 
     def _send_to(self, peer: bytes | str, data: bytes) -> None:
-        try:
-            self._sock.sendto(data, socket.MSG_DONTWAIT, peer)
-        except OSError:  # gone, or not reading: a lost participant is dropped by its liveliness
-            pass
+        give_up = time.monotonic() + QUEUE_FULL_WAIT_S
+        while True:
+            try:
+                self._sock.sendto(data, socket.MSG_DONTWAIT, peer)
+                return
+            except BlockingIOError:  # its queue is full: it may be reading them, try again
+                if time.monotonic() > give_up:
+                    return  # not reading: the tick goes again after RESEND_AFTER_S, or on a hello
+                time.sleep(0.0002)
+            except OSError:  # gone: a lost participant is dropped by its liveliness
+                return
 
     def _serve(self) -> None:
         while not self._closed:

@@ -95,3 +95,20 @@ def test_only_ports_whose_samples_have_a_small_size_bound_are_relayed():
     assert relayed(Struct(mode=Str(max_length=32), q=Array(float, size=6)))
     assert not relayed(Struct(message=Str()))  # no bound: the mission state, a log line
     assert not relayed(Array(float, size=100_000))  # bounded, but too large for a datagram
+
+
+def test_a_tick_in_more_parts_than_the_kernel_queues_reaches_a_reader_that_drains_them():
+    address = new_link_address()
+    master, heard = start_master(address)
+    participant = ParticipantLink(address, "force")
+    try:
+        assert heard.get(timeout=2)[0] == "force"
+        datagrams = [bytes([i]) * 20_000 for i in range(40)]  # the kernel keeps 10 a socket
+        got: queue.Queue[bytes | None] = queue.Queue()
+        reader = threading.Thread(target=lambda: [got.put(participant.recv()) for _ in datagrams], daemon=True)
+        reader.start()
+        master.send("force", datagrams)
+        assert [got.get(timeout=2) for _ in datagrams] == datagrams
+    finally:
+        participant.close()
+        master.close()
