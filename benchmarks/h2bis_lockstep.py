@@ -7,9 +7,10 @@ while locomotion drives an arc and the arm moves to the writing pose (so that ev
 Rows: one process per component (as a deployment runs them), all four in one process, and four
 idle components, one process each, whose 5 ms task runs an empty codel: the lockstep's own cost,
 which the last column sets against the first row's tick. The rows of one process per component
-come twice: ticks and reports over the clock link (Unix datagrams, as the launcher sets it up on
-one machine) and over Zenoh (as for processes on other machines). Real-time factor = simulated
-time / wall time. Prints one table, then one JSON object.
+come twice: ticks, reports and the port samples that travel with them over the clock link (Unix
+datagrams, as the launcher sets it up on one machine), and all of it over Zenoh (as for
+processes on other machines). Real-time factor = simulated time / wall time. Prints one table,
+then one JSON object.
 """
 
 from __future__ import annotations
