@@ -97,9 +97,10 @@ class PinnedPorts:
     def take_relayed(self, samples: Mapping[str, bytes]) -> None:
         """Hand each in port the sample of its writer that a tick brought, if any."""
         for port in self.ports.values():
-            data = samples.get(getattr(port, "remote", None))
+            remote = getattr(port, "remote", None)
+            data = samples.get(remote)
             if data is not None:
-                port.take_relayed(data)
+                port.take_relayed(remote, data)
 
     def pin(self, targets: Mapping[str, int]) -> None:
         """Pin each port fed by a participant; one fed from outside the lockstep (a person at

@@ -170,15 +170,18 @@ class InPort:
                     return sample
             return None
 
-    def take_relayed(self, data: bytes) -> None:
-        """A sample of our writer that came with a lockstep tick (:mod:`genomz.runtime.clock_link`):
-        its writer relays every sample of this port from now on, so the zenoh subscription (a
-        delivery through two more threads a side) goes. A sample already here is not taken twice."""
+    def take_relayed(self, remote: str, data: bytes) -> None:
+        """A sample of ``remote`` (``COMP/PORT``) that came with a lockstep tick
+        (:mod:`genomz.runtime.clock_link`): if we still read that port, its writer relays every
+        sample of it from now on, so the zenoh subscription (a delivery through two more threads
+        a side) goes. A sample already here is not taken twice."""
         try:
             t, seq, value = unpack_sample(data)
         except (ValueError, TypeError):
             return
         with self._lock:
+            if remote != self.remote:  # connected elsewhere since the tick was read
+                return
             self._drain()
             subscriber, self._subscriber = self._subscriber, None
             if subscriber is not None:  # the first: zenoh may have brought it, and newer ones

@@ -247,7 +247,7 @@ class RelayedInPort:
     def __init__(self):
         self.received = 0
 
-    def take_relayed(self, data: bytes) -> None:
+    def take_relayed(self, remote: str, data: bytes) -> None:
         self.received = max(self.received, unpack_sample(data)[1])
 
     def seq_received(self) -> int:

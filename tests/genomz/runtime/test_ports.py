@@ -75,11 +75,13 @@ def test_a_relayed_sample_is_read_like_one_from_zenoh_and_ends_the_zenoh_subscri
     with writer_and_reader("relayed") as (out, port):
         out.write({"position": 1.0, "speed": 0.0})
         assert wait_for(lambda: port.seq_received() == 1, 5.0)  # through zenoh
-        port.take_relayed(out.last()[1])  # the same sample, relayed: already here
+        port.take_relayed("w/Mobile", out.last()[1])  # the same sample, relayed: already here
         port.pin(1)
         assert port.read().seq == 1
         port.pin(None)
-        port.take_relayed(pack_sample(2.0, 2, {"position": 2.0, "speed": 0.5}))
+        port.take_relayed("elsewhere/Mobile", pack_sample(2.0, 2, {"position": 9.0, "speed": 0.0}))
+        assert port.seq_received() == 1  # a sample of a port we no longer read: not taken
+        port.take_relayed("w/Mobile", pack_sample(2.0, 2, {"position": 2.0, "speed": 0.5}))
         assert port.read() == Sample({"position": 2.0, "speed": 0.5}, 2.0, 2)
         assert wait_for(lambda: not out.has_subscribers(), 5.0)  # the subscription went
         out.write({"position": 3.0, "speed": 0.0})
