@@ -38,7 +38,7 @@ from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from genomz.runtime.scheduling import CpuLatencyRequest
-from genomz.runtime.signals import forward_signals
+from genomz.runtime.signals import forward_signals, ignore
 from genomz.transport import ZenohSettings, open_session
 
 __all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LAUNCH_FAILED"]
@@ -70,10 +70,6 @@ def cpu_time_s(pid: int) -> float | None:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return None
-
-
-def _ignore(*_: object) -> None:
-    """A Python-level handler that does nothing: the signal still reaches the wake-up fd."""
 
 
 def _since(started_s: float) -> float:
@@ -229,7 +225,7 @@ class Launcher:
         finally:
             # a Ctrl-C now (a second one, or the first one racing the run's own end) must not
             # cut the shutdown short nor lose the summary: the shutdown escalates by itself
-            signal.signal(signal.SIGINT, _ignore)  # first: no KeyboardInterrupt from here on
+            signal.signal(signal.SIGINT, ignore)  # first: no KeyboardInterrupt from here on
             self._shutting_down = True
             try:
                 self._shutdown()
@@ -245,7 +241,7 @@ class Launcher:
     def _interrupt_once(self, *_: object) -> None:
         """SIGINT's handler: the first Ctrl-C interrupts the run; a second one, even while the
         first is being handled, must not cut the shutdown short (the signals thread says so)."""
-        signal.signal(signal.SIGINT, _ignore)
+        signal.signal(signal.SIGINT, ignore)
         self._interrupted = True
         raise KeyboardInterrupt
 
@@ -307,7 +303,7 @@ class Launcher:
         read each other's ports and answer each other's requests, and each one's shutdown
         would kill the other's components."""
         assert self.client is not None
-        ours = {c for spec in self.d.processes for c in spec.components}
+        ours = set(self.d.components)
         alive: set[str] = set()
         until = time.monotonic() + NAMESPACE_CHECK_S
         while time.monotonic() < until:  # a fresh session hears of the others' tokens over a while

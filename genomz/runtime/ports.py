@@ -229,4 +229,3 @@ class InPort:
 
     def close(self) -> None:
         self.disconnect()
-

@@ -15,7 +15,11 @@ import signal
 import threading
 from typing import Callable, Iterable
 
-__all__ = ["forward_signals"]
+__all__ = ["forward_signals", "ignore"]
+
+
+def ignore(*_: object) -> None:
+    """A Python-level handler that does nothing: the signal still reaches the wake-up fd."""
 
 
 def forward_signals(signums: Iterable[int], callback: Callable[[int], None]) -> Callable[[], None]:
@@ -26,7 +30,7 @@ def forward_signals(signums: Iterable[int], callback: Callable[[int], None]) -> 
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
     previous_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    previous = {s: signal.signal(s, lambda *_: None) for s in signums}
+    previous = {s: signal.signal(s, ignore) for s in signums}
 
     def relay() -> None:
         while True:

@@ -238,26 +238,16 @@ def test_on_the_link_each_tick_brings_the_samples_its_participants_reported_with
             tokens_session.close()
 
 
-class RelayedInPort:
+class RelayedInPort(FakeInPort):
     """An in port whose writer's samples come only with the ticks (its zenoh subscription gone)."""
 
     decl = SimpleNamespace(direction="in")
-    remote = "w/X"
 
     def __init__(self):
-        self.received = 0
+        super().__init__(received=0, alive=True)
 
     def take_relayed(self, remote: str, data: bytes) -> None:
         self.received = max(self.received, unpack_sample(data)[1])
-
-    def seq_received(self) -> int:
-        return self.received
-
-    def writer_alive(self) -> bool:
-        return True
-
-    def pin(self, seq) -> None:
-        pass
 
 
 def test_a_tick_whose_samples_were_lost_waits_for_the_tick_sent_again_and_then_runs():
@@ -277,10 +267,10 @@ def test_a_tick_whose_samples_were_lost_waits_for_the_tick_sent_again_and_then_r
         master.send("r", [pack_sample(0.0, CENSUS_TICK, {"tick": CENSUS_TICK, "t_s": 0.0, "seqs": {}})])
         while heard.get(timeout=2)[1].get("tick") != CENSUS_TICK:
             pass
-        body = {"tick": 0, "t_s": 0.0, "seqs": {"w/X": 1}}
+        body = {"tick": 0, "t_s": 0.0, "seqs": {"source/X": 1}}
         master.send("r", [pack_sample(0.0, 0, body)])  # as if the part before it was lost
         assert not ran.wait(0.5) and port.received == 0
-        master.send("r", tick_datagrams(0.0, 0, body, {"w/X": pack_sample(0.0, 1, 1.0)}))
+        master.send("r", tick_datagrams(0.0, 0, body, {"source/X": pack_sample(0.0, 1, 1.0)}))
         assert ran.wait(2), "the participant did not take the tick sent again"
         assert port.received == 1 and clock.tick == 0
     finally:
