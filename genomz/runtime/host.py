@@ -31,7 +31,7 @@ from genomz.runtime.ports import InPort, OutPort
 from genomz.runtime.scheduling import check_priority
 from genomz.runtime.task import ExecTask
 from genomz.transport import (
-    RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session, pack_sample,
+    DEFAULT_MAX_PAYLOAD_BYTES, RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session, pack_sample,
     request_key, trace_key,
 )
 from genomz.types import Struct, ValidationError, decode, encode
@@ -56,6 +56,8 @@ class ComponentHost:
     ``realtime_priority`` (1-99, realtime clock only) puts the periodic exec tasks on SCHED_FIFO
     (:mod:`genomz.runtime.scheduling`); ``task_cpus`` runs every exec task's thread on those
     cores, the session's and the host's other threads staying on the process's.
+    ``max_payload_bytes`` bounds what the component decodes from the network (requests and
+    in-port samples), before decoding.
     """
 
     def __init__(self, component: Component, ns: str | None = None,
@@ -66,8 +68,13 @@ class ComponentHost:
                  log: Callable[[str], None] | None = None,
                  drivers: Mapping[str, Any] | None = None, realtime_priority: int | None = None,
                  clock_link: str | None = None, tap: Tap | None = None,
-                 task_cpus: list[int] | None = None):
+                 task_cpus: list[int] | None = None,
+                 max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES):
         self.component = component.check()
+        if not isinstance(max_payload_bytes, int) or max_payload_bytes <= 0:
+            raise ValueError(f"max_payload_bytes must be a positive integer, got {max_payload_bytes!r}")
+        self.max_payload_bytes = max_payload_bytes
+        """The largest request or in-port sample decoded; larger ones are refused by size."""
         self._task_cpus = task_cpus
         self._priority = check_priority(realtime_priority)
         if self._priority is not None and clock not in (None, "realtime"):
@@ -107,7 +114,8 @@ class ComponentHost:
             self.ports[p.name] = (
                 OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=not lockstep, tap=self._tap)
                 if p.direction == "out"
-                else InPort(p, self.session, self.ns, self.clock.port_changed if lockstep else None))
+                else InPort(p, self.session, self.ns, self.clock.port_changed if lockstep else None,
+                            max_payload_bytes=self.max_payload_bytes))
         for p in c.ports:
             source = self._connections.get(p.name, p.source)
             if p.direction == "in" and source:

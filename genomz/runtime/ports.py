@@ -17,7 +17,7 @@ import zenoh
 
 from genomz.model import Port
 from genomz.record.tap import Tap
-from genomz.transport import LOSSY, RELIABLE, alive_key, pack_sample, port_key, unpack_sample
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, LOSSY, RELIABLE, alive_key, pack_sample, port_key, unpack_sample
 
 __all__ = ["Sample", "OutPort", "InPort"]
 
@@ -108,8 +108,11 @@ class InPort:
     """Samples kept for pinned reads: more than a writer can publish ahead in one tick."""
 
     def __init__(self, decl: Port, session: zenoh.Session, ns: str,
-                 on_change: Callable[[], None] | None = None):
+                 on_change: Callable[[], None] | None = None,
+                 max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES):
+        """``max_payload_bytes``: samples larger than this are refused by size, undecoded."""
         self.decl = decl
+        self.max_payload_bytes = max_payload_bytes
         self._session = session
         self._ns = ns
         self._lock = threading.Lock()

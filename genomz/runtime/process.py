@@ -21,7 +21,7 @@ from genomz.record.tap import Tap
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
 from genomz.runtime.signals import forward_signals
-from genomz.transport import ZenohSettings, open_session
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, ZenohSettings, open_session
 
 __all__ = ["ProcessPlan", "ComponentPlan", "run_plan"]
 
@@ -33,6 +33,8 @@ class ComponentPlan:
     params: dict[str, Any] = field(default_factory=dict)
     connections: dict[str, str] = field(default_factory=dict)
     drivers: dict[str, Any] = field(default_factory=dict)
+    max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES
+    """The largest request or in-port sample the component decodes."""
 
 
 @dataclass
@@ -82,7 +84,7 @@ def run_plan(plan: ProcessPlan) -> int:
                                  realtime_priority=plan.realtime_priority,
                                  task_cpus=plan.task_cpus,
                                  clock_link=plan.clock_link,
-                                 tap=tap,
+                                 tap=tap, max_payload_bytes=c.max_payload_bytes,
                                  log=_log(plan.name, comp.name))
             hosts.append(host.start())
             print(f"[{plan.name}] {comp.name} up ({plan.clock})", file=sys.stderr, flush=True)
