@@ -33,6 +33,7 @@ from genomz.deploy.model import Cores, Deployment, ProcessSpec, ProgressSpec
 from genomz.deploy.network import free_port, member_settings, router_settings
 from genomz.deploy.progress import ProgressPrinter
 from genomz.record.layout import META_DEPLOYMENT
+from genomz.record.stop_notice import RecordingStopped, StopNoticeListener, disk_error_text
 from genomz.record.tap import TAP_SUFFIX, Tap, merge_taps
 from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
@@ -188,6 +189,9 @@ class Launcher:
         self.recorder: subprocess.Popen | None = None
         self.tap: Tap | None = None
         """The launcher's own tap (the clock's ticks), when the processes record through taps."""
+        self._stop_notices: StopNoticeListener | None = None
+        self.recording_stopped: dict[str, RecordingStopped] = {}
+        """The taps (or the recorder) a disk error stopped, by file, as they last said."""
         self.router_port: int | None = None
         self.mission_outcome: dict | None = None
         self.cpus = CpuPlacement(d)
@@ -199,6 +203,8 @@ class Launcher:
 
     # -- the whole run ------------------------------------------------------------------
     def run(self) -> int:
+        if not self._run_dir_is_usable():
+            return EXIT_LAUNCH_FAILED
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "deployment.toml").write_text(self.d.text)
         code = EXIT_OK
@@ -394,8 +400,9 @@ class Launcher:
                       "components": r.spec.components, "restarts": r.restarts, "status": r.status}
                   for n, r in self.running.items()}
         tmp = self.run_dir / "status.json.tmp"
-        tmp.write_text(json.dumps(status, indent=1))
-        tmp.replace(self.run_dir / "status.json")
+        with contextlib.suppress(OSError):  # a full run folder: the run goes on without it
+            tmp.write_text(json.dumps(status, indent=1))
+            tmp.replace(self.run_dir / "status.json")
 
     def _print_table(self) -> None:
         rows = [("process", "pid", "host", "components", "restart")]
@@ -414,14 +421,41 @@ class Launcher:
             self._say("  cpu latency: " + self.cpu_latency.text)
 
     # -- recording, clock, mission --------------------------------------------------------
+    def _run_dir_is_usable(self) -> bool:
+        """Before anything starts: a run folder that cannot be written, or that holds an earlier
+        run's recording or taps (they would be mixed into this one's), is refused in one line."""
+        rec = self.d.record
+        recording = rec is not None and rec.enabled
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            probe = self.run_dir / f".genomz-write-test-{os.getpid()}"
+            try:
+                with open(probe, "wb") as f:
+                    f.write(b"\0")
+            finally:
+                probe.unlink(missing_ok=True)
+        except OSError as e:
+            self._say(f"launch failed: the run folder {self.run_dir} cannot be written: {disk_error_text(e)}")
+            return False
+        earlier = [p.name for p in sorted(self.run_dir.glob(f"*{TAP_SUFFIX}"))]
+        if recording and (self.run_dir / rec.path).exists():
+            earlier.insert(0, rec.path)
+        if recording and earlier:
+            self._say(f"launch failed: the run folder {self.run_dir} holds an earlier run's recording "
+                      f"({', '.join(earlier[:3])}): give another --run-dir, or move them away")
+            return False
+        return True
+
     def _start_recorder(self) -> None:
         """Through taps, merged at the end; or in a process of its own that subscribes (in the
         launcher it would take the GIL from the clock master at every message: measured, the
-        mission ran 35 % slower)."""
+        mission ran 35 % slower). A disk error stops the recording, not the run: the taps and
+        the recorder tell the launcher (:meth:`_on_recording_stopped`)."""
         rec = self.d.record
         if rec is None or not rec.enabled:
             return
         path = self.run_dir / rec.path
+        self._stop_notices = StopNoticeListener(self.run_dir, self._on_recording_stopped)
         if not rec.by_subscriber:
             self.tap = Tap(self._tap_path("launcher"), rec.topics)
             self._say(f"recording to {path} (each process taps what it publishes; merged at the end)")
@@ -430,7 +464,8 @@ class Launcher:
         self.recorder_log = open(log_file, "w", buffering=1)
         self.recorder = subprocess.Popen(
             [sys.executable, "-m", "genomz.cli", "record", "-o", str(path), "--ns", self.d.namespace,
-             "--deployment", str(self.run_dir / "deployment.toml"), *rec.topics],
+             "--deployment", str(self.run_dir / "deployment.toml"), "--notice-dir", str(self.run_dir),
+             *rec.topics],
             stdout=self.recorder_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             env=self._client_env(), preexec_fn=self.cpus.preexec("recorder"))
         deadline = time.monotonic() + self.alive_timeout_s
@@ -453,6 +488,27 @@ class Launcher:
                 env["GENOMZ_ZENOH_TLS_ROOT_CA"] = str(self.d.base / z.tls["root_ca_certificate"])
         return env
 
+    def _on_recording_stopped(self, stopped: RecordingStopped) -> None:
+        """From the notices' thread: the first disk error is said once, plainly; the mission goes on."""
+        with self._lock:
+            first = not self.recording_stopped
+            self.recording_stopped[stopped.file] = stopped
+        if first:
+            rec = self.d.record
+            assert rec is not None
+            self._say(f"{stopped.line(rec.path)}; {stopped.file} stopped first, the mission goes on")
+
+    def _close_stop_notices(self) -> None:
+        """Once every writer has stopped: how much the disk error cost."""
+        if self._stop_notices is None:
+            return
+        self._stop_notices.close()
+        self._stop_notices = None
+        dropped = {f: s.dropped for f, s in self.recording_stopped.items() if s.dropped}
+        if dropped:
+            self._say(f"recording: {sum(dropped.values())} messages dropped after the disk error ("
+                      + ", ".join(f"{f} {n}" for f, n in dropped.items()) + ")")
+
     def _stop_recorder(self) -> None:
         if self.recorder is None:
             return
@@ -464,7 +520,9 @@ class Launcher:
             except subprocess.TimeoutExpired:
                 self.recorder.kill()
                 self.recorder.wait()
-        self.recorder_log.close()
+        with contextlib.suppress(OSError):
+            self.recorder_log.close()
+        self._close_stop_notices()
 
     def _tap_path(self, name: str) -> Path:
         return self.run_dir / f"{name}{TAP_SUFFIX}"
@@ -474,6 +532,7 @@ class Launcher:
         if self.tap is None:
             return
         self.tap.close()
+        self._close_stop_notices()
         rec = self.d.record
         assert rec is not None
         taps = [t for t in [self.tap.path, *(self._tap_path(n) for n in self.running)] if t.exists()]
@@ -484,11 +543,16 @@ class Launcher:
                                                            "text": self.d.text}},
                                command=shlex.join(["genomz", *sys.argv[1:]]))
         except (OSError, ValueError) as e:
-            self._say(f"recording: merging the taps into {path} failed ({e}); they stay in {self.run_dir}")
+            reason = disk_error_text(e) if isinstance(e, OSError) else str(e)
+            self._say(f"recording: merging the taps into {path} failed ({reason}); they stay in "
+                      f"{self.run_dir} (genomz merge {self.run_dir} once there is room)")
             return
         for t in taps:
-            t.unlink()
+            with contextlib.suppress(OSError):
+                t.unlink()
         self._say(f"recorded {stats.total} messages on {len(stats.messages)} channels into {path}")
+        for damage in stats.damage:
+            self._say(f"recording: {damage}: merged what came before")
 
     def _mark_cpu(self) -> None:
         pids = {n: r.proc.pid for n, r in self.running.items() if r.proc is not None}
@@ -634,7 +698,10 @@ class Launcher:
             "cpu_latency": self.cpu_latency.text if self.cpu_latency else None,
         }
         path = self.run_dir / "launch.json"
-        path.write_text(json.dumps(summary, indent=1, default=str))
+        try:
+            path.write_text(json.dumps(summary, indent=1, default=str))
+        except OSError as e:
+            self._say(f"{path} not written: {disk_error_text(e)}")
         restarts = {n: r.restarts for n, r in self.running.items() if r.restarts}
         if restarts:
             self._say("restarts: " + ", ".join(f"{n} {k}" for n, k in restarts.items()))

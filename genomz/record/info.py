@@ -6,7 +6,7 @@ import os
 from dataclasses import asdict, dataclass, field
 
 from genomz.record.layout import META_INTERFACE, GapCounter, sample_stamp
-from genomz.record.reader import RecordingReader
+from genomz.record.reader import RecordingDamaged, RecordingReader
 
 __all__ = ["ChannelSummary", "RecordingSummary", "summarize", "format_summary"]
 
@@ -37,6 +37,10 @@ class RecordingSummary:
     chunks: int
     channels: list[ChannelSummary] = field(default_factory=list)
     metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
+    cut_at: int | None = None
+    """Where a file that was not closed ends (its first incomplete record)."""
+    damage: str | None = None
+    """What is wrong with the file and where: the summary is then of what came before."""
 
     @property
     def messages(self) -> int:
@@ -56,6 +60,7 @@ class RecordingSummary:
 
     def to_json(self) -> dict:
         return {"path": self.path, "closed": self.closed, "chunks": self.chunks,
+                "cut_at": self.cut_at, "damage": self.damage,
                 "messages": self.messages, "duration_s": self.duration_s,
                 "start_ns": self.start_ns, "end_ns": self.end_ns,
                 "channels": [asdict(c) | {"rate_hz": c.rate_hz} for c in self.channels],
@@ -63,9 +68,24 @@ class RecordingSummary:
 
 
 def summarize(path: str | os.PathLike[str]) -> RecordingSummary:
+    """What ``path`` holds; of a damaged file, what comes before the damage (``damage`` set)."""
     reader = RecordingReader(path)
     channels: dict[int, ChannelSummary] = {}
     gaps: dict[int, GapCounter] = {}
+    try:
+        _count(reader, channels, gaps)
+    except RecordingDamaged as e:
+        damage = str(e)
+    else:
+        damage = None
+    for cid, c in channels.items():
+        c.gaps = gaps[cid].missing
+    return RecordingSummary(reader.path, reader.closed, reader.chunks,
+                            sorted(channels.values(), key=lambda c: c.topic),
+                            [(m.name, dict(m.metadata)) for m in reader.metadata], reader.cut_at, damage)
+
+
+def _count(reader: RecordingReader, channels: dict[int, ChannelSummary], gaps: dict[int, GapCounter]) -> None:
     for m in reader.messages():
         cid = m.channel.id
         if cid not in channels:
@@ -79,33 +99,39 @@ def summarize(path: str | os.PathLike[str]) -> RecordingSummary:
         stamp = sample_stamp(m.message.data)
         if stamp is not None:
             gaps[cid].observe(stamp[1])
-    for cid, c in channels.items():
-        c.gaps = gaps[cid].missing
-    return RecordingSummary(reader.path, reader.closed, reader.chunks,
-                            sorted(channels.values(), key=lambda c: c.topic),
-                            [(m.name, dict(m.metadata)) for m in reader.metadata])
 
 
 def format_summary(s: RecordingSummary) -> str:
-    state = "closed properly" if s.closed else \
-        f"NOT closed properly (the recorder died?): what its {s.chunks} complete chunks hold"
+    if s.damage:
+        state = f"DAMAGED: what comes before the damage ({s.chunks} complete chunks): {s.damage}"
+    elif s.closed:
+        state = "closed properly"
+    else:
+        state = (f"NOT closed properly (the recorder died, or the file was cut at offset {s.cut_at}): "
+                 f"what its {s.chunks} complete chunks hold")
     lines = [f"file:      {s.path}", f"state:     {state}",
              f"duration:  {s.duration_s:.3f} s", f"messages:  {s.messages}", "channels:"]
     width = max((len(c.topic) for c in s.channels), default=5)
     lines.append(f"  {'topic':<{width}}  {'count':>8}  {'rate Hz':>8}  {'gaps':>6}  schema")
     for c in s.channels:
-        lines.append(f"  {c.topic:<{width}}  {c.count:>8}  {c.rate_hz:>8.1f}  {c.gaps:>6}  {c.schema}")
+        lines.append(f"  {_printable(c.topic):<{width}}  {c.count:>8}  {c.rate_hz:>8.1f}  {c.gaps:>6}  "
+                     f"{_printable(c.schema)}")
     lines.append("metadata:")
     for name, data in s.metadata:
         if name == META_INTERFACE:
-            lines.append(f"  {name}: {data.get('ns', '')}/{data.get('component', '')} "
-                         f"digest {data.get('digest', '')}")
+            lines.append(f"  {name}: {_shorten(data.get('ns', ''))}/{_shorten(data.get('component', ''))} "
+                         f"digest {_shorten(data.get('digest', ''))}")
         else:
-            lines.append(f"  {name}:")
-            lines += [f"    {k}: {_shorten(v)}" for k, v in data.items()]
+            lines.append(f"  {_shorten(name)}:")
+            lines += [f"    {_shorten(k)}: {_shorten(v)}" for k, v in data.items()]
     return "\n".join(lines)
 
 
 def _shorten(text: str) -> str:
-    one_line = " ".join(text.split())
+    one_line = _printable(" ".join(text.split()))
     return one_line if len(one_line) <= _LONG_VALUE_CHARS else one_line[:_LONG_VALUE_CHARS - 1] + "…"
+
+
+def _printable(text: str) -> str:
+    """Without the control characters a file may hold (a terminal would obey them)."""
+    return "".join(ch if ch.isprintable() else "?" for ch in text)

@@ -77,7 +77,10 @@ def _collect(path: str | os.PathLike[str], specs: list[FieldSpec], ns: str) -> d
         wanted = by_key.get(m.topic)
         if not wanted:
             continue
-        timestamp_s, _, value = unpack_sample(m.message.data)
+        try:
+            timestamp_s, _, value = unpack_sample(m.message.data)
+        except (ValueError, TypeError, OverflowError):
+            continue  # not a sample: nothing to plot
         for spec in wanted:
             number = _numbers_at(value, spec.path)
             if number is not None:

@@ -2,7 +2,16 @@
 
 A killed recorder leaves a file without summary or footer, its last record cut short. The
 reader streams records in file order and stops quietly at the first one that the file does not
-hold whole; :attr:`RecordingReader.closed` then stays False.
+hold whole; :attr:`RecordingReader.closed` then stays False and :attr:`RecordingReader.cut_at`
+says where the file ends.
+
+Every byte of the file is checked before it is trusted: a length is compared with what is left
+of the file (or of its chunk) before anything is read or allocated, a chunk's CRC is checked
+before any of its messages is given out, the data section's and the summary's CRCs (when the
+writer stored them) are checked when the reader reaches them, and every field is parsed with
+bounds. Anything else than a file cut short is damage: :class:`RecordingDamaged`, raised from
+:meth:`RecordingReader.messages` once what came before it was given out, says what and where in
+one line. A record that a closed file does not hold whole is damage too (a corrupted length).
 
 Messages are parsed one at a time as they are asked for (a chunk is decompressed when its first
 message is wanted, its records parsed lazily, message indexes skipped unparsed), so a caller
@@ -11,25 +20,52 @@ with deadlines, such as replay, decides when the reading happens.
 
 from __future__ import annotations
 
+import io
 import os
 import struct
+import zlib
 from dataclasses import dataclass
-from io import BytesIO
-from typing import Iterator
+from typing import BinaryIO, Iterator
 
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import InvalidMagic
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import get_chunk_data_stream
+from mcap.records import Channel, Message, Metadata, Schema
 
 from genomz.record.layout import META_RECORDING, KeyInfo, classify_key
+from genomz.transport import excerpt
 
-__all__ = ["RecordingReader", "RecordedMessage", "recorded_ns", "time_range_ns"]
+__all__ = ["RecordingReader", "RecordedMessage", "RecordingDamaged", "recorded_ns", "time_range_ns",
+           "MAX_CHUNK_BYTES"]
 
 MAGIC = b"\x89MCAP0\r\n"
+MAX_CHUNK_BYTES = 256 * 2**20
+"""The most a chunk may hold once decompressed. genomz writes 1 MiB chunks (one message more at
+most); a chunk that claims more is refused before anything is allocated for it."""
 _RECORD_HEADER = struct.Struct("<BQ")
 _MESSAGE_HEADER = struct.Struct("<HIQQ")
+_CHUNK_TIMES = struct.Struct("<QQ")
+_FOOTER = struct.Struct("<QQI")
+_FOOTER_RECORD_BYTES = _RECORD_HEADER.size + _FOOTER.size
+_TOP_LEVEL = frozenset(Opcode)
+_IN_CHUNK = frozenset({Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE})
+_READ_BLOCK_BYTES = 1 << 20
+
+
+class RecordingDamaged(McapError):
+    """A recording that is not what an MCAP writer writes: what is wrong and where, in one line.
+    ``messages``: how many messages were read (and given out) before the damage."""
+
+    def __init__(self, path: str, what: str, offset: int, messages: int = 0):
+        self.path, self.what, self.offset, self.messages = path, what, offset, messages
+        super().__init__(f"{path}: {what} at offset {offset} (after {messages} messages)")
+
+
+class _Damage(Exception):
+    """Damage found while parsing, before the reader names the file and counts the messages."""
+
+    def __init__(self, what: str, offset: int):
+        super().__init__(what)
+        self.what, self.offset = what, offset
 
 
 @dataclass(frozen=True)
@@ -54,101 +90,360 @@ class RecordingReader:
         """True once the footer was read: the recorder stopped properly."""
         self.chunks = 0
         """Complete chunks read."""
+        self.messages_read = 0
+        self.cut_at: int | None = None
+        """Where a file that was not closed ends: the offset of its first incomplete record."""
         self._infos: dict[int, KeyInfo] = {}
 
     def messages(self) -> Iterator[RecordedMessage]:
-        for opcode, body in _complete_records(self.path):
-            if opcode == Opcode.CHUNK:
-                self.chunks += 1
-                yield from self._chunk_messages(body)
-            elif opcode == Opcode.FOOTER:
-                self.closed = True
-            else:
-                self._take(opcode, body)
+        """Every message, in file order; :class:`RecordingDamaged` at the first damage."""
+        scan = _Scan(self.path)
+        try:
+            for offset, opcode, body in scan.records():
+                if opcode == Opcode.CHUNK:
+                    for message in self._chunk_messages(offset, body):
+                        self.messages_read += 1
+                        yield message
+                    self.chunks += 1
+                elif opcode == Opcode.MESSAGE:
+                    message = self._message(offset, memoryview(body))
+                    self.messages_read += 1
+                    yield message
+                elif opcode == Opcode.FOOTER:
+                    self.closed = True
+                else:
+                    self._take(offset, opcode, memoryview(body))
+        except _Damage as e:
+            raise RecordingDamaged(self.path, e.what, e.offset, self.messages_read) from None
+        self.cut_at = scan.cut_at
 
-    def _chunk_messages(self, body: bytes) -> Iterator[RecordedMessage]:
-        stream, size = get_chunk_data_stream(Chunk.read(_stream(body)))
-        data = stream.read(size)
-        for opcode, record in _records_in(data):
+    def _chunk_messages(self, offset: int, body: bytes) -> Iterator[RecordedMessage]:
+        data = _chunk_records(offset, body)
+        view = memoryview(data)
+        pos = 0
+        while pos < len(data):
+            record_at = offset + _RECORD_HEADER.size + pos  # where it lies, for the message
+            if pos + _RECORD_HEADER.size > len(data):
+                raise _Damage(f"record cut short inside the chunk at offset {offset}", record_at)
+            opcode, length = _RECORD_HEADER.unpack_from(view, pos)
+            pos += _RECORD_HEADER.size
+            if length > len(data) - pos:
+                raise _Damage(f"record of {length} bytes overruns the chunk at offset {offset}", record_at)
+            if opcode not in _IN_CHUNK:
+                raise _Damage(f"record of opcode 0x{opcode:02x} inside the chunk at offset {offset}", record_at)
+            record = view[pos:pos + length]
+            pos += length
             if opcode == Opcode.MESSAGE:
-                yield self._message(record)
+                yield self._message(offset, record)
             else:
-                self._take(opcode, record)
+                self._take(offset, opcode, record)
 
-    def _message(self, record: memoryview) -> RecordedMessage:
+    def _message(self, offset: int, record: memoryview) -> RecordedMessage:
+        if len(record) < _MESSAGE_HEADER.size:
+            raise _Damage(f"message record of {len(record)} bytes (the header alone takes "
+                          f"{_MESSAGE_HEADER.size})", offset)
         channel_id, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(record)
+        channel = self.channels.get(channel_id)
+        if channel is None:
+            raise _Damage(f"message on channel {channel_id}, which no channel record declared", offset)
         message = Message(channel_id=channel_id, log_time=log_time, data=bytes(record[_MESSAGE_HEADER.size:]),
                           publish_time=publish_time, sequence=sequence)
-        channel = self.channels[channel_id]
         return RecordedMessage(channel.topic, self._infos[channel_id],
                                self.schemas.get(channel.schema_id), channel, message)
 
-    def _take(self, opcode: int, body: bytes | memoryview) -> None:
+    def _take(self, offset: int, opcode: int, body: memoryview) -> None:
         """Keep a schema, channel or metadata record; skip the others (indexes, statistics)."""
         if opcode == Opcode.SCHEMA:
-            schema = Schema.read(_stream(body))
+            schema = _parse_schema(_Fields(body, offset, "schema"))
             self.schemas[schema.id] = schema
         elif opcode == Opcode.CHANNEL:
-            channel = Channel.read(_stream(body))
+            channel = _parse_channel(_Fields(body, offset, "channel"))
+            if channel.schema_id and channel.schema_id not in self.schemas:
+                raise _Damage(f"channel {excerpt(channel.topic)} on schema {channel.schema_id}, which no "
+                              f"schema record declared", offset)
             self.channels[channel.id] = channel
             self._infos[channel.id] = classify_key(channel.topic)
         elif opcode == Opcode.METADATA:
-            self.metadata.append(Metadata.read(_stream(body)))
+            self.metadata.append(_parse_metadata(_Fields(body, offset, "metadata")))
 
 
-def _stream(body: bytes | memoryview) -> ReadDataStream:
-    return ReadDataStream(BytesIO(body))
+# -- the file's records ------------------------------------------------------------------------
+class _Scan:
+    """The top-level records of a file, each length checked against what is left of the file,
+    the data section's and the summary's CRCs checked where the file has them."""
 
+    def __init__(self, path: str):
+        self.path = path
+        self.cut_at: int | None = None
+        self._data_crc = zlib.crc32(MAGIC)
+        """Of the magic and every record before the data end record, as the writer computes it."""
+        self._summary_crc = 0
+        self._in_summary = False
 
-def _complete_records(path: str) -> Iterator[tuple[int, bytes]]:
-    """``(opcode, body)`` of the file's top-level records, up to the footer, or up to the
-    first record that the end of the file cuts short."""
-    with open(path, "rb") as f:
+    def records(self) -> Iterator[tuple[int, int, bytes]]:
+        """``(offset, opcode, body)`` up to the footer, or up to the first record that the end
+        of a file that was not closed cuts short."""
+        with open(self.path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            ends_closed = _ends_like_a_closed_file(f, size)
+            if not self._starts_with_magic(f, size):
+                self.cut_at = 0
+                return
+            offset = len(MAGIC)
+            while True:
+                if size - offset < _RECORD_HEADER.size:
+                    self._cut(offset, size, ends_closed, "a record header")
+                    return
+                header = _read_exactly(f, _RECORD_HEADER.size)
+                opcode, length = _RECORD_HEADER.unpack(header)
+                self._check_opcode(opcode, offset)
+                if length > size - offset - _RECORD_HEADER.size:
+                    self._cut(offset, size, ends_closed, f"a record of {length} bytes")
+                    return
+                body = _read_exactly(f, length)
+                self._check_crcs(opcode, header, body, offset)
+                yield offset, opcode, body
+                offset += _RECORD_HEADER.size + length
+                if opcode == Opcode.FOOTER:
+                    self._check_closing_magic(f, offset, size)
+                    return
+
+    def _starts_with_magic(self, f: BinaryIO, size: int) -> bool:
+        """True if the file starts with the magic; False if it is cut short inside it."""
+        if size == 0:
+            raise _Damage("empty file (0 bytes): nothing was recorded", 0)
         magic = f.read(len(MAGIC))
-        if magic != MAGIC:
-            raise InvalidMagic(magic)
-        while True:
-            header = f.read(_RECORD_HEADER.size)
-            if len(header) < _RECORD_HEADER.size:
-                return
-            opcode, length = _RECORD_HEADER.unpack(header)
-            body = f.read(length)
-            if len(body) < length:
-                return
-            yield opcode, body
-            if opcode == Opcode.FOOTER:
-                return
+        if magic != MAGIC[:len(magic)]:
+            raise _Damage("not an MCAP file (no MCAP magic)", 0)
+        return len(magic) == len(MAGIC)
+
+    def _check_opcode(self, opcode: int, offset: int) -> None:
+        if opcode not in _TOP_LEVEL:
+            raise _Damage(f"unknown record opcode 0x{opcode:02x}", offset)
+        if offset == len(MAGIC) and opcode != Opcode.HEADER:
+            raise _Damage(f"first record is opcode 0x{opcode:02x}, not a header", offset)
+
+    def _cut(self, offset: int, size: int, ends_closed: bool, what: str) -> None:
+        """The file ends inside a record: a file cut short, or (for a file that ends as a closed
+        one does) a corrupted length."""
+        if ends_closed:
+            raise _Damage(f"{what} runs past the end of the file ({size} bytes)", offset)
+        self.cut_at = offset
+
+    def _check_crcs(self, opcode: int, header: bytes, body: bytes, offset: int) -> None:
+        if opcode == Opcode.DATA_END:
+            self._check_data_end(body, offset)
+            self._in_summary = True
+        elif opcode == Opcode.FOOTER:
+            self._check_footer(header, body, offset)
+        elif self._in_summary:
+            self._summary_crc = zlib.crc32(body, zlib.crc32(header, self._summary_crc))
+        else:
+            self._data_crc = zlib.crc32(body, zlib.crc32(header, self._data_crc))
+
+    def _check_data_end(self, body: bytes, offset: int) -> None:
+        if len(body) < 4:
+            raise _Damage(f"data end record of {len(body)} bytes (needs 4)", offset)
+        if self._in_summary:
+            raise _Damage("a second data end record", offset)
+        (stored,) = struct.unpack_from("<I", body)
+        if stored and stored != self._data_crc:
+            raise _Damage(f"data section CRC mismatch (stored {stored:08x}, computed {self._data_crc:08x})", offset)
+
+    def _check_footer(self, header: bytes, body: bytes, offset: int) -> None:
+        if len(body) < _FOOTER.size:
+            raise _Damage(f"footer record of {len(body)} bytes (needs {_FOOTER.size})", offset)
+        summary_start, summary_offset_start, stored = _FOOTER.unpack_from(body)
+        computed = zlib.crc32(body[:16], zlib.crc32(header, self._summary_crc))
+        if stored and stored != computed:
+            raise _Damage(f"summary CRC mismatch (stored {stored:08x}, computed {computed:08x})", offset)
+
+    def _check_closing_magic(self, f: BinaryIO, offset: int, size: int) -> None:
+        closing = f.read(len(MAGIC))
+        if closing != MAGIC:
+            raise _Damage("no MCAP magic after the footer", offset)
+        if size > offset + len(MAGIC):
+            raise _Damage(f"{size - offset - len(MAGIC)} bytes after the closing magic", offset + len(MAGIC))
 
 
-def _records_in(data: bytes) -> Iterator[tuple[int, memoryview]]:
-    view = memoryview(data)
-    pos, end = 0, len(data)
-    while pos + _RECORD_HEADER.size <= end:
-        opcode, length = _RECORD_HEADER.unpack_from(view, pos)
-        pos += _RECORD_HEADER.size
-        yield opcode, view[pos:pos + length]
-        pos += length
+def _ends_like_a_closed_file(f: BinaryIO, size: int) -> bool:
+    """Whether the file ends with a footer record and the closing magic (then a record that
+    runs past the end is a corrupted length, not a file cut short)."""
+    if size < len(MAGIC) * 2 + _FOOTER_RECORD_BYTES:
+        return False
+    f.seek(size - len(MAGIC) - _FOOTER_RECORD_BYTES)
+    tail = f.read(len(MAGIC) + _FOOTER_RECORD_BYTES)
+    f.seek(0)
+    opcode, length = _RECORD_HEADER.unpack_from(tail)
+    return tail.endswith(MAGIC) and opcode == Opcode.FOOTER and length == _FOOTER.size
 
 
+def _read_exactly(f: BinaryIO, length: int) -> bytes:
+    """``length`` bytes, which the caller knows the file holds (read in blocks, so that a file
+    that shrinks meanwhile costs no more than it holds)."""
+    if length <= _READ_BLOCK_BYTES:
+        data = f.read(length)
+    else:
+        parts, left = [], length
+        while left and (part := f.read(min(left, _READ_BLOCK_BYTES))):
+            parts.append(part)
+            left -= len(part)
+        data = b"".join(parts)
+    if len(data) != length:
+        raise _Damage(f"the file shrank while it was read ({len(data)} of {length} bytes)", f.tell())
+    return data
+
+
+# -- chunks ----------------------------------------------------------------------------------
+def _chunk_records(offset: int, body: bytes) -> bytes:
+    """The records a chunk holds, decompressed within its declared size, CRC checked."""
+    fields = _Fields(memoryview(body), offset, "chunk")
+    fields.u64(), fields.u64()  # message start and end times
+    uncompressed_size, crc = fields.u64(), fields.u32()
+    compression = fields.string()
+    compressed = fields.sized_bytes(fields.u64())
+    if uncompressed_size > MAX_CHUNK_BYTES:
+        raise _Damage(f"chunk claims {uncompressed_size} bytes uncompressed (at most {MAX_CHUNK_BYTES})", offset)
+    data = _decompress(compression, compressed, uncompressed_size, offset)
+    if crc and zlib.crc32(data) != crc:
+        raise _Damage("chunk CRC mismatch", offset)
+    return data
+
+
+def _decompress(compression: str, data: memoryview, size: int, offset: int) -> bytes:
+    """Exactly ``size`` bytes out of ``data``, never more allocated than ``size`` + 1."""
+    if compression == "":
+        out = bytes(data)
+    elif compression == "zstd":
+        out = _zstd_at_most(data, size + 1, offset)
+    elif compression == "lz4":
+        out = _lz4_at_most(data, size + 1, offset)
+    else:
+        raise _Damage(f"chunk compressed with {excerpt(compression)}, which genomz does not read", offset)
+    if len(out) != size:
+        raise _Damage(f"chunk holds {'more than ' if len(out) > size else ''}{min(len(out), size)} bytes "
+                      f"uncompressed, not the {size} it claims", offset)
+    return out
+
+
+def _zstd_at_most(data: memoryview, limit: int, offset: int) -> bytes:
+    import zstandard
+
+    try:
+        reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
+        parts, left = [], limit
+        while left and (part := reader.read(left)):
+            parts.append(part)
+            left -= len(part)
+        return b"".join(parts)
+    except zstandard.ZstdError as e:
+        raise _Damage(f"chunk's zstd data is corrupt ({e})", offset) from None
+
+
+def _lz4_at_most(data: memoryview, limit: int, offset: int) -> bytes:
+    import lz4.frame
+
+    try:
+        return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=limit)
+    except RuntimeError as e:
+        raise _Damage(f"chunk's lz4 data is corrupt ({e})", offset) from None
+
+
+# -- fields ----------------------------------------------------------------------------------
+class _Fields:
+    """A record's fields, read in order, each bounded by what is left of the record."""
+
+    def __init__(self, body: memoryview, offset: int, kind: str):
+        self._body, self._pos, self._offset, self._kind = body, 0, offset, kind
+
+    def _take(self, length: int, what: str) -> memoryview:
+        if length > len(self._body) - self._pos:
+            raise _Damage(f"{self._kind} record: {what} of {length} bytes runs past the record's end", self._offset)
+        part = self._body[self._pos:self._pos + length]
+        self._pos += length
+        return part
+
+    def u16(self) -> int:
+        return int.from_bytes(self._take(2, "a field"), "little")
+
+    def u32(self) -> int:
+        return int.from_bytes(self._take(4, "a field"), "little")
+
+    def u64(self) -> int:
+        return int.from_bytes(self._take(8, "a field"), "little")
+
+    def sized_bytes(self, length: int) -> memoryview:
+        return self._take(length, "a byte string")
+
+    def string(self) -> str:
+        raw = self._take(self.u32(), "a string")
+        try:
+            return str(raw, "utf-8")
+        except UnicodeDecodeError:
+            raise _Damage(f"{self._kind} record: a string that is not UTF-8", self._offset) from None
+
+    def string_map(self) -> dict[str, str]:
+        inner = _Fields(self._take(self.u32(), "a map"), self._offset, self._kind)
+        pairs = {}
+        while not inner.done:
+            key = inner.string()
+            pairs[key] = inner.string()
+        return pairs
+
+    @property
+    def done(self) -> bool:
+        return self._pos >= len(self._body)
+
+
+def _parse_schema(fields: _Fields) -> Schema:
+    schema_id, name, encoding = fields.u16(), fields.string(), fields.string()
+    return Schema(id=schema_id, name=name, encoding=encoding, data=bytes(fields.sized_bytes(fields.u32())))
+
+
+def _parse_channel(fields: _Fields) -> Channel:
+    channel_id, schema_id = fields.u16(), fields.u16()
+    topic, encoding = fields.string(), fields.string()
+    return Channel(id=channel_id, schema_id=schema_id, topic=topic, message_encoding=encoding,
+                   metadata=fields.string_map())
+
+
+def _parse_metadata(fields: _Fields) -> Metadata:
+    name = fields.string()
+    return Metadata(name=name, metadata=fields.string_map())
+
+
+# -- quick looks -------------------------------------------------------------------------------
 def recorded_ns(path: str | os.PathLike[str]) -> str:
     """The namespace the recorder was given ('' if the file does not say). The recorder writes
-    its metadata before the first chunk, so this reads only the head of the file."""
-    for opcode, body in _complete_records(os.fspath(path)):
-        if opcode == Opcode.METADATA:
-            metadata = Metadata.read(_stream(body))
-            if metadata.name == META_RECORDING:
-                return metadata.metadata.get("ns", "")
-        elif opcode == Opcode.CHUNK:
-            break
+    its metadata before the first chunk, so this reads only the head of the file.
+    :class:`RecordingDamaged` if the head is damaged."""
+    path = os.fspath(path)
+    try:
+        for offset, opcode, body in _Scan(path).records():
+            if opcode == Opcode.METADATA:
+                metadata = _parse_metadata(_Fields(memoryview(body), offset, "metadata"))
+                if metadata.name == META_RECORDING:
+                    return metadata.metadata.get("ns", "")
+            elif opcode == Opcode.CHUNK:
+                break
+    except _Damage as e:
+        raise RecordingDamaged(path, e.what, e.offset) from None
     return ""
 
 
 def time_range_ns(path: str | os.PathLike[str]) -> tuple[int, int] | None:
-    """First and last log times of the complete chunks, without decompressing them."""
+    """First and last log times of the complete chunks, without decompressing them (their
+    contents are checked when the messages are read)."""
+    path = os.fspath(path)
     start = end = None
-    for opcode, body in _complete_records(os.fspath(path)):
-        if opcode == Opcode.CHUNK:
-            chunk_start, chunk_end = struct.unpack_from("<QQ", body)
-            start = chunk_start if start is None else min(start, chunk_start)
-            end = chunk_end if end is None else max(end, chunk_end)
+    try:
+        for offset, opcode, body in _Scan(path).records():
+            if opcode == Opcode.CHUNK:
+                if len(body) < _CHUNK_TIMES.size:
+                    raise _Damage(f"chunk record of {len(body)} bytes", offset)
+                chunk_start, chunk_end = _CHUNK_TIMES.unpack_from(body)
+                start = chunk_start if start is None else min(start, chunk_start)
+                end = chunk_end if end is None else max(end, chunk_end)
+    except _Damage as e:
+        raise RecordingDamaged(path, e.what, e.offset) from None
     return None if start is None else (start, end)

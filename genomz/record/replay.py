@@ -26,7 +26,7 @@ import zenoh
 
 from genomz.client import Client, ComponentProxy, NoAnswer, RemoteError
 from genomz.record.layout import KeyInfo, KeyKind, remap_ns
-from genomz.record.reader import RecordedMessage, RecordingReader, recorded_ns, time_range_ns
+from genomz.record.reader import RecordedMessage, RecordingDamaged, RecordingReader, recorded_ns, time_range_ns
 from genomz.transport import RELIABLE, ZenohSettings
 from genomz.types import decode
 
@@ -73,6 +73,8 @@ class ReplayStats:
     loops: int = 0
     lateness_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENESS_KEPT))
     """Per message sent (the last LATENESS_KEPT), how late it went out against its deadline."""
+    damage: RecordingDamaged | None = None
+    """Where the file is damaged: the replay stopped there."""
 
     def lateness_quantile_s(self, q: float) -> float:
         if not self.lateness_s:
@@ -108,6 +110,7 @@ def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(
     progress = _Progress(path, options) if options.progress else None
     try:
         _send_all(schedule, options.rate, _Waiter(stop), requester, stats, progress)
+        stats.damage = schedule.damage
     finally:
         schedule.close()
         requester.close()
@@ -179,6 +182,8 @@ class _Schedule:
         self._ahead: deque[_Item] = deque()
         self._items = self._all_loops()
         self._exhausted = False
+        self.damage: RecordingDamaged | None = None
+        """The file's damage, once reading reached it (nothing is read beyond)."""
 
     def next(self) -> _Item | None:
         if not self._ahead:
@@ -188,7 +193,10 @@ class _Schedule:
     def read_ahead(self, while_: Callable[[], bool]) -> None:
         """Read items while ``while_()`` holds, up to READ_AHEAD of them."""
         while not self._exhausted and len(self._ahead) < READ_AHEAD and while_():
-            item = next(self._items, None)
+            try:
+                item = next(self._items, None)
+            except RecordingDamaged as e:
+                self.damage, item = e, None
             if item is None:
                 self._exhausted = True
             else:
@@ -298,7 +306,10 @@ class _Progress:
     WIDTH = 30
 
     def __init__(self, path: str | os.PathLike[str], options: ReplayOptions):
-        span = time_range_ns(path)
+        try:
+            span = time_range_ns(path)
+        except RecordingDamaged:
+            span = None  # the replay says so when it gets there
         recorded_s = (span[1] - span[0]) / 1e9 if span else 0.0
         self._total_s = max(0.0, recorded_s - options.start_offset_s) / options.rate
         self._loop = options.loop

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import signal
 import sys
@@ -12,7 +13,7 @@ from pathlib import Path
 
 from genomz.record.layout import META_DEPLOYMENT
 from genomz.runtime.signals import forward_signals
-from genomz.transport import default_ns
+from genomz.transport import default_ns, excerpt
 
 __all__ = ["add_verbs"]
 
@@ -33,8 +34,10 @@ def add_verbs(subparsers: argparse._SubParsersAction) -> None:
 
 def _add_record(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="record a session into an MCAP file (until Ctrl-C)")
-    p.add_argument("-o", "--output", required=True, help="the MCAP file to write")
+    p.add_argument("-o", "--output", required=True, help="the MCAP file to write (not an existing one, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
     p.add_argument("--ns", default=argparse.SUPPRESS, help=NS_HELP)
+    p.add_argument("--notice-dir", help=argparse.SUPPRESS)  # the launcher's run folder
     p.add_argument("--deployment", metavar="FILE",
                    help="store this deployment file in the recording's metadata")
     p.add_argument("key_exprs", nargs="*", metavar="KEYEXPR",
@@ -76,7 +79,9 @@ def _add_replay(sub: argparse._SubParsersAction) -> None:
 def _add_export(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="convert a recording to JSON messages (for Foxglove)")
     p.add_argument("file")
-    p.add_argument("-o", "--output", required=True, help="the MCAP file to write")
+    p.add_argument("-o", "--output", required=True,
+                   help="the MCAP file to write (not an existing one, unless --force; never the input)")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
     p.set_defaults(func=_export)
 
 
@@ -92,22 +97,32 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from genomz.record.output import why_not_write
     from genomz.record.writer import Recorder
 
+    refused = why_not_write(args.output, args.force)
+    if refused:
+        return _fail("record", refused, 2)
     stop = _stop_on_signals()
     metadata = {}
-    if args.deployment:
-        metadata[META_DEPLOYMENT] = {"path": args.deployment, "text": Path(args.deployment).read_text()}
-    recorder = Recorder(args.output, ns=_ns(args), key_exprs=args.key_exprs, metadata=metadata,
-                        command=shlex.join(["genomz", *sys.argv[1:]])).start()
+    try:
+        if args.deployment:
+            metadata[META_DEPLOYMENT] = {"path": args.deployment, "text": Path(args.deployment).read_text()}
+        recorder = Recorder(args.output, ns=_ns(args), key_exprs=args.key_exprs, metadata=metadata,
+                            command=shlex.join(["genomz", *sys.argv[1:]]), overwrite=args.force,
+                            notice_dir=args.notice_dir).start()
+    except (OSError, UnicodeDecodeError) as e:
+        return _fail("record", f"cannot record into {args.output}: {_os_error_text(e)}", 1)
     print(f"recording {' '.join(recorder.key_exprs)} into {args.output} (Ctrl-C to stop)",
           file=sys.stderr, flush=True)
-    while not stop.wait(0.2):
+    while not stop.wait(0.2) and not recorder.stopped_event.is_set():
         pass
     stats = recorder.stop()
     gaps = sum(stats.gaps.values())
     print(f"recorded {stats.total} messages on {len(stats.messages)} channels, {gaps} missing "
           f"(sequence gaps), into {args.output}", file=sys.stderr, flush=True)
+    if stats.stopped is not None:
+        return _fail("record", f"{stats.stopped.line()}; {args.output} keeps what reached the disk", 1)
     return 0
 
 
@@ -131,25 +146,33 @@ def _merge(args: argparse.Namespace) -> int:
         return 2
     record = raw.get("record") if isinstance(raw.get("record"), dict) else {}
     ns = raw.get("namespace", "h2bis")  # the deployment's default
-    output = Path(args.output) if args.output else run_dir / record.get("path", "session.mcap")
-    if output.exists():
+    output = Path(args.output) if args.output else run_dir / str(record.get("path", "session.mcap"))
+    if os.path.lexists(output):
         print(f"genomz merge: {output} exists: give another --output, or remove it", file=sys.stderr)
         return 2
     metadata = {META_DEPLOYMENT: {"path": str(deployment_file), "text": text}} if text else {}
-    stats = merge_taps(taps, output, ns, record.get("topics", []), metadata=metadata,
-                       command=shlex.join(["genomz", *sys.argv[1:]]))
+    topics = record.get("topics", [])
+    try:
+        stats = merge_taps(taps, output, str(ns), topics if isinstance(topics, list) else [], metadata=metadata,
+                           command=shlex.join(["genomz", *sys.argv[1:]]))
+    except (OSError, ValueError) as e:
+        return _fail("merge", f"cannot merge into {output}: {_os_error_text(e)}", 1)
     print(f"merged {stats.total} messages on {len(stats.messages)} channels from {len(taps)} taps "
           f"into {output} (the taps stay)", file=sys.stderr)
-    return 0
+    for damage in stats.damage:
+        print(f"genomz merge: {damage}: merged what came before", file=sys.stderr)
+    return 1 if stats.damage else 0
 
 
 def _info(args: argparse.Namespace) -> int:
     from genomz.record.info import format_summary, summarize
 
-    summary = _or_usage_error("info", lambda: summarize(args.file))
+    summary, code = _or_say_why("info", lambda: summarize(args.file))
     if summary is None:
-        return 2
+        return code
     print(json.dumps(summary.to_json(), indent=2) if args.json else format_summary(summary))
+    if summary.damage:
+        return _fail("info", f"{summary.damage}; shown: what comes before it", 1)
     return 0
 
 
@@ -160,9 +183,9 @@ def _replay(args: argparse.Namespace) -> int:
     if args.rate <= 0:
         print("genomz replay: --rate must be > 0", file=sys.stderr)
         return 2
-    source_ns = _or_usage_error("replay", lambda: recorded_ns(args.file))
+    source_ns, code = _or_say_why("replay", lambda: recorded_ns(args.file))
     if source_ns is None:
-        return 2
+        return code
     options = ReplayOptions(rate=args.rate, loop=args.loop, topics=args.topics,
                             start_offset_s=args.start_offset, clock=args.clock,
                             requests=args.requests, ns=_ns(args), progress=sys.stderr.isatty())
@@ -172,18 +195,26 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"replayed {stats.published} messages, {stats.requests} requests "
           f"({stats.request_errors} failed); lateness p99 {stats.lateness_quantile_s(0.99) * 1e3:.2f} ms",
           file=sys.stderr, flush=True)
+    if stats.damage is not None:
+        return _fail("replay", f"{stats.damage}; replayed what came before it", 1)
     return 1 if stats.request_errors else 0
 
 
 def _export(args: argparse.Namespace) -> int:
     from genomz.record.export import export_json
+    from genomz.record.output import why_not_write
 
-    stats = _or_usage_error("export", lambda: export_json(args.file, args.output))
+    refused = why_not_write(args.output, args.force, [args.file])
+    if refused:
+        return _fail("export", refused, 2)
+    stats, code = _or_say_why("export", lambda: export_json(args.file, args.output, force=args.force))
     if stats is None:
-        return 2
+        return code
     note = "" if stats.source_closed else " (source not closed properly: its complete chunks)"
     print(f"exported {stats.messages} messages ({stats.skipped} skipped) into {args.output}{note}",
           file=sys.stderr)
+    if stats.damage is not None:
+        return _fail("export", f"{stats.damage}; exported what came before it", 1)
     return 0
 
 
@@ -191,9 +222,12 @@ def _plot(args: argparse.Namespace) -> int:
     from mcap.exceptions import McapError
 
     from genomz.record.plot import PlotError, plot_fields
+    from genomz.record.reader import RecordingDamaged
 
     try:
         points = plot_fields(args.file, args.fields, args.output, ns=getattr(args, "ns", None))
+    except RecordingDamaged as e:
+        return _fail("plot", f"{e}; nothing plotted", 1)
     except (PlotError, OSError, McapError) as e:
         print(f"genomz plot: {e}", file=sys.stderr)
         return 2
@@ -206,15 +240,32 @@ def _ns(args: argparse.Namespace) -> str:
     return getattr(args, "ns", None) or default_ns()
 
 
-def _or_usage_error(verb: str, action):
-    """``action()``, or None after saying why the file could not be read."""
+def _or_say_why(verb: str, action) -> tuple[object, int]:
+    """``(action(), 0)``, or ``(None, exit code)`` after saying, in one line, why the file could
+    not be read or written: 1 for a damaged file, 2 for one that cannot be opened."""
     from mcap.exceptions import McapError
 
+    from genomz.record.reader import RecordingDamaged
+
     try:
-        return action()
+        return action(), 0
+    except RecordingDamaged as e:
+        return None, _fail(verb, str(e), 1)
     except (OSError, McapError) as e:
-        print(f"genomz {verb}: {e}", file=sys.stderr)
-        return None
+        return None, _fail(verb, _os_error_text(e), 2)
+
+
+def _os_error_text(e: Exception) -> str:
+    """``out.mcap: no space left on device``: one line, without the errno's number."""
+    if isinstance(e, OSError) and e.strerror:
+        where = f"{e.filename}: " if e.filename else ""
+        return f"{where}{e.strerror[:1].lower()}{e.strerror[1:]}"
+    return excerpt(str(e), 300)
+
+
+def _fail(verb: str, text: str, code: int) -> int:
+    print(f"genomz {verb}: {text}", file=sys.stderr, flush=True)
+    return code
 
 
 def _stop_on_signals() -> threading.Event:
