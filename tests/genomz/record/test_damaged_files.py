@@ -1,0 +1,273 @@
+"""Damaged recordings: every reader says what is wrong and where, in one line, and never reads
+a corrupted chunk as fine, never allocates what a forged length claims, never ends on a traceback.
+
+The corpus is a real recording made by the project's own writer, then truncated and bit-flipped
+at many offsets (hypothesis); every outcome must be either a read of what the file holds (all
+of it, or for a file cut short a prefix of it) or :class:`RecordingDamaged` after a prefix.
+"""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import mcap.writer
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from genomz.record.export import export_json
+from genomz.record.info import summarize
+from genomz.record.reader import MAX_CHUNK_BYTES, RecordingDamaged, RecordingReader, recorded_ns, time_range_ns
+from genomz.record.writer import SessionWriter
+from genomz.transport import pack_sample
+from tests.support import ROOT
+
+MESSAGES = 600
+FLUSH_EVERY = 60
+"""Ten chunks or so: damage can land in any of them, or between."""
+FUZZ = settings(max_examples=300, deadline=None, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+RECORD_HEADER = struct.Struct("<BQ")
+CHUNK, FOOTER = 0x06, 0x02
+
+
+def make_recording(path: Path) -> Path:
+    writer = SessionWriter(path, "dmg", ["dmg/**"], metadata={"genomz.deployment": {"path": "d.toml", "text": "x"}})
+    for i in range(MESSAGES):
+        key = "dmg/demo/port/Mobile" if i % 3 else "dmg/demo/port/Status"
+        writer.write(key, pack_sample(i * 0.01, i // 3 + 1, {"position": i * 0.001, "name": f"m{i}"}),
+                     1_000_000_000 + i * 10_000_000)
+        if i % FLUSH_EVERY == FLUSH_EVERY - 1:
+            writer.flush()
+    writer.finish()
+    return path
+
+
+def read_everything(path: Path) -> tuple[list[tuple], RecordingReader, RecordingDamaged | None]:
+    """Every message the reader gives out, the reader, and the damage it ended on (if any)."""
+    reader = RecordingReader(path)
+    got = []
+    try:
+        for m in reader.messages():
+            got.append((m.topic, m.message.log_time, m.message.publish_time, m.message.sequence, m.message.data))
+    except RecordingDamaged as e:
+        return got, reader, e
+    return got, reader, None
+
+
+def top_level_records(data: bytes) -> list[tuple[int, int, int]]:
+    """``(offset, opcode, length)`` of a whole file's top-level records."""
+    records, pos = [], 8
+    while pos + RECORD_HEADER.size <= len(data):
+        opcode, length = RECORD_HEADER.unpack_from(data, pos)
+        records.append((pos, opcode, length))
+        pos += RECORD_HEADER.size + length
+        if opcode == FOOTER:
+            break
+    return records
+
+
+@pytest.fixture(scope="module")
+def original(tmp_path_factory) -> tuple[bytes, list[tuple], list]:
+    path = make_recording(tmp_path_factory.mktemp("orig") / "session.mcap")
+    got, reader, damage = read_everything(path)
+    assert damage is None and reader.closed and len(got) == MESSAGES
+    return path.read_bytes(), got, [(m.name, m.metadata) for m in reader.metadata]
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("damaged")
+
+
+def check_every_reader(path: Path, original_messages: list[tuple], original_metadata: list, out: Path) -> None:
+    """The reader's outcome is a whole read, a prefix of a file cut short, or damage after a
+    prefix; info, export and replay's quick looks end the same way, never otherwise."""
+    got, reader, damage = read_everything(path)
+    assert got == original_messages[:len(got)], "a corrupted chunk was read as fine"
+    if damage is None and reader.closed:
+        assert got == original_messages
+        assert [(m.name, m.metadata) for m in reader.metadata] == original_metadata
+    if damage is not None:
+        assert "\n" not in str(damage) and str(damage).startswith(f"{path}: ") and " at offset " in str(damage)
+    summary = summarize(path)
+    assert summary.messages == len(got) and (summary.damage is None) == (damage is None)
+    out.unlink(missing_ok=True)
+    stats = export_json(path, out)
+    assert stats.messages == len(got) and (stats.damage is None) == (damage is None)
+    exported, _, exported_damage = read_everything(out)
+    assert exported_damage is None and len(exported) == len(got)
+    for look in (recorded_ns, time_range_ns):
+        try:
+            look(path)
+        except RecordingDamaged:
+            pass
+
+
+@FUZZ
+@given(cut=st.integers(min_value=0, max_value=10**9))
+def test_a_file_truncated_anywhere_reads_up_to_the_cut_or_says_where_it_is_damaged(original, work, cut):
+    data, messages, metadata = original
+    path = work / "cut.mcap"
+    path.write_bytes(data[:cut % (len(data) + 1)])
+    check_every_reader(path, messages, metadata, work / "cut.json.mcap")
+
+
+@FUZZ
+@given(flips=st.lists(st.tuples(st.integers(min_value=0, max_value=10**9), st.integers(0, 7)), min_size=1, max_size=3))
+def test_bits_flipped_anywhere_are_read_as_damage_never_as_fine(original, work, flips):
+    data, messages, metadata = original
+    damaged = bytearray(data)
+    for at, bit in flips:
+        damaged[at % len(data)] ^= 1 << bit
+    path = work / "flipped.mcap"
+    path.write_bytes(bytes(damaged))
+    check_every_reader(path, messages, metadata, work / "flipped.json.mcap")
+
+
+def test_a_truncation_sweep_never_ends_otherwise(original, work):
+    data, messages, metadata = original
+    path = work / "sweep.mcap"
+    for cut in range(0, len(data) + 1, 211):
+        path.write_bytes(data[:cut])
+        check_every_reader(path, messages, metadata, work / "sweep.json.mcap")
+
+
+def chunk_offsets(data: bytes) -> list[int]:
+    return [offset for offset, opcode, _ in top_level_records(data) if opcode == CHUNK]
+
+
+def test_a_2_to_the_62_record_length_is_compared_with_the_file_not_allocated(original, work):
+    data, _, _ = original
+    offset = chunk_offsets(data)[1]
+    damaged = bytearray(data)
+    struct.pack_into("<Q", damaged, offset + 1, 2**62)
+    path = work / "huge_length.mcap"
+    path.write_bytes(bytes(damaged))
+    got, _, damage = read_everything(path)
+    assert damage is not None and damage.offset == offset and "runs past the end of the file" in str(damage)
+    assert len(got) == FLUSH_EVERY  # the first chunk still reads
+
+
+def test_a_chunk_claiming_2_to_the_62_bytes_uncompressed_is_refused_before_decompressing(original, work):
+    data, _, _ = original
+    offset = chunk_offsets(data)[0]
+    damaged = bytearray(data)
+    struct.pack_into("<Q", damaged, offset + RECORD_HEADER.size + 16, 2**62)  # after the two times
+    path = work / "huge_chunk.mcap"
+    path.write_bytes(bytes(damaged))
+    got, _, damage = read_everything(path)
+    assert got == [] and damage is not None and damage.offset == offset
+    assert f"claims {2**62} bytes uncompressed (at most {MAX_CHUNK_BYTES})" in str(damage)
+
+
+def test_one_corrupted_chunk_is_a_crc_mismatch_at_its_offset(tmp_path):
+    path = tmp_path / "plain.mcap"
+    with open(path, "wb") as f:  # uncompressed chunks: a flipped byte decompresses "fine"
+        writer = mcap.writer.Writer(f, compression=mcap.writer.CompressionType.NONE)
+        writer.start()
+        schema = writer.register_schema("s", "jsonschema", b"{}")
+        channel = writer.register_channel("t/x", "msgpack", schema)
+        for i in range(10):
+            writer.add_message(channel, log_time=i, publish_time=i, data=b"payload %d" % i)
+        writer.finish()
+    data = bytearray(path.read_bytes())
+    at = data.index(b"payload 7")
+    data[at] ^= 0x01
+    path.write_bytes(bytes(data))
+    chunk = chunk_offsets(bytes(data))[0]
+    got, _, damage = read_everything(path)
+    assert got == [] and damage is not None
+    assert str(damage) == f"{path}: chunk CRC mismatch at offset {chunk} (after 0 messages)"
+
+
+def test_a_file_cut_short_is_not_damage_and_says_where_it_ends(original, work):
+    data, messages, _ = original
+    cut = chunk_offsets(data)[3] + 100  # inside the fourth chunk
+    path = work / "killed.mcap"
+    path.write_bytes(data[:cut])
+    got, reader, damage = read_everything(path)
+    assert damage is None and not reader.closed and reader.cut_at == chunk_offsets(data)[3]
+    assert got == messages[:3 * FLUSH_EVERY]
+
+
+def test_an_empty_file_is_damage_not_a_recording(work):
+    path = work / "empty.mcap"
+    path.write_bytes(b"")
+    _, _, damage = read_everything(path)
+    assert damage is not None and "empty file (0 bytes)" in str(damage)
+
+
+# -- the verbs, as a user types them -----------------------------------------------------------
+def genomz(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "genomz.cli", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60)
+
+
+def flipped_in_chunk(data: bytes, path: Path, chunk_index: int) -> Path:
+    damaged = bytearray(data)
+    offset = chunk_offsets(data)[chunk_index]
+    damaged[offset + 60] ^= 0x10  # inside the compressed records
+    path.write_bytes(bytes(damaged))
+    return path
+
+
+def assert_one_line_error(done: subprocess.CompletedProcess, verb: str, *words: str) -> str:
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "Traceback" not in done.stderr + done.stdout
+    errors = [line for line in done.stderr.splitlines() if line.startswith(f"genomz {verb}: ")]
+    assert len(errors) == 1, done.stderr
+    assert all(w in errors[0] for w in words), errors[0]
+    return errors[0]
+
+
+def test_info_shows_what_comes_before_the_damage_and_exits_1(original, tmp_path):
+    path = flipped_in_chunk(original[0], tmp_path / "s.mcap", 2)
+    done = genomz("info", str(path))
+    assert_one_line_error(done, "info", str(path), f"at offset {chunk_offsets(original[0])[2]}",
+                          f"after {2 * FLUSH_EVERY} messages", "shown: what comes before it")
+    assert "DAMAGED" in done.stdout and f"messages:  {2 * FLUSH_EVERY}" in done.stdout
+
+
+def test_export_of_a_damaged_file_exports_what_comes_before_and_exits_1(original, tmp_path):
+    path = flipped_in_chunk(original[0], tmp_path / "s.mcap", 2)
+    out = tmp_path / "s.json.mcap"
+    done = genomz("export", str(path), "-o", str(out))
+    assert_one_line_error(done, "export", "exported what came before it")
+    exported, reader, damage = read_everything(out)
+    assert damage is None and reader.closed and len(exported) == 2 * FLUSH_EVERY
+
+
+def test_replay_of_a_damaged_file_stops_there_and_exits_1(original, tmp_path):
+    path = flipped_in_chunk(original[0], tmp_path / "s.mcap", 1)
+    done = genomz("replay", str(path), "--rate", "50", "--ns", f"dmg_replay_{tmp_path.name[-8:]}")
+    assert_one_line_error(done, "replay", "replayed what came before it")
+    assert f"replayed {FLUSH_EVERY} messages" in done.stderr  # the first chunk: both channels are ports
+
+
+def test_plot_of_a_damaged_file_exits_1(original, tmp_path):
+    path = flipped_in_chunk(original[0], tmp_path / "s.mcap", 0)
+    done = genomz("plot", str(path), "--fields", "demo/Mobile.position", "-o", str(tmp_path / "p.png"))
+    assert_one_line_error(done, "plot", "nothing plotted")
+    assert not (tmp_path / "p.png").exists()
+
+
+@pytest.mark.parametrize("garbage", [b"\x00" * 3, b"\x94\xa6sample\xc0\x01\x02", b"\xc1\xc1\xc1"])
+def test_merge_of_a_damaged_tap_merges_what_came_before_and_exits_1(tmp_path, garbage):
+    from genomz.record.tap import Tap
+
+    run = tmp_path / "run"
+    run.mkdir()
+    tap = Tap(run / "p.tap")
+    for seq in range(1, 6):
+        tap.sample("t/demo/port/Mobile", pack_sample(seq * 0.01, seq, {"x": 0.0}))
+    tap.close()
+    with open(run / "p.tap", "ab") as f:
+        f.write(garbage + b"\x94\xa6sample\xa1k\x01\xc4\x01z")  # a good record after the garbage
+    done = genomz("merge", str(run))
+    assert_one_line_error(done, "merge", "p.tap: record 6", "is not a tap record", "merged what came before")
+    got, _, damage = read_everything(run / "session.mcap")
+    assert damage is None and len(got) == 5
