@@ -59,7 +59,6 @@ class Tap:
         self._lock = threading.Lock()
         self._packer = msgpack.Packer(use_bin_type=True)
         self._pending = bytearray()
-        self._pending_records = 0
         self._pending_last_ns = 0
         self._opened_ns = self._kept_until_ns = time.time_ns()
         self.dropped = 0
@@ -72,7 +71,7 @@ class Tap:
         try:
             self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_CLOEXEC, 0o666)
         except OSError as e:
-            self._stop(e, lost=0)
+            self._stop(e)
             return
         self._flusher.start()
 
@@ -103,7 +102,7 @@ class Tap:
             try:
                 os.close(self._fd)
             except OSError as e:
-                self._stop(e, lost=0)
+                self._stop(e)
             self._fd = None
         if self.stopped is not None:
             self.stopped = dataclasses.replace(self.stopped, dropped=self.dropped)
@@ -115,7 +114,6 @@ class Tap:
             self.dropped += record[0] == _SAMPLE
             return
         self._pending += self._packer.pack(record)
-        self._pending_records += 1
         self._pending_last_ns = stamp_ns
 
     def _flush_every(self, period_s: float) -> None:
@@ -125,30 +123,41 @@ class Tap:
 
     def _write_pending(self) -> None:
         with self._lock:
-            batch, records, last_ns = self._pending, self._pending_records, self._pending_last_ns
-            self._pending, self._pending_records = bytearray(), 0
+            batch, last_ns = self._pending, self._pending_last_ns
+            self._pending = bytearray()
         if not batch or self.stopped is not None:
             return
-        view = memoryview(batch)
+        written = 0
         try:
-            while view:
-                view = view[os.write(self._fd, view):]
+            while written < len(batch):
+                written += os.write(self._fd, memoryview(batch)[written:])
         except OSError as e:
-            self._stop(e, lost=records)
+            self.dropped += _samples_in(batch) - _samples_in(batch[:written])  # the whole ones stay
+            self._stop(e)
             return
         self._kept_until_ns = max(self._kept_until_ns, last_ns)
 
-    def _stop(self, e: OSError, lost: int) -> None:
+    def _stop(self, e: OSError) -> None:
         """Stop writing for good on a disk error; say so once."""
         with self._lock:
-            self.dropped += lost + self._pending_records
-            self._pending, self._pending_records = bytearray(), 0
+            self.dropped += _samples_in(self._pending)
+            self._pending = bytearray()
             if self.stopped is not None:
                 return
             self.stopped = RecordingStopped(self.path.name, disk_error_text(e),
                                             (self._kept_until_ns - self._opened_ns) / 1e9, self.dropped)
         say_once(self.stopped)
         send_stop_notice(self.path.parent, self.stopped)
+
+
+def _samples_in(data: bytes | bytearray) -> int:
+    """The whole sample records at the start of ``data`` (a disk error's accounting)."""
+    unpacker = msgpack.Unpacker(raw=False, max_buffer_size=max(1, len(data)))
+    unpacker.feed(data)
+    try:
+        return sum(1 for record in unpacker if isinstance(record, list) and record and record[0] == _SAMPLE)
+    except (ValueError, msgpack.UnpackException):
+        return 0
 
 
 def read_tap(path: str | os.PathLike[str]) -> tuple[dict[str, dict], list[tuple[int, str, bytes]]]:
