@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 import genomz
 from genomz.runtime.scheduling import CPU_LATENCY_DEVICE
 from tests.support import ROOT, cpu_latency_now_us, has_exited, wait_for
+from tests.tmpfs_support import CAN_MOUNT, fill, tmpfs
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
 
@@ -519,3 +520,86 @@ spec = "components/demo.py"
     finally:
         stop_launch(proc)
     assert_all_gone(summary(tmp_path / "run"))
+
+
+# -- disk errors: recording never harms the run ------------------------------------------------
+RECORDED_DEMO = """
+namespace = "{ns}"
+[[process]]
+name = "motion"
+components = ["demo"]
+[component.demo]
+spec = "components/demo.py"
+params = {{ speed = 0.25 }}
+[mission]
+call = "demo.GotoPosition"
+args = {{ position = 1.0 }}
+timeout_s = 60
+[record]
+path = "session.mcap"
+"""
+
+
+def mobile_seqs(mcap_path: Path) -> list[int]:
+    from genomz.record.reader import RecordingReader
+
+    return [msgpack.unpackb(m.message.data)[1] for m in RecordingReader(mcap_path).messages()
+            if m.topic.endswith("/demo/port/Mobile")]
+
+
+@pytest.mark.skipif(not CAN_MOUNT, reason="needs a tmpfs mount (root)")
+@pytest.mark.parametrize("room_again", [True, False], ids=["room-again-before-the-end", "full-to-the-end"])
+def test_a_full_run_folder_stops_the_recording_once_and_plainly_never_the_mission(tmp_path, room_again):
+    path = write(tmp_path, "d.toml", RECORDED_DEMO.format(ns=f"launch_full_{int(room_again)}_{os.getpid()}"))
+    with tmpfs(tmp_path / "run", "256k") as run:
+        proc = start_launch(path, run)
+        lines: list[str] = []
+        try:
+            for line in proc.stdout:  # until the launcher ends
+                lines.append(line)
+                if line.startswith("mission:"):
+                    time.sleep(1.0)  # a second recorded, then the disk is full
+                    filler = fill(run)
+                elif line.startswith("recording stopped:") and room_again:
+                    filler.unlink()
+            proc.wait(60)
+        finally:
+            lines.append(stop_launch(proc))
+        said = "".join(lines)
+        logs = "".join(p.read_text(errors="replace") for p in run.glob("*.log"))
+        assert proc.returncode == 0 and "mission done" in said, said
+        assert "Traceback" not in said + logs, said + logs
+        stopped = [line for line in said.splitlines() if line.startswith("recording stopped:")]
+        assert len(stopped) == 1, said
+        assert stopped[0].startswith("recording stopped: no space left on device (session.mcap, ")
+        if not room_again:
+            assert f"merging the taps into {run / 'session.mcap'} failed (no space left on device)" in said
+            assert not (run / "session.mcap").exists() and (run / "motion.tap").exists()
+            filler.unlink()
+            merged = subprocess.run([sys.executable, "-m", "genomz.cli", "merge", str(run)], cwd=ROOT,
+                                    capture_output=True, text=True, timeout=60)
+            assert merged.returncode == 0, merged.stderr
+        seqs = mobile_seqs(run / "session.mcap")  # what was recorded before the disk filled
+    assert len(seqs) > 10 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+
+
+@pytest.mark.skipif(not CAN_MOUNT, reason="needs a tmpfs mount (root)")
+def test_a_read_only_run_folder_is_refused_in_one_line_before_anything_starts(tmp_path):
+    path = write(tmp_path, "d.toml", RECORDED_DEMO.format(ns=f"launch_ro_{os.getpid()}"))
+    with tmpfs(tmp_path / "run", "64k", read_only=True) as run:
+        out = launch(path, run)
+        assert out.returncode == 3, out.stdout + out.stderr
+        assert out.stdout.splitlines() == [f"launch failed: the run folder {run} cannot be written: "
+                                           f"read-only file system"]
+        assert out.stderr == "" and list(run.iterdir()) == []
+
+
+def test_a_run_folder_holding_an_earlier_recording_is_refused_and_left_alone(tmp_path):
+    path = write(tmp_path, "d.toml", RECORDED_DEMO.format(ns=f"launch_again_{os.getpid()}"))
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "session.mcap").write_bytes(b"an earlier recording")
+    out = launch(path, run)
+    assert out.returncode == 3 and "holds an earlier run's recording (session.mcap)" in out.stdout, out.stdout
+    assert (run / "session.mcap").read_bytes() == b"an earlier recording"
+    assert sorted(p.name for p in run.iterdir()) == ["session.mcap"]
