@@ -138,12 +138,11 @@ def _merge(args: argparse.Namespace) -> int:
         print(f"genomz merge: no {TAP_SUFFIX} files in {run_dir}", file=sys.stderr)
         return 2
     deployment_file = run_dir / "deployment.toml"
-    text = deployment_file.read_text() if deployment_file.exists() else ""
     try:
+        text = deployment_file.read_text() if deployment_file.exists() else ""
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        print(f"genomz merge: {deployment_file}: not TOML: {e}", file=sys.stderr)
-        return 2
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        return _fail("merge", f"{deployment_file}: not a readable TOML file: {excerpt(str(e), 200)}", 2)
     record = raw.get("record") if isinstance(raw.get("record"), dict) else {}
     ns = raw.get("namespace", "h2bis")  # the deployment's default
     output = Path(args.output) if args.output else run_dir / str(record.get("path", "session.mcap"))
