@@ -496,7 +496,8 @@ class Launcher:
         if first:
             rec = self.d.record
             assert rec is not None
-            self._say(f"{stopped.line(rec.path)}; {stopped.file} stopped first, the mission goes on")
+            first_of = f"; {stopped.file} stopped first" if stopped.file != Path(rec.path).name else ""
+            self._say(f"{stopped.line(rec.path)}{first_of}, the mission goes on")
 
     def _close_stop_notices(self) -> None:
         """Once every writer has stopped: how much the disk error cost."""

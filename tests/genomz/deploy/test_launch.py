@@ -548,9 +548,11 @@ def mobile_seqs(mcap_path: Path) -> list[int]:
 
 
 @pytest.mark.skipif(not CAN_MOUNT, reason="needs a tmpfs mount (root)")
-@pytest.mark.parametrize("room_again", [True, False], ids=["room-again-before-the-end", "full-to-the-end"])
-def test_a_full_run_folder_stops_the_recording_once_and_plainly_never_the_mission(tmp_path, room_again):
-    path = write(tmp_path, "d.toml", RECORDED_DEMO.format(ns=f"launch_full_{int(room_again)}_{os.getpid()}"))
+@pytest.mark.parametrize("mode, room_again", [("taps", True), ("taps", False), ("subscriber", False)],
+                         ids=["taps-room-again-before-the-end", "taps-full-to-the-end", "subscriber-full-to-the-end"])
+def test_a_full_run_folder_stops_the_recording_once_and_plainly_never_the_mission(tmp_path, mode, room_again):
+    text = RECORDED_DEMO.format(ns=f"launch_full_{mode}_{int(room_again)}_{os.getpid()}") + f'mode = "{mode}"\n'
+    path = write(tmp_path, "d.toml", text)
     with tmpfs(tmp_path / "run", "256k") as run:
         proc = start_launch(path, run)
         lines: list[str] = []
@@ -572,7 +574,7 @@ def test_a_full_run_folder_stops_the_recording_once_and_plainly_never_the_missio
         stopped = [line for line in said.splitlines() if line.startswith("recording stopped:")]
         assert len(stopped) == 1, said
         assert stopped[0].startswith("recording stopped: no space left on device (session.mcap, ")
-        if not room_again:
+        if mode == "taps" and not room_again:
             assert f"merging the taps into {run / 'session.mcap'} failed (no space left on device)" in said
             assert not (run / "session.mcap").exists() and (run / "motion.tap").exists()
             filler.unlink()
