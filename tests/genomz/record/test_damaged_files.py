@@ -244,3 +244,37 @@ def test_merge_of_a_damaged_tap_merges_what_came_before_and_exits_1(tmp_path, ga
     assert_one_line_error(done, "merge", "p.tap: record 6", "is not a tap record", "merged what came before")
     got, _, damage = read_everything(run / "session.mcap")
     assert damage is None and len(got) == 5
+
+
+@pytest.fixture(scope="module")
+def original_tap(tmp_path_factory) -> bytes:
+    from genomz.record.tap import Tap
+
+    path = tmp_path_factory.mktemp("tap") / "p.tap"
+    tap = Tap(path)
+    tap.interface("t/demo/@interface", {"name": "demo", "digest": "d", "ports": [], "services": []})
+    for seq in range(1, 201):
+        tap.sample("t/demo/port/Mobile", pack_sample(seq * 0.01, seq, {"x": float(seq)}))
+    tap.close()
+    return path.read_bytes()
+
+
+@FUZZ
+@given(cut=st.integers(min_value=0, max_value=10**9),
+       flips=st.lists(st.tuples(st.integers(min_value=0, max_value=10**9), st.integers(0, 7)), max_size=3))
+def test_a_damaged_tap_merges_what_comes_before_its_damage_and_never_raises(original_tap, work, cut, flips):
+    from genomz.record.tap import merge_taps
+
+    damaged = bytearray(original_tap[:cut % (len(original_tap) + 1)])
+    for at, bit in flips:
+        if damaged:
+            damaged[at % len(damaged)] ^= 1 << bit
+    run = work / "taprun"
+    run.mkdir(exist_ok=True)
+    (run / "p.tap").write_bytes(bytes(damaged))
+    (run / "session.mcap").unlink(missing_ok=True)
+    stats = merge_taps([run / "p.tap"], run / "session.mcap", "t")
+    assert all("\n" not in d and "p.tap: record " in d for d in stats.damage)
+    got, reader, damage = read_everything(run / "session.mcap")
+    assert damage is None and reader.closed and len(got) == stats.total
+    assert sorted(p.name for p in run.iterdir()) == ["p.tap", "session.mcap"]  # no temporary file left
