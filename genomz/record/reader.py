@@ -46,8 +46,15 @@ _MESSAGE_HEADER = struct.Struct("<HIQQ")
 _CHUNK_TIMES = struct.Struct("<QQ")
 _FOOTER = struct.Struct("<QQI")
 _FOOTER_RECORD_BYTES = _RECORD_HEADER.size + _FOOTER.size
-_TOP_LEVEL = frozenset(Opcode)
 _IN_CHUNK = frozenset({Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE})
+_IN_DATA = frozenset({Opcode.CHUNK, Opcode.MESSAGE_INDEX, Opcode.METADATA, Opcode.ATTACHMENT,
+                      Opcode.DATA_END, Opcode.FOOTER})
+"""Where each record may be (a bit flipped in an opcode must not make a record another one that
+reads): in the data section, these, and before its first chunk, what chunks hold too; in the
+summary, only what the summary holds."""
+_IN_SUMMARY = frozenset({Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS, Opcode.CHUNK_INDEX,
+                         Opcode.ATTACHMENT_INDEX, Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET,
+                         Opcode.FOOTER})
 _READ_BLOCK_BYTES = 1 << 20
 
 
@@ -122,15 +129,15 @@ class RecordingReader:
         view = memoryview(data)
         pos = 0
         while pos < len(data):
-            record_at = offset + _RECORD_HEADER.size + pos  # where it lies, for the message
+            where = f"(byte {pos} of its records)"  # the damage is the chunk's, at ``offset``
             if pos + _RECORD_HEADER.size > len(data):
-                raise _Damage(f"record cut short inside the chunk at offset {offset}", record_at)
+                raise _Damage(f"chunk's last record cut short {where}", offset)
             opcode, length = _RECORD_HEADER.unpack_from(view, pos)
             pos += _RECORD_HEADER.size
             if length > len(data) - pos:
-                raise _Damage(f"record of {length} bytes overruns the chunk at offset {offset}", record_at)
+                raise _Damage(f"chunk's record of {length} bytes overruns it {where}", offset)
             if opcode not in _IN_CHUNK:
-                raise _Damage(f"record of opcode 0x{opcode:02x} inside the chunk at offset {offset}", record_at)
+                raise _Damage(f"chunk holds a record of opcode 0x{opcode:02x} {where}", offset)
             record = view[pos:pos + length]
             pos += length
             if opcode == Opcode.MESSAGE:
@@ -152,16 +159,19 @@ class RecordingReader:
                                self.schemas.get(channel.schema_id), channel, message)
 
     def _take(self, offset: int, opcode: int, body: memoryview) -> None:
-        """Keep a schema, channel or metadata record; skip the others (indexes, statistics)."""
+        """Keep a schema, channel or metadata record; skip the others (indexes, statistics).
+        A schema or a channel declared again must be the same."""
         if opcode == Opcode.SCHEMA:
             schema = _parse_schema(_Fields(body, offset, "schema"))
-            self.schemas[schema.id] = schema
+            if self.schemas.setdefault(schema.id, schema) != schema:
+                raise _Damage(f"schema {schema.id} declared again, differently", offset)
         elif opcode == Opcode.CHANNEL:
             channel = _parse_channel(_Fields(body, offset, "channel"))
             if channel.schema_id and channel.schema_id not in self.schemas:
                 raise _Damage(f"channel {excerpt(channel.topic)} on schema {channel.schema_id}, which no "
                               f"schema record declared", offset)
-            self.channels[channel.id] = channel
+            if self.channels.setdefault(channel.id, channel) != channel:
+                raise _Damage(f"channel {channel.id} declared again, differently", offset)
             self._infos[channel.id] = classify_key(channel.topic)
         elif opcode == Opcode.METADATA:
             self.metadata.append(_parse_metadata(_Fields(body, offset, "metadata")))
@@ -179,6 +189,7 @@ class _Scan:
         """Of the magic and every record before the data end record, as the writer computes it."""
         self._summary_crc = 0
         self._in_summary = False
+        self._chunked = False
 
     def records(self) -> Iterator[tuple[int, int, bytes]]:
         """``(offset, opcode, body)`` up to the footer, or up to the first record that the end
@@ -218,10 +229,19 @@ class _Scan:
         return len(magic) == len(MAGIC)
 
     def _check_opcode(self, opcode: int, offset: int) -> None:
-        if opcode not in _TOP_LEVEL:
-            raise _Damage(f"unknown record opcode 0x{opcode:02x}", offset)
-        if offset == len(MAGIC) and opcode != Opcode.HEADER:
-            raise _Damage(f"first record is opcode 0x{opcode:02x}, not a header", offset)
+        """The record may be here: a header first, then what its section holds."""
+        if offset == len(MAGIC):
+            if opcode != Opcode.HEADER:
+                raise _Damage(f"first record is opcode 0x{opcode:02x}, not a header", offset)
+            return
+        if self._in_summary:
+            allowed = _IN_SUMMARY
+        else:
+            allowed = _IN_DATA if self._chunked else _IN_DATA | _IN_CHUNK
+            self._chunked |= opcode == Opcode.CHUNK
+        if opcode not in allowed:
+            where = "the summary" if self._in_summary else "the data section" + (" after a chunk" if self._chunked else "")
+            raise _Damage(f"record of opcode 0x{opcode:02x} in {where}", offset)
 
     def _cut(self, offset: int, size: int, ends_closed: bool, what: str) -> None:
         """The file ends inside a record: a file cut short, or (for a file that ends as a closed

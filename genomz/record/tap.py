@@ -156,7 +156,7 @@ def _samples_in(data: bytes | bytearray) -> int:
     unpacker.feed(data)
     try:
         return sum(1 for record in unpacker if isinstance(record, list) and record and record[0] == _SAMPLE)
-    except (ValueError, msgpack.UnpackException):
+    except (ValueError, TypeError, msgpack.UnpackException):
         return 0
 
 
@@ -181,7 +181,7 @@ def read_tap_checked(path: str | os.PathLike[str]) -> tuple[dict[str, dict], lis
                 if not _take_record(record, interfaces, samples):
                     return interfaces, samples, _tap_damage(path, len(samples) + len(interfaces), offset)
                 offset = unpacker.tell()
-        except (ValueError, msgpack.UnpackException, RecursionError):
+        except (ValueError, TypeError, msgpack.UnpackException, RecursionError):  # TypeError: a list as a map key
             return interfaces, samples, _tap_damage(path, len(samples) + len(interfaces), offset)
     return interfaces, samples, None  # a record torn by a kill: what came before stands
 

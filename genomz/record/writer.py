@@ -211,9 +211,10 @@ class SessionWriter:
 def _publish_ns(timestamp_s: float, log_ns: int) -> int:
     """A sample's source timestamp as MCAP's publish time, within what MCAP holds (a forged
     infinite or NaN one: the log time)."""
-    if not math.isfinite(timestamp_s):
+    stamp_ns = timestamp_s * 1e9
+    if not math.isfinite(stamp_ns):
         return log_ns
-    return min(_MAX_TIME_NS, max(0, round(timestamp_s * 1e9)))
+    return min(_MAX_TIME_NS, max(0, round(stamp_ns)))
 
 
 class Recorder:

@@ -8,6 +8,7 @@ of it, or for a file cut short a prefix of it) or :class:`RecordingDamaged` afte
 
 from __future__ import annotations
 
+import os
 import struct
 import subprocess
 import sys
@@ -25,7 +26,7 @@ from genomz.transport import pack_sample
 from tests.record_support import FLUSH_EVERY, MESSAGES, make_recording, read_everything
 from tests.support import ROOT
 
-FUZZ = settings(max_examples=300, deadline=None, database=None,
+FUZZ = settings(max_examples=int(os.environ.get("GENOMZ_FUZZ_EXAMPLES", "300")), deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 RECORD_HEADER = struct.Struct("<BQ")
 CHUNK, FOOTER = 0x06, 0x02
@@ -43,12 +44,19 @@ def top_level_records(data: bytes) -> list[tuple[int, int, int]]:
     return records
 
 
+class Corpus(tuple):
+    """A file's bytes and what reads out of it; shown short in a failing example."""
+
+    def __repr__(self) -> str:
+        return f"<{len(self[0])} bytes>"
+
+
 @pytest.fixture(scope="module")
-def original(tmp_path_factory) -> tuple[bytes, list[tuple], list]:
+def original(tmp_path_factory) -> Corpus:
     path = make_recording(tmp_path_factory.mktemp("orig") / "session.mcap")
     got, reader, damage = read_everything(path)
     assert damage is None and reader.closed and len(got) == MESSAGES
-    return path.read_bytes(), got, [(m.name, m.metadata) for m in reader.metadata]
+    return Corpus((path.read_bytes(), got, [(m.name, m.metadata) for m in reader.metadata]))
 
 
 @pytest.fixture(scope="module")
@@ -99,6 +107,21 @@ def test_bits_flipped_anywhere_are_read_as_damage_never_as_fine(original, work, 
     path = work / "flipped.mcap"
     path.write_bytes(bytes(damaged))
     check_every_reader(path, messages, metadata, work / "flipped.json.mcap")
+
+
+@FUZZ
+@given(cut=st.integers(min_value=0, max_value=10**9),
+       flips=st.lists(st.tuples(st.integers(min_value=0, max_value=10**9), st.integers(0, 7)), min_size=1, max_size=3))
+def test_bits_flipped_in_a_file_cut_short_are_damage_or_a_prefix(original, work, cut, flips):
+    """A recorder killed (no footer, so no data or summary CRC), then damaged."""
+    data, messages, metadata = original
+    damaged = bytearray(data[:cut % (len(data) + 1)])
+    for at, bit in flips:
+        if damaged:
+            damaged[at % len(damaged)] ^= 1 << bit
+    path = work / "cut_flipped.mcap"
+    path.write_bytes(bytes(damaged))
+    check_every_reader(path, messages, metadata, work / "cut_flipped.json.mcap")
 
 
 def test_a_truncation_sweep_never_ends_otherwise(original, work):
@@ -247,7 +270,7 @@ def test_merge_of_a_damaged_tap_merges_what_came_before_and_exits_1(tmp_path, ga
 
 
 @pytest.fixture(scope="module")
-def original_tap(tmp_path_factory) -> bytes:
+def original_tap(tmp_path_factory) -> Corpus:
     from genomz.record.tap import Tap
 
     path = tmp_path_factory.mktemp("tap") / "p.tap"
@@ -256,7 +279,7 @@ def original_tap(tmp_path_factory) -> bytes:
     for seq in range(1, 201):
         tap.sample("t/demo/port/Mobile", pack_sample(seq * 0.01, seq, {"x": float(seq)}))
     tap.close()
-    return path.read_bytes()
+    return Corpus((path.read_bytes(),))
 
 
 @FUZZ
@@ -265,7 +288,8 @@ def original_tap(tmp_path_factory) -> bytes:
 def test_a_damaged_tap_merges_what_comes_before_its_damage_and_never_raises(original_tap, work, cut, flips):
     from genomz.record.tap import merge_taps
 
-    damaged = bytearray(original_tap[:cut % (len(original_tap) + 1)])
+    data = original_tap[0]
+    damaged = bytearray(data[:cut % (len(data) + 1)])
     for at, bit in flips:
         if damaged:
             damaged[at % len(damaged)] ^= 1 << bit
