@@ -574,6 +574,7 @@ def test_a_full_run_folder_stops_the_recording_once_and_plainly_never_the_missio
         stopped = [line for line in said.splitlines() if line.startswith("recording stopped:")]
         assert len(stopped) == 1, said
         assert stopped[0].startswith("recording stopped: no space left on device (session.mcap, ")
+        assert said.index(stopped[0]) < said.index("mission done")  # the mission went on after it
         if mode == "taps" and not room_again:
             assert f"merging the taps into {run / 'session.mcap'} failed (no space left on device)" in said
             assert not (run / "session.mcap").exists() and (run / "motion.tap").exists()
