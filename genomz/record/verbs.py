@@ -256,9 +256,10 @@ def _or_say_why(verb: str, action) -> tuple[object, int]:
 
 def _os_error_text(e: Exception) -> str:
     """``out.mcap: no space left on device``: one line, without the errno's number."""
-    if isinstance(e, OSError) and e.strerror:
-        where = f"{e.filename}: " if e.filename else ""
-        return f"{where}{e.strerror[:1].lower()}{e.strerror[1:]}"
+    from genomz.record.stop_notice import disk_error_text
+
+    if isinstance(e, OSError) and e.errno:
+        return (f"{e.filename}: " if e.filename else "") + disk_error_text(e)
     return excerpt(str(e), 300)
 
 
