@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -17,8 +18,9 @@ from typing import Any, Mapping
 
 from genomz.model import Component, DeclarationError
 from genomz.runtime.drivers import driver_choices
-from genomz.runtime.loader import load_component
+from genomz.runtime.loader import LOAD_TIMEOUT_S, describe_load_error, load_component, probe_components
 from genomz.runtime.scheduling import check_priority
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, excerpt
 from genomz.types import ValidationError, fields_of
 
 __all__ = [
@@ -28,6 +30,19 @@ __all__ = [
 
 RESTART_POLICIES = ("never", "on-failure", "always")
 ACL_RIGHTS = ("read", "call", "write")
+REDACTED = "<redacted>"
+"""What the run folder's copy of a deployment file shows in place of each password."""
+MAX_FILE_BYTES = 1 << 20
+"""The largest deployment file read."""
+MAX_NESTING = 32
+"""The deepest nesting of arrays and tables a deployment file may have."""
+NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_\-]{0,63}")
+"""A process or component name: it names files in the run folder and key chunks in Zenoh."""
+RESERVED_PROCESS_NAMES = ("launcher", "recorder")
+"""Their files in the run folder (``launcher.tap``, ``recorder.log``) are the launcher's own."""
+RECORD_FILE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}\.mcap")
+USER_FILE_SEPARATOR = ":"
+"""Between a user name and its password in the router's user file (zenoh splits at the first)."""
 
 
 class DeploymentError(ValueError):
@@ -36,7 +51,8 @@ class DeploymentError(ValueError):
     def __init__(self, file: str, line: int | None, key: str, message: str):
         self.file, self.line, self.key, self.message = file, line, key, message
         where = f"{file}:{line}" if line else file
-        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+        shown = excerpt(key)  # a key from the file may hold anything: one short printable line
+        super().__init__(f"{where}: {shown}: {message}" if key else f"{where}: {message}")
 
 
 @dataclass
@@ -47,6 +63,8 @@ class ComponentSpec:
     connections: dict[str, str] = field(default_factory=dict)
     drivers: dict[str, Any] = field(default_factory=dict)
     declaration: Component | None = None
+    max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES
+    """The largest request or in-port sample the component decodes."""
 
 
 @dataclass
@@ -126,6 +144,8 @@ class Cores:
 class Deployment:
     file: Path
     text: str
+    """The file's text with every password replaced by :data:`REDACTED`: what is copied into the
+    run folder and recordings (the passwords themselves are in :attr:`zenoh`)."""
     namespace: str
     clock: str
     rate_hz: float | None
@@ -145,6 +165,8 @@ class Deployment:
     cpu_latency_us: int | None = None
     """``clock.cpu_latency_us``: the longest wake-up from idle the CPUs may take while the
     deployment runs (Linux's CPU latency QoS, held by the launcher); None: no request."""
+    max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES
+    """The deployment-wide bound on requests and in-port samples (a component may set its own)."""
 
     @property
     def base(self) -> Path:
@@ -160,20 +182,29 @@ class Deployment:
         return next(p for p in self.processes if component in p.components)
 
     def start_order(self) -> list[ProcessSpec]:
-        """Processes in an order that honours ``after`` (validated acyclic)."""
-        done: list[str] = []
+        """Processes in an order that honours ``after`` (validated acyclic): each time, the first
+        in the file of those whose ``after`` have all started."""
+        done: set[str] = set()
+        order: list[ProcessSpec] = []
         pending = list(self.processes)
         while pending:
-            ready = next(p for p in pending if set(p.after) <= set(done))
-            done.append(ready.name)
+            ready = next(p for p in pending if done.issuperset(p.after))
+            done.add(ready.name)
+            order.append(ready)
             pending.remove(ready)
-        return [next(p for p in self.processes if p.name == n) for n in done]
+        return order
 
 
 # -- where keys are in the file -----------------------------------------------------------
 
 _HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
-_KEY = re.compile(r"^\s*([A-Za-z0-9_\-\"'.]+)\s*=")
+_KEY = re.compile(r"""^\s*((?:"[^"\n]*"|'[^'\n]*'|[A-Za-z0-9_\-.\s])+?)\s*=""")
+_KEY_PART = re.compile(r""""[^"]*"|'[^']*'|[^.]+""")
+
+
+def _key_parts(dotted: str) -> list[str]:
+    """``a."b.c".d`` -> ``["a", "b.c", "d"]``: a key path as the file writes it."""
+    return [p.strip().strip("\"'") for p in _KEY_PART.findall(dotted.strip())]
 
 
 class _Locator:
@@ -193,14 +224,14 @@ class _Locator:
             header = _HEADER.match(raw)
             key = None if header else _KEY.match(raw)
             if header:
-                table = [p.strip().strip('"') for p in header.group(1).split(".")]
+                table = _key_parts(header.group(1))
                 if raw.lstrip().startswith("[["):
                     name = ".".join(table)
                     counts[name] = counts.get(name, -1) + 1
                     table = table + [str(counts[name])]
                 full = table
             elif key:
-                full = table + [p.strip().strip('"') for p in key.group(1).split(".")]
+                full = table + _key_parts(key.group(1))
             else:
                 continue
             n = _common_prefix(full, path)
@@ -247,7 +278,49 @@ class _Reader:
             value = float(value)
         if not isinstance(value, kind) or (isinstance(value, bool) and kind in (int, float)):
             names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
-            raise self.fail(path + [key], f"expected {_toml_kind(names)}, got {value!r}")
+            raise self.fail(path + [key], f"expected {_toml_kind(names)}, got {excerpt(value)}")
+        return value
+
+    def positive(self, table: Mapping[str, Any], path: list[Any], key: str, default: float | None) -> float | None:
+        """A number of seconds, a speed-up, a rate: positive and finite (not nan, not inf)."""
+        value = self.get(table, path, key, float, default)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise self.fail(path + [key], f"expected a positive finite number, got {value}")
+        return value
+
+    def count(self, table: Mapping[str, Any], path: list[Any], key: str, default: int) -> int:
+        """A positive integer (a size in bytes)."""
+        value = self.get(table, path, key, int, default)
+        if value <= 0:
+            raise self.fail(path + [key], f"expected a positive integer, got {value}")
+        return value
+
+    def text(self, table: Mapping[str, Any], path: list[Any], key: str, default: Any = ...) -> Any:
+        """A string without control characters (newline, CR, NUL, any C0 or DEL)."""
+        value = self.get(table, path, key, str, default)
+        if isinstance(value, str):
+            self.printable(value, path + [key])
+        return value
+
+    def printable(self, value: str, path: list[Any]) -> None:
+        bad = next((ch for ch in value if ch < " " or ch == "\x7f"), None)
+        if bad is not None:
+            raise self.fail(path, f"control character {bad!r} refused")
+
+    def texts(self, table: Mapping[str, Any], path: list[Any], key: str, default: Any = ...) -> list[str]:
+        """An array of strings without control characters."""
+        values = self.get(table, path, key, list, default)
+        for i, value in enumerate(values):
+            if not isinstance(value, str):
+                raise self.fail(path + [key, i], f"expected a string, got {excerpt(value)}")
+            self.printable(value, path + [key, i])
+        return values
+
+    def name(self, value: str, path: list[Any], what: str) -> str:
+        """A process or component name: letters, digits, ``_`` and ``-``, at most 64."""
+        if not NAME.fullmatch(value):
+            raise self.fail(path, f"{what} name {excerpt(value)!r} refused: expected letters, digits, _ and - "
+                                  f"(not first), at most 64 (it names files in the run folder)")
         return value
 
 
@@ -265,7 +338,8 @@ def _toml_kind(python_names: str) -> str:
 
 # -- loading ------------------------------------------------------------------------------
 
-TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record", "report", "cpus")
+TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record", "report", "cpus",
+       "max_payload_bytes")
 MAX_CPU_LATENCY_US = 2_000_000_000
 """The largest CPU latency request Linux takes (its default: no constraint)."""
 PINNED_HELPERS = ("launcher", "recorder")
@@ -273,22 +347,117 @@ PINNED_HELPERS = ("launcher", "recorder")
 recorder (``[record] mode = "subscriber"``)."""
 
 
-def load(path: str | Path, overrides: list[str] | None = None) -> Deployment:
-    """Parse, override (``key=value``) and validate a deployment file."""
+def load(path: str | Path, overrides: list[str] | None = None,
+         load_timeout_s: float = LOAD_TIMEOUT_S) -> Deployment:
+    """Parse, override (``key=value``) and validate a deployment file. Its component specs are
+    first loaded in a child process, at most ``load_timeout_s`` in all (a spec that exits or
+    hangs at import is refused), then here."""
     file = Path(path)
-    try:
-        text = file.read_text()
-    except OSError as e:
-        raise DeploymentError(str(file), None, "", f"cannot read: {e.strerror}") from e
+    text = _read(file)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         line = re.search(r"line (\d+)", str(e))
         raise DeploymentError(str(file), int(line.group(1)) if line else None, "", f"not TOML: {e}") from e
+    except RecursionError:
+        line, key = _deepest_line(text)
+        raise DeploymentError(str(file), line, key, f"nested deeper than {MAX_NESTING} levels") from None
+    except ValueError as e:  # tomllib's own int() refusing a 5000-digit integer
+        line, key = _line_and_key(text, _LONG_NUMBER.search(text))
+        raise DeploymentError(str(file), line, key, f"not TOML: {excerpt(str(e))}") from None
     r = _Reader(file, text)
     for o in overrides or []:
         apply_override(raw, o, r)
-    return _validate(raw, r, file, text)
+    return _validate(raw, r, file, text, load_timeout_s)
+
+
+def _read(file: Path) -> str:
+    """The file's text: at most :data:`MAX_FILE_BYTES`, UTF-8."""
+    try:
+        with open(file, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise DeploymentError(str(file), None, "", f"cannot read: {e.strerror}") from e
+    if len(data) > MAX_FILE_BYTES:
+        raise DeploymentError(str(file), None, "", f"larger than {MAX_FILE_BYTES} bytes: not a deployment file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise DeploymentError(str(file), line, "", f"not UTF-8 text (byte {e.start})") from None
+
+
+_LONG_NUMBER = re.compile(r"[0-9_]{4000,}")
+
+
+def _line_and_key(text: str, found: re.Match | None) -> tuple[int | None, str]:
+    """The line of ``found`` in ``text`` and the key set on it, when known."""
+    if found is None:
+        return None, ""
+    start = text.rfind("\n", 0, found.start()) + 1
+    key = _KEY.match(text[start:found.start()])
+    return text.count("\n", 0, found.start()) + 1, ".".join(_key_parts(key.group(1))) if key else ""
+
+
+def _deepest_line(text: str) -> tuple[int | None, str]:
+    """Where the nesting of ``[`` and ``{`` first goes beyond :data:`MAX_NESTING` (strings and
+    comments skipped), and the key set on that line or last before it: for a file too deep for
+    tomllib itself."""
+    depth, key, line = 0, "", 1
+    for token in _TOKEN.finditer(text):
+        t = token.group()
+        if t == "\n":
+            line += 1
+        elif t in "[{":
+            depth += 1
+            if depth > MAX_NESTING:
+                return line, key
+        elif t in "]}":
+            depth = max(0, depth - 1)
+        elif t[0] not in "\"'#":
+            key = t.rstrip("= \t").strip()
+        line += t.count("\n") if t != "\n" else 0
+    return None, key
+
+
+_TOKEN = re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*|\n|[\[\]{}]|[A-Za-z0-9_.\-]+\s*=')
+"""TOML strings, comments, newlines, brackets and ``key =``: enough to follow nesting and keys."""
+
+
+def _check_nesting(raw: dict, r: _Reader) -> None:
+    """Refuse arrays and tables nested deeper than :data:`MAX_NESTING` (without recursion)."""
+    stack: list[tuple[Any, list[Any]]] = [(raw, [])]
+    while stack:
+        value, path = stack.pop()
+        if len(path) > MAX_NESTING:
+            named = max(i for i, k in enumerate(path) if isinstance(k, str)) + 1
+            raise r.fail(path[:named], f"nested deeper than {MAX_NESTING} levels")
+        items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+        stack.extend((v, path + [k]) for k, v in items)
+
+
+def redact(text: str, passwords: list[str]) -> str:
+    """``text`` with every TOML string whose value is one of ``passwords`` replaced by
+    :data:`REDACTED`; when a password still shows anywhere (in a comment, a key, an odd
+    quoting), nothing of the file but a note saying so."""
+    if not passwords:
+        return text
+    secrets = set(passwords)
+
+    def hide(token: re.Match) -> str:
+        t = token.group()
+        return f'"{REDACTED}"' if t[0] in "\"'" and _string_value(t) in secrets else t
+    out = _TOKEN.sub(hide, text)
+    if any(p and p in out for p in secrets):
+        return "# the deployment file is not copied: its passwords could not be told apart from the rest\n"
+    return out
+
+
+def _string_value(token: str) -> str | None:
+    try:
+        return tomllib.loads(f"v = {token}")["v"]
+    except (tomllib.TOMLDecodeError, ValueError):
+        return None
 
 
 def apply_override(raw: dict, override: str, r: _Reader | None = None) -> None:
@@ -302,6 +471,8 @@ def apply_override(raw: dict, override: str, r: _Reader | None = None) -> None:
         value = json.loads(text)
     except json.JSONDecodeError:
         value = text
+    except RecursionError:
+        raise DeploymentError("--set", None, key, f"nested deeper than {MAX_NESTING} levels") from None
     parts = key.strip().split(".")
     node: Any = raw
     for i, part in enumerate(parts[:-1]):
@@ -314,25 +485,31 @@ def apply_override(raw: dict, override: str, r: _Reader | None = None) -> None:
         node = node.setdefault(part, {})
         if not isinstance(node, (dict, list)):
             raise DeploymentError("--set", None, key, f"{'.'.join(parts[:i + 1])} is not a table")
+    if isinstance(node, list):
+        raise DeploymentError("--set", None, key, f"{'.'.join(parts[:-1])} is an array: name an element "
+                                                   f"(process.NAME.key)")
     if value is None:
         node.pop(parts[-1], None)
     else:
         node[parts[-1]] = value
 
 
-def _validate(raw: dict, r: _Reader, file: Path, text: str) -> Deployment:
+def _validate(raw: dict, r: _Reader, file: Path, text: str, load_timeout_s: float) -> Deployment:
+    _check_nesting(raw, r)
     r.known(raw, [], TOP)
     ns = r.get(raw, [], "namespace", str, "h2bis")
     if not re.fullmatch(r"[A-Za-z0-9_\-]+", ns):
         raise r.fail(["namespace"], "expected letters, digits, - and _ only")
     clock, rate, pace, priority, cpu_latency = _clock(raw, r)
-    components = _components(raw, r, file.parent)
-    processes = _processes(raw, r, components)
+    max_payload_bytes = r.count(raw, [], "max_payload_bytes", DEFAULT_MAX_PAYLOAD_BYTES)
     zenoh = _zenoh(raw, r)
+    components = _components(raw, r, file.parent, max_payload_bytes, load_timeout_s)
+    processes = _processes(raw, r, components)
     mission = _mission(raw, r, components)
     record = _record(raw, r)
-    return Deployment(file, text, ns, clock, rate, pace, zenoh, processes, components, mission, record,
-                      _report(raw, r), priority, _cpus(raw, r, processes, record), cpu_latency)
+    return Deployment(file, redact(text, list(zenoh.users.values())), ns, clock, rate, pace, zenoh, processes,
+                      components, mission, record, _report(raw, r), priority, _cpus(raw, r, processes, record),
+                      cpu_latency, max_payload_bytes)
 
 
 def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
@@ -342,21 +519,18 @@ def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
     table = r.get(raw, [], "cpus", dict, {})
     process_names = [p.name for p in processes]
     names = process_names + [h for h in PINNED_HELPERS if h != "recorder" or (record and record.by_subscriber)]
-    clash = [h for h in PINNED_HELPERS if h in process_names]
-    if table and clash:
-        raise r.fail(["cpus"], f"a process is named {clash[0]!r}: in [cpus] that name means the {clash[0]}")
     out: dict[int, dict[str, Cores]] = {}
     for key, placement in table.items():
         path = ["cpus", key]
-        if not (key.isdigit() and int(key) >= 1):
-            raise r.fail(path, f"expected a number of cores (1, 2, ...), got {key!r}")
+        if not (re.fullmatch(r"[0-9]{1,6}", key) and int(key) >= 1):
+            raise r.fail(path, f"expected a number of cores (1, 2, ...), got {excerpt(key)!r}")
         count = int(key)
         if not isinstance(placement, dict):
             raise r.fail(path, "expected a table: name = [core, ...]")
         out[count] = {}
         for name, value in placement.items():
             if name not in names:
-                raise r.fail(path + [name], f"unknown process {name!r}"
+                raise r.fail(path + [name], f"unknown process {excerpt(name)!r}"
                              + (_did_you_mean(name, names) or f" (one of {', '.join(names)})"))
             if isinstance(value, dict) and name in process_names:
                 r.known(value, path + [name], ("tasks", "others"))
@@ -373,7 +547,7 @@ def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
 def _core_list(table: dict, path: list[str], key: str, count: int, r: _Reader) -> tuple[int, ...]:
     cores = r.get(table, path, key, list)
     if not cores or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < count for c in cores):
-        raise r.fail(path + [key], f"expected cores among 0..{count - 1} (a {count}-core machine), got {cores!r}")
+        raise r.fail(path + [key], f"expected cores among 0..{count - 1} (a {count}-core machine), got {excerpt(cores)}")
     return tuple(sorted(set(cores)))
 
 
@@ -386,9 +560,7 @@ def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int 
     rate = r.get(c, ["clock"], "rate_hz", float, 200.0 if mode == "lockstep" else None)
     if mode == "lockstep" and not (rate and 0 < rate <= 100_000):
         raise r.fail(["clock", "rate_hz"], f"expected a rate in (0, 100000] Hz, got {rate}")
-    pace = r.get(c, ["clock"], "pace", float, None)
-    if pace is not None and pace <= 0:
-        raise r.fail(["clock", "pace"], f"expected a positive speed-up, got {pace}")
+    pace = r.positive(c, ["clock"], "pace", None)
     priority = r.get(c, ["clock"], "priority", int, None)
     if priority is not None and mode != "realtime":
         raise r.fail(["clock", "priority"], "a SCHED_FIFO priority is for mode = \"realtime\" (lockstep keeps no deadlines)")
@@ -403,30 +575,47 @@ def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int 
     return mode, rate, pace, priority, cpu_latency
 
 
-def _components(raw: dict, r: _Reader, base: Path) -> dict[str, ComponentSpec]:
-    out = {}
-    for name, table in r.get(raw, [], "component", dict, {}).items():
+COMPONENT_KEYS = ("spec", "params", "connections", "drivers", "max_payload_bytes")
+
+
+def _components(raw: dict, r: _Reader, base: Path, max_payload_bytes: int,
+                load_timeout_s: float) -> dict[str, ComponentSpec]:
+    tables = r.get(raw, [], "component", dict, {})
+    specs = {}
+    for name, table in tables.items():
         path = ["component", name]
+        r.name(name, path, "component")
         if not isinstance(table, dict):
-            raise r.fail(path, "expected a table")
-        r.known(table, path, ("spec", "params", "connections", "drivers"))
-        spec = r.get(table, path, "spec", str)
-        try:
-            decl = load_component(spec, base)
-        except DeclarationError as e:
-            raise r.fail(path + ["spec"], f"unknown spec: {e}") from e
-        except Exception as e:  # an import error in the user's module: say so, located
-            raise r.fail(path + ["spec"], f"cannot load {spec}: {type(e).__name__}: {e}") from e
-        if decl.name != name:
-            raise r.fail(path, f"the spec declares component {decl.name!r}, not {name!r}")
-        c = ComponentSpec(name, spec, r.get(table, path, "params", dict, {}),
+            raise r.fail(path, f"expected a table, got {excerpt(table)}")
+        r.known(table, path, COMPONENT_KEYS)
+        specs[name] = r.text(table, path, "spec")
+    if not specs:
+        raise r.fail(["component"], "no component declared")
+    refused = probe_components(list(dict.fromkeys(specs.values())), base, load_timeout_s)
+    out = {}
+    for name, table in tables.items():
+        path = ["component", name]
+        if specs[name] in refused:
+            raise r.fail(path + ["spec"], refused[specs[name]])
+        decl = _declaration(specs[name], base, r, path)
+        c = ComponentSpec(name, specs[name], r.get(table, path, "params", dict, {}),
                           r.get(table, path, "connections", dict, {}), r.get(table, path, "drivers", dict, {}),
-                          decl)
+                          decl, r.count(table, path, "max_payload_bytes", max_payload_bytes))
         _check_component(r, path, c, decl)
         out[name] = c
-    if not out:
-        raise r.fail(["component"], "no component declared")
     return out
+
+
+def _declaration(spec: str, base: Path, r: _Reader, path: list[Any]) -> Component:
+    """The declaration ``spec`` holds, loaded here (a spec that behaves otherwise here than in
+    the child that loaded it first still cannot end the checker)."""
+    try:
+        decl = load_component(spec, base)
+    except (Exception, SystemExit) as e:  # the user's module failed: say so, located
+        raise r.fail(path + ["spec"], describe_load_error(spec, e)) from None
+    if decl.name != path[-1]:
+        raise r.fail(path, f"the spec declares component {decl.name!r}, not {path[-1]!r}")
+    return decl
 
 
 def _check_component(r: _Reader, path: list, c: ComponentSpec, decl: Component) -> None:
@@ -438,13 +627,21 @@ def _check_component(r: _Reader, path: list, c: ComponentSpec, decl: Component) 
         port = next((p for p in decl.ports if p.name == local), None)
         if port is None or port.direction != "in":
             raise r.fail(path + ["connections", local], f"{c.name} has no in port {local!r}")
-        if not isinstance(remote, str) or not remote.strip("/"):
-            raise r.fail(path + ["connections", local], "expected COMPONENT or COMPONENT/PORT")
+        if not isinstance(remote, str) or not _REMOTE_PORT.fullmatch(remote.strip("/")):
+            raise r.fail(path + ["connections", local], f"expected COMPONENT or COMPONENT/PORT, got {excerpt(remote)}")
+    for slot, choice in c.drivers.items():
+        kind = choice.get("kind") if isinstance(choice, dict) else choice
+        if not isinstance(kind, str) and not (isinstance(choice, dict) and kind is None):
+            raise r.fail(path + ["drivers", slot], f"expected a driver kind or {{ kind = ..., settings }}, "
+                                                   f"got {excerpt(choice)}")
     try:
         driver_choices(decl, c.drivers)
     except DeclarationError as e:
         slot = next((s for s in c.drivers if s in str(e)), None)
         raise r.fail(path + ["drivers"] + ([slot] if slot else []), str(e).split(": ", 1)[1]) from e
+
+
+_REMOTE_PORT = re.compile(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)?")
 
 
 def _processes(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> list[ProcessSpec]:
@@ -454,15 +651,17 @@ def _processes(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> l
     for i, t in enumerate(tables):
         path = ["process", i]
         if not isinstance(t, dict):
-            raise r.fail(path, "expected a table")
+            raise r.fail(path, f"expected a table, got {excerpt(t)}")
         r.known(t, path, ("name", "components", "restart", "max_restarts", "after", "host"))
-        name = r.get(t, path, "name", str)
+        name = r.name(r.get(t, path, "name", str), path + ["name"], "process")
+        if name in RESERVED_PROCESS_NAMES:
+            raise r.fail(path + ["name"], f"{name!r} is the launcher's own (its files in the run folder)")
         if any(p.name == name for p in out):
             raise r.fail(path + ["name"], f"duplicate process name {name!r}")
-        comps = r.get(t, path, "components", list)
+        comps = r.texts(t, path, "components")
         for c in comps:
             if c not in components:
-                raise r.fail(path + ["components"], f"unknown component {c!r}" + _did_you_mean(str(c), list(components)))
+                raise r.fail(path + ["components"], f"unknown component {excerpt(c)!r}" + _did_you_mean(c, list(components)))
             if c in placed:
                 raise r.fail(path + ["components"], f"component {c!r} is already in process {placed[c]!r}")
             placed[c] = name
@@ -475,7 +674,7 @@ def _processes(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> l
         host = r.get(t, path, "host", str, "127.0.0.1")
         if not re.fullmatch(r"127\.\d{1,3}\.\d{1,3}\.\d{1,3}", host):
             raise r.fail(path + ["host"], f"expected a loopback address 127.x.y.z, got {host!r}")
-        out.append(ProcessSpec(name, comps, restart, max_restarts, r.get(t, path, "after", list, []), host))
+        out.append(ProcessSpec(name, comps, restart, max_restarts, r.texts(t, path, "after", []), host))
     unplaced = [c for c in components if c not in placed]
     if unplaced and tables:
         raise r.fail(["component", unplaced[0]], "not in any process")
@@ -485,29 +684,42 @@ def _processes(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> l
     for i, p in enumerate(out):
         for a in p.after:
             if a not in names:
-                raise r.fail(["process", i, "after"], f"unknown process {a!r}")
+                raise r.fail(["process", i, "after"], f"unknown process {excerpt(a)!r}")
     _check_acyclic(r, out)
     return out
 
 
 def _check_acyclic(r: _Reader, processes: list[ProcessSpec]) -> None:
+    """Depth first along ``after``, with a stack of its own (a chain of thousands of processes
+    must not exhaust Python's); a process met again on the current trail closes a cycle."""
     after = {p.name: p.after for p in processes}
-    state: dict[str, int] = {}
-
-    def visit(n: str, trail: list[str]) -> None:
-        if state.get(n) == 1:
-            cycle = trail[trail.index(n):] + [n]
-            idx = next(i for i, p in enumerate(processes) if p.name == cycle[0])
-            raise r.fail(["process", idx, "after"], f"cycle in after: {' -> '.join(cycle)}")
-        if state.get(n) == 2:
-            return
-        state[n] = 1
-        for m in after[n]:
-            visit(m, trail + [n])
-        state[n] = 2
-
+    done: set[str] = set()
     for p in processes:
-        visit(p.name, [])
+        trail: list[str] = []
+        on_trail: set[str] = set()
+        stack: list[tuple[str, int]] = [(p.name, 0)]
+        while stack:
+            n, next_i = stack.pop()
+            if next_i == 0:
+                if n in on_trail:
+                    _refuse_cycle(r, processes, trail[trail.index(n):] + [n])
+                if n in done:
+                    continue
+                trail.append(n)
+                on_trail.add(n)
+            if next_i < len(after[n]):
+                stack.append((n, next_i + 1))
+                stack.append((after[n][next_i], 0))
+            else:
+                trail.pop()
+                on_trail.discard(n)
+                done.add(n)
+
+
+def _refuse_cycle(r: _Reader, processes: list[ProcessSpec], cycle: list[str]) -> None:
+    idx = next(i for i, p in enumerate(processes) if p.name == cycle[0])
+    shown = cycle if len(cycle) <= 8 else cycle[:4] + ["…"] + cycle[-3:]
+    raise r.fail(["process", idx, "after"], f"cycle in after: {' -> '.join(shown)}")
 
 
 def _zenoh(raw: dict, r: _Reader) -> ZenohSpec:
@@ -515,28 +727,50 @@ def _zenoh(raw: dict, r: _Reader) -> ZenohSpec:
     path = ["zenoh"]
     r.known(z, path, ("router", "listen", "connect", "users", "acl", "component_user", "tls"))
     spec = ZenohSpec(router=r.get(z, path, "router", bool, False),
-                     listen=r.get(z, path, "listen", list, ["tcp/127.0.0.1:0"]),
-                     connect=r.get(z, path, "connect", list, []),
-                     users=r.get(z, path, "users", dict, {}),
+                     listen=r.texts(z, path, "listen", ["tcp/127.0.0.1:0"]),
+                     connect=r.texts(z, path, "connect", []),
+                     users=_users(z, r),
                      acl=r.get(z, path, "acl", dict, {}),
-                     component_user=r.get(z, path, "component_user", str, None),
+                     component_user=r.text(z, path, "component_user", None),
                      tls=r.get(z, path, "tls", dict, {}))
-    for i, e in enumerate(spec.listen + spec.connect):
-        if not isinstance(e, str) or "/" not in e:
-            raise r.fail(path + ["listen" if i < len(spec.listen) else "connect"],
-                         f"expected endpoints like tcp/127.0.0.1:7447, got {e!r}")
+    for key in ("listen", "connect"):
+        for i, e in enumerate(getattr(spec, key)):
+            if not _ENDPOINT.fullmatch(e):
+                raise r.fail(path + [key, i], f"expected endpoints like tcp/127.0.0.1:7447, got {excerpt(e)!r}")
     if (spec.users or spec.acl) and not spec.router:
         raise r.fail(path + ["users"], "authentication and access control need router = true")
     if spec.users and spec.component_user not in spec.users:
         raise r.fail(path + ["component_user"], "expected the user (one of users) the components connect as")
-    for user, rights in spec.acl.items():
+    for user in spec.acl:
+        rights = r.texts(spec.acl, path + ["acl"], user)
         if user not in spec.users:
             raise r.fail(path + ["acl", user], "not one of users")
         bad = [x for x in rights if x not in ACL_RIGHTS]
         if bad:
-            raise r.fail(path + ["acl", user], f"unknown right {bad[0]!r} (rights: {', '.join(ACL_RIGHTS)})")
-    r.known(spec.tls, path + ["tls"], ("root_ca_certificate", "listen_certificate", "listen_private_key"))
+            raise r.fail(path + ["acl", user], f"unknown right {excerpt(bad[0])!r} (rights: {', '.join(ACL_RIGHTS)})")
+    r.known(spec.tls, path + ["tls"], TLS_FILES)
+    for key in spec.tls:
+        r.text(spec.tls, path + ["tls"], key)
     return spec
+
+
+_ENDPOINT = re.compile(r"[a-z][a-z0-9\-]*/[^\s]+")
+TLS_FILES = ("root_ca_certificate", "listen_certificate", "listen_private_key")
+
+
+def _users(z: dict, r: _Reader) -> dict[str, str]:
+    """``[zenoh.users]``: user -> password, both written in the router's user file (a line each,
+    ``user:password``): no control character in either (a newline would add a user), no ``:``
+    in a user name, no empty user name."""
+    path = ["zenoh", "users"]
+    users = r.get(z, ["zenoh"], "users", dict, {})
+    for user in users:
+        r.printable(user, path + [user])
+        if not user or USER_FILE_SEPARATOR in user:
+            raise r.fail(path + [user], f"user name {excerpt(user)!r} refused: expected a non-empty name "
+                                        f"without {USER_FILE_SEPARATOR!r}")
+        r.text(users, path, user)
+    return users
 
 
 def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> MissionSpec | None:
@@ -547,18 +781,18 @@ def _mission(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Mis
     r.known(m, path, ("call", "args", "timeout_s", "progress"))
     call = r.get(m, path, "call", str)
     comp, _, service = call.partition(".")
-    decl = _declaration_of(comp, components, r, path + ["call"], f"unknown component {comp!r}")
+    decl = _declaration_of(comp, components, r, path + ["call"], f"unknown component {excerpt(comp)!r}")
     try:
         s = decl.service(service)
     except KeyError:
-        raise r.fail(path + ["call"], f"{comp} has no service {service!r}"
+        raise r.fail(path + ["call"], f"{comp} has no service {excerpt(service)!r}"
                      + _did_you_mean(service, [x.name for x in decl.services])) from None
     args = r.get(m, path, "args", dict, {})
     try:
         decl.inputs_of(s).validate(args, "")
     except ValidationError as e:
         raise r.fail(path + ["args"] + ([e.path] if e.path else []), e.reason) from e
-    timeout = r.get(m, path, "timeout_s", float, None)
+    timeout = r.positive(m, path, "timeout_s", None)
     return MissionSpec(call, args, timeout, _progress(m, r, components))
 
 
@@ -580,16 +814,16 @@ def _progress(m: dict, r: _Reader, components: dict[str, ComponentSpec]) -> Prog
     r.known(p, path, ("port", "fields"))
     name = r.get(p, path, "port", str)
     comp, _, port = name.partition("/")
-    decl = _declaration_of(comp, components, r, path + ["port"], f"unknown component {comp!r} (expected "
+    decl = _declaration_of(comp, components, r, path + ["port"], f"unknown component {excerpt(comp)!r} (expected "
                            f"COMPONENT/PORT)" + _did_you_mean(comp, list(components)))
     outs = [x.name for x in decl.ports if x.direction == "out"]
     if port not in outs:
-        raise r.fail(path + ["port"], f"{comp} has no out port {port!r}" + _did_you_mean(port, outs))
+        raise r.fail(path + ["port"], f"{comp} has no out port {excerpt(port)!r}" + _did_you_mean(port, outs))
     known = list(fields_of(decl.port(port).type))
-    fields = r.get(p, path, "fields", list)
+    fields = r.texts(p, path, "fields")
     for i, f in enumerate(fields):
         if f not in known:
-            raise r.fail(path + ["fields", str(i)], f"{name} has no field {f!r}" + _did_you_mean(str(f), known))
+            raise r.fail(path + ["fields", str(i)], f"{name} has no field {excerpt(f)!r}" + _did_you_mean(f, known))
     if not fields:
         raise r.fail(path + ["fields"], "name at least one field to show")
     return ProgressSpec(name, list(fields))
@@ -601,12 +835,14 @@ def _report(raw: dict, r: _Reader) -> str | None:
         return None
     r.known(rep, ["report"], ("module",))
     module = r.get(rep, ["report"], "module", str)
+    if not re.fullmatch(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*", module):
+        raise r.fail(["report", "module"], f"expected a module name (a.b.c), got {excerpt(module)!r}")
     import importlib.util
 
     try:
-        found = importlib.util.find_spec(module)
-    except ModuleNotFoundError:
-        found = None
+        found = importlib.util.find_spec(module)  # imports the packages above it
+    except (Exception, SystemExit) as e:
+        raise r.fail(["report", "module"], f"cannot find {module}: {type(e).__name__}: {excerpt(str(e))}") from None
     if found is None:
         raise r.fail(["report", "module"], f"no module {module!r}")
     return module
@@ -620,6 +856,12 @@ def _record(raw: dict, r: _Reader) -> RecordSpec | None:
     r.known(rec, path, ("enabled", "path", "topics", "mode"))
     mode = r.get(rec, path, "mode", str, "taps")
     if mode not in RECORD_MODES:
-        raise r.fail(path + ["mode"], f"expected {' or '.join(RECORD_MODES)}, got {mode!r}")
-    return RecordSpec(r.get(rec, path, "enabled", bool, True), r.get(rec, path, "path", str, "session.mcap"),
-                      r.get(rec, path, "topics", list, []), mode)
+        raise r.fail(path + ["mode"], f"expected {' or '.join(RECORD_MODES)}, got {excerpt(mode)!r}")
+    file = r.get(rec, path, "path", str, "session.mcap")
+    if not RECORD_FILE.fullmatch(file) or ".." in file:
+        raise r.fail(path + ["path"], f"expected a file name ending in .mcap, written in the run folder "
+                                      f"(no folder, no ..), got {excerpt(file)!r}")
+    topics = r.texts(rec, path, "topics", [])
+    if not all(topics):
+        raise r.fail(path + ["topics"], "expected key expressions, got an empty one")
+    return RecordSpec(r.get(rec, path, "enabled", bool, True), file, topics, mode)

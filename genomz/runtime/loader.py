@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
+import json
+import os
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
 from genomz.model import Component, DeclarationError
+from genomz.transport import excerpt
 
-__all__ = ["load_component"]
+__all__ = ["load_component", "probe_components", "describe_load_error", "LOAD_TIMEOUT_S"]
 
 
 def load_component(spec: str, base: Path | None = None) -> Component:
@@ -68,3 +74,94 @@ def _dotted_name(path: Path) -> str | None:
         parts.insert(0, folder.name)
         folder = folder.parent
     return ".".join(parts) if len(parts) > 1 else None
+
+
+LOAD_TIMEOUT_S = 30.0
+"""How long loading a deployment's component specs may take, all together, before it is refused."""
+
+
+def probe_components(specs: list[str], base: Path, timeout_s: float = LOAD_TIMEOUT_S) -> dict[str, str]:
+    """Load ``specs`` in a child process, bounded by ``timeout_s``: ``{spec: why it cannot be
+    loaded}`` for the first that fails (nothing when all load).
+
+    A spec is code: at import it may call ``sys.exit``, ``os._exit``, raise ``KeyboardInterrupt``
+    or never return. In a child, none of that can end or freeze the caller; the child is killed
+    (with whatever it started) once the time is up. The child sees the caller's ``sys.path`` and
+    working folder, so it finds the same modules."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p or os.getcwd() for p in sys.path))
+    child = subprocess.Popen([sys.executable, "-m", "genomz.runtime.loader", str(base), *specs],
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+                             env=env, start_new_session=True)
+    timed_out = False
+    try:
+        out, _ = child.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        timed_out = True
+    finally:
+        _kill_group(child)
+    if timed_out:
+        out, _ = child.communicate()
+    return _refusal(specs, _reports(out), child.returncode, timed_out, timeout_s)
+
+
+def _kill_group(child: subprocess.Popen) -> None:
+    """SIGKILL the child's session (it and what it started), then reap the child."""
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(child.pid, signal.SIGKILL)
+    child.wait()
+
+
+def _reports(out: bytes) -> dict[str, dict]:
+    """The child's reports by spec: ``{"spec", "error"}`` lines (anything else is ignored)."""
+    reports: dict[str, dict] = {}
+    for line in out.decode("utf-8", "replace").splitlines():
+        with contextlib.suppress(ValueError):
+            report = json.loads(line)
+            if isinstance(report, dict) and isinstance(report.get("spec"), str):
+                reports[report["spec"]] = report
+    return reports
+
+
+def _refusal(specs: list[str], reports: dict[str, dict], code: int | None, timed_out: bool,
+             timeout_s: float) -> dict[str, str]:
+    for spec in specs:
+        report = reports.get(spec)
+        if report is None:
+            if timed_out:
+                return {spec: f"{spec} did not finish loading within {timeout_s:g} s (does it hang at import?)"}
+            return {spec: f"{spec} ended the process loading it (exit code {code}) before it was loaded"}
+        if report.get("error") is not None:
+            return {spec: str(report["error"])}
+    return {}
+
+
+def describe_load_error(spec: str, e: BaseException) -> str:
+    """Why ``spec`` could not be loaded, in one line."""
+    if isinstance(e, DeclarationError):
+        return f"unknown spec: {e}"
+    if isinstance(e, SystemExit):
+        return f"{spec} called sys.exit({excerpt(e.code)}) while loading"
+    detail = excerpt(str(e))
+    return f"cannot load {spec}: {type(e).__name__}" + (f": {detail}" if detail else "")
+
+
+def _probe_main(args: list[str]) -> int:
+    """The child of :func:`probe_components`: ``BASE SPEC...``; one JSON line per spec on the
+    original stdout, which the specs' own output (sent to /dev/null) cannot reach."""
+    reports = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+    base, specs = Path(args[0]), args[1:]
+    for spec in specs:
+        try:
+            load_component(spec, base)
+            error = None
+        except BaseException as e:  # the spec's code ended the load in any way: say how
+            error = describe_load_error(spec, e)
+        reports.write(json.dumps({"spec": spec, "error": error}) + "\n")
+        if error is not None:
+            break
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_probe_main(sys.argv[1:]))
