@@ -30,16 +30,16 @@ import zenoh
 import genomz
 from genomz.client import Client, NoAnswer, RemoteError
 from genomz.deploy.model import Cores, Deployment, ProcessSpec, ProgressSpec
-from genomz.deploy.network import free_port, member_settings, router_settings
+from genomz.deploy.network import free_port, member_settings, open_router, write_owner_only
 from genomz.deploy.progress import ProgressPrinter
 from genomz.record.layout import META_DEPLOYMENT
 from genomz.record.tap import TAP_SUFFIX, Tap, merge_taps
 from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
-from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.runtime.process import PASSWORD_ENV, ComponentPlan, ProcessPlan
 from genomz.runtime.scheduling import CpuLatencyRequest
 from genomz.runtime.signals import forward_signals, ignore
-from genomz.transport import ZenohSettings, open_session
+from genomz.transport import ZenohSettings
 
 __all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LAUNCH_FAILED"]
 
@@ -60,6 +60,12 @@ LAUNCHER_HOST = "127.0.0.1"
 
 class LaunchError(RuntimeError):
     pass
+
+
+def make_private_dir(path: Path) -> None:
+    """The run folder, created or tightened to 0700: only its owner may list or read it."""
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    path.chmod(0o700)
 
 
 def cpu_time_s(pid: int) -> float | None:
@@ -199,8 +205,8 @@ class Launcher:
 
     # -- the whole run ------------------------------------------------------------------
     def run(self) -> int:
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        (self.run_dir / "deployment.toml").write_text(self.d.text)
+        make_private_dir(self.run_dir)
+        write_owner_only(self.run_dir / "deployment.toml", self.d.text)  # its passwords redacted
         code = EXIT_OK
         self.cpus.pin_launcher()  # first: the threads started from now on inherit its cores
         restore_signals = forward_signals([signal.SIGTERM, signal.SIGINT], self._on_signal)
@@ -277,7 +283,7 @@ class Launcher:
         z = self.d.zenoh
         if z.router:
             self.router_port = free_port()
-            self.router = open_session(router_settings(self.d, self.router_port, self.run_dir))
+            self.router = open_router(self.d, self.router_port, self.run_dir)
             endpoint = f"{'tls' if z.tls else 'tcp'}/127.0.0.1:{self.router_port}"
             (self.run_dir / "zenoh.json").write_text(json.dumps({"router": endpoint}))
             self._say(f"zenoh router on {endpoint} (clients: GENOMZ_ZENOH_CONNECT={endpoint})")
@@ -286,9 +292,9 @@ class Launcher:
         self.client = genomz.connect(self.d.namespace, settings)
 
     def _settings_for(self, spec: ProcessSpec) -> ZenohSettings:
-        z = self.d.zenoh
-        password = z.users.get(z.component_user or "") if z.users else None
-        return member_settings(self.d, self.router_port, spec.host, z.component_user, password)
+        """A process's settings, as its plan file keeps them: its user, never its password
+        (:meth:`_spawn` hands that over in the environment)."""
+        return member_settings(self.d, self.router_port, spec.host, self.d.zenoh.component_user)
 
     # -- processes -------------------------------------------------------------------------
     def _start_processes(self) -> None:
@@ -323,10 +329,11 @@ class Launcher:
             tap={"path": str(self._tap_path(spec.name)), "key_exprs": self.d.record.topics} if self.tap else None,
             zenoh=dataclasses.asdict(self._settings_for(spec)),
             components=[ComponentPlan(spec=c.spec, base=str(self.d.base.resolve()), params=c.params,
-                                      connections=c.connections, drivers=c.drivers)
+                                      connections=c.connections, drivers=c.drivers,
+                                      max_payload_bytes=c.max_payload_bytes)
                         for c in (self.d.components[n] for n in spec.components)])
         plan_file = self.run_dir / f"{spec.name}.plan.json"
-        plan_file.write_text(plan.to_json())
+        write_owner_only(plan_file, plan.to_json())
         return Running(spec, plan_file, self.run_dir / f"{spec.name}.log")
 
     def _spawn(self, r: Running) -> None:
@@ -334,9 +341,18 @@ class Launcher:
         r.log = open(r.log_file, "a", buffering=1)
         r.proc = subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(r.plan_file)],
                                   stdout=r.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                  preexec_fn=self.cpus.preexec(r.spec.name))
+                                  env=self._process_env(), preexec_fn=self.cpus.preexec(r.spec.name))
         r.pids.append(r.proc.pid)
         r.status = "running"
+
+    def _process_env(self) -> dict[str, str]:
+        """A process's environment: the launcher's, with the components' password when the
+        router demands one (read by genomz.runtime.process, never written in the run folder)."""
+        env = {k: v for k, v in os.environ.items() if k != PASSWORD_ENV}
+        z = self.d.zenoh
+        if z.users and z.component_user:
+            env[PASSWORD_ENV] = z.users[z.component_user]
+        return env
 
     def _wait_alive(self, spec: ProcessSpec) -> None:
         assert self.client is not None

@@ -16,14 +16,22 @@ by the router: the client sees silence, and says "not running, or access denied"
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import socket
 from pathlib import Path
 
-from genomz.deploy.model import Deployment
-from genomz.transport import ZenohSettings
+import zenoh
 
-__all__ = ["free_port", "router_settings", "member_settings", "acl_config"]
+from genomz.deploy.model import Deployment
+from genomz.transport import ZenohSettings, open_session
+
+__all__ = ["free_port", "router_settings", "member_settings", "acl_config", "open_router", "write_owner_only",
+           "USERS_FILE"]
+
+USERS_FILE = "zenoh-users.txt"
+"""The router's user file, in the run folder while the router opens (zenoh reads it then)."""
 
 ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
                 "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
@@ -78,9 +86,8 @@ def acl_config(d: Deployment) -> dict:
 def router_settings(d: Deployment, port: int, run_dir: Path) -> ZenohSettings:
     extra: dict[str, str] = {}
     if d.zenoh.users:
-        users_file = run_dir / "zenoh-users.txt"
-        users_file.write_text("".join(f"{u}:{p}\n" for u, p in d.zenoh.users.items()))
-        users_file.chmod(0o600)
+        users_file = run_dir / USERS_FILE
+        write_owner_only(users_file, "".join(f"{u}:{p}\n" for u, p in d.zenoh.users.items()))
         extra["transport/auth/usrpwd/dictionary_file"] = json.dumps(str(users_file))
     if d.zenoh.acl:
         extra["access_control"] = json.dumps(acl_config(d))
@@ -92,9 +99,28 @@ def router_settings(d: Deployment, port: int, run_dir: Path) -> ZenohSettings:
     return ZenohSettings(mode="router", listen=[f"{scheme}/127.0.0.1:{port}"], multicast=False, extra=extra)
 
 
+def open_router(d: Deployment, port: int, run_dir: Path) -> zenoh.Session:
+    """The deployment's router; its user file (every password) exists only while it opens."""
+    try:
+        return open_session(router_settings(d, port, run_dir))
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            (run_dir / USERS_FILE).unlink()
+
+
+def write_owner_only(path: Path, text: str) -> None:
+    """Create ``path`` readable by its owner only from the start (0600), replacing any file
+    (one already there would keep its mode through ``O_TRUNC``)."""
+    with contextlib.suppress(FileNotFoundError):
+        path.unlink()
+    with os.fdopen(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600), "w") as f:
+        f.write(text)
+
+
 def member_settings(d: Deployment, router_port: int | None, host: str, user: str | None = None,
                     password: str | None = None) -> ZenohSettings:
-    """Settings of a process (or the launcher's client) of this deployment."""
+    """Settings of a process (or the launcher's client) of this deployment; without ``password``,
+    the user only (the process takes its password from its environment)."""
     if router_port is None:
         listen = [f"tcp/{host}:0"] if host != "127.0.0.1" else list(d.zenoh.listen)
         return ZenohSettings(listen=listen, connect=list(d.zenoh.connect))
@@ -102,7 +128,8 @@ def member_settings(d: Deployment, router_port: int | None, host: str, user: str
     extra: dict[str, str] = {}
     if user:
         extra["transport/auth/usrpwd/user"] = json.dumps(user)
-        extra["transport/auth/usrpwd/password"] = json.dumps(password or "")
+    if user and password is not None:
+        extra["transport/auth/usrpwd/password"] = json.dumps(password)
     if d.zenoh.tls and "root_ca_certificate" in d.zenoh.tls:
         extra["transport/link/tls/root_ca_certificate"] = json.dumps(str(d.base / d.zenoh.tls["root_ca_certificate"]))
     return ZenohSettings(mode="client", listen=[], multicast=False, extra=extra,

@@ -10,6 +10,7 @@ process runs until SIGINT/SIGTERM or until every component it hosts was killed.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import threading
@@ -23,7 +24,11 @@ from genomz.runtime.loader import load_component
 from genomz.runtime.signals import forward_signals
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, ZenohSettings, open_session
 
-__all__ = ["ProcessPlan", "ComponentPlan", "run_plan"]
+__all__ = ["ProcessPlan", "ComponentPlan", "run_plan", "PASSWORD_ENV"]
+
+PASSWORD_ENV = "GENOMZ_ZENOH_PASSWORD"
+"""Where the launcher puts the components' password: the plan names the user, never the password."""
+PASSWORD_KEY = "transport/auth/usrpwd/password"
 
 
 @dataclass
@@ -70,8 +75,18 @@ def _log(process: str, comp: str):
     return lambda msg: print(f"[{process}/{comp}] {msg}", file=sys.stderr, flush=True)
 
 
+def _zenoh_settings(plan: ProcessPlan) -> ZenohSettings | None:
+    """The plan's settings, with the password from the environment when the plan names a user."""
+    if not plan.zenoh:
+        return None
+    settings = ZenohSettings(**plan.zenoh)
+    if "transport/auth/usrpwd/user" in settings.extra and PASSWORD_ENV in os.environ:
+        settings.extra[PASSWORD_KEY] = json.dumps(os.environ[PASSWORD_ENV])
+    return settings
+
+
 def run_plan(plan: ProcessPlan) -> int:
-    session = open_session(ZenohSettings(**plan.zenoh) if plan.zenoh else None)
+    session = open_session(_zenoh_settings(plan))
     hosts: list[ComponentHost] = []
     tap = Tap(plan.tap["path"], plan.tap.get("key_exprs", [])) if plan.tap else None
     stop = threading.Event()

@@ -6,6 +6,7 @@ import sys
 import pytest
 
 from genomz.deploy.model import DeploymentError, load
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 from tests.support import ROOT
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
@@ -124,3 +125,113 @@ components = []
 spec = "components/demo.py"
 """)
     assert [p.name for p in load(f).start_order()] == ["a", "b", "c"]
+
+
+HOSTILE = [
+    ("deep_nesting.toml", "speed", "speed", "nested deeper than 32 levels"),
+    ("deep_params.toml", "component.demo.params.speed", "speed", "nested deeper than 32 levels"),
+    ("long_after_chain.toml", "process.0.after", 'after = ["p1499"]', "cycle in after: p0 -> p1499 -> p1498 -> p1497 -> … -> p2 -> p1 -> p0"),
+    ("huge_integer.toml", "max_restarts", "max_restarts", "not TOML: Exceeds the limit (4300 digits)"),
+    ("not_utf8.toml", "", "caf", "not UTF-8 text (byte 21)"),
+    ("acl_not_array.toml", "zenoh.acl.op", "acl", "expected an array, got 5"),
+    ("components_nested.toml", "process.0.components.0", "components", "expected a string, got ['demo']"),
+    ("after_nested.toml", "process.1.after.0", "after", "expected a string, got ['p']"),
+    ("component_string.toml", "component.demo", "demo", "expected a table, got components/demo.py"),
+    ("driver_array.toml", "component.driven.drivers.motor", "drivers", "expected a driver kind or { kind = ..., settings }"),
+    ("process_name_path.toml", "process.0.name", 'name = "../../x"', "process name '../../x' refused"),
+    ("process_name_reserved.toml", "process.0.name", 'name = "recorder"', "'recorder' is the launcher's own"),
+    ("component_name_path.toml", "component.../x", "[component", "component name '../x' refused"),
+    ("record_path_outside.toml", "record.path", "path", "expected a file name ending in .mcap, written in the run folder"),
+    ("record_topic_number.toml", "record.topics.1", "topics", "expected a string, got 5"),
+    ("mission_timeout_negative.toml", "mission.timeout_s", "timeout_s", "expected a positive finite number, got -1.0"),
+    ("mission_timeout_inf.toml", "mission.timeout_s", "timeout_s", "expected a positive finite number, got inf"),
+    ("pace_nan.toml", "clock.pace", "pace = nan", "expected a positive finite number, got nan"),
+    ("rate_inf.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got inf"),
+    ("password_newline.toml", "zenoh.users.operator", "operator", "control character '\\n' refused"),
+    ("password_cr.toml", "zenoh.users.operator", "operator", "control character '\\r' refused"),
+    ("password_nul.toml", "zenoh.users.operator", "operator", "control character '\\x00' refused"),
+    ("user_colon.toml", "zenoh.users.op:erator", "op:erator", "user name 'op:erator' refused: expected a non-empty name without ':'"),
+    ("user_del.toml", "zenoh.users.op\x7ferator", "[zenoh.users]", "control character '\\x7f' refused"),
+    ("user_empty.toml", "zenoh.users.", '"" =', "user name '' refused"),
+    ("max_payload_zero.toml", "max_payload_bytes", "max_payload_bytes", "expected a positive integer, got 0"),
+    ("max_payload_string.toml", "component.demo.max_payload_bytes", "max_payload_bytes", "expected an integer, got 1MB"),
+    ("endpoint_space.toml", "zenoh.listen.0", "listen", "expected endpoints like tcp/127.0.0.1:7447"),
+    ("spec_exits.toml", "component.exits.spec", "spec", "../components/exits_at_import.py called sys.exit(0) while loading"),
+    ("spec_interrupts.toml", "component.interrupts.spec", "spec", "cannot load ../components/interrupts_at_import.py: KeyboardInterrupt"),
+    ("spec_os_exits.toml", "component.osexits.spec", "spec", "os_exits_at_import.py ended the process loading it (exit code 0)"),
+]
+
+
+def marked_line(fixture: str, marker: str) -> int:
+    lines = (FIXTURES / fixture).read_bytes().decode("utf-8", "replace").splitlines()
+    return next(i for i, line in enumerate(lines, 1) if marker in line)
+
+
+@pytest.mark.parametrize("fixture,key,marker,message", HOSTILE, ids=[c[0] for c in HOSTILE])
+def test_each_hostile_file_is_refused_with_file_line_and_key(fixture, key, marker, message):
+    with pytest.raises(DeploymentError) as e:
+        load(FIXTURES / fixture)
+    err = e.value
+    assert (err.file, err.line, err.key) == (str(FIXTURES / fixture), marked_line(fixture, marker), key), str(err)
+    assert message in err.message, str(err)
+    assert "\n" not in str(err) and len(str(err)) < 400
+
+
+def check(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "genomz.cli", "check", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("fixture,key,marker", [
+    ("deep_nesting.toml", "speed", "speed"),
+    ("long_after_chain.toml", "process.0.after", 'after = ["p1499"]'),
+    ("password_newline.toml", "zenoh.users.operator", "operator"),
+    ("acl_not_array.toml", "zenoh.acl.op", "acl"),
+    ("components_nested.toml", "process.0.components.0", "components"),
+    ("spec_exits.toml", "component.exits.spec", "spec"),
+    ("spec_os_exits.toml", "component.osexits.spec", "spec"),
+])
+def test_check_refuses_a_hostile_file_in_one_line_with_exit_code_2(fixture, key, marker):
+    out = check(str(FIXTURES / fixture))
+    assert out.returncode == 2 and out.stdout == "", out.stdout + out.stderr
+    assert out.stderr.startswith(f"genomz check: {FIXTURES / fixture}:{marked_line(fixture, marker)}: {key}: ")
+    assert out.stderr.count("\n") == 1 and "Traceback" not in out.stderr
+
+
+def test_a_spec_that_hangs_at_import_is_refused_after_the_load_timeout():
+    out = check(str(FIXTURES / "spec_hangs.toml"), "--load-timeout", "2", timeout=60)
+    assert out.returncode == 2
+    assert out.stderr == (f"genomz check: {FIXTURES / 'spec_hangs.toml'}:{marked_line('spec_hangs.toml', 'spec')}: "
+                          "component.hangs.spec: ../components/hangs_at_import.py did not finish loading within "
+                          "2 s (does it hang at import?)\n")
+
+
+def test_launch_refuses_a_spec_that_exits_at_import_and_starts_nothing(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "genomz.cli", "launch", str(FIXTURES / "spec_exits.toml"),
+                          "--run-dir", str(tmp_path / "run")], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "called sys.exit(0) while loading" in out.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_long_after_chain_without_its_cycle_starts_in_order():
+    d = load(FIXTURES / "long_after_chain.toml", ["process.p0.after=[]"])
+    assert [p.name for p in d.start_order()] == [f"p{i}" for i in range(1500)]
+
+
+def test_max_payload_bytes_is_deployment_wide_and_per_component(tmp_path):
+    f = tmp_path / "d.toml"
+    f.write_text(f'max_payload_bytes = 4096\n[component.demo]\nspec = "{ROOT}/components/demo.py"\n')
+    assert load(f).components["demo"].max_payload_bytes == 4096
+    assert load(f, ["component.demo.max_payload_bytes=512"]).components["demo"].max_payload_bytes == 512
+    assert load(f, ["max_payload_bytes=null"]).components["demo"].max_payload_bytes == DEFAULT_MAX_PAYLOAD_BYTES
+
+
+@pytest.mark.parametrize("override,key,message", [
+    ("process.main=1", "process.main", "process is an array: name an element"),
+    ("namespace.x=1", "namespace.x", "namespace is not a table"),
+    ("component.demo.params.speed=" + "[" * 5000 + "]" * 5000, "component.demo.params.speed", "nested deeper than 32 levels"),
+])
+def test_a_hostile_override_is_refused_naming_it(override, key, message):
+    with pytest.raises(DeploymentError) as e:
+        load(ROOT / "deploy" / "demo.toml", [override])
+    assert (e.value.file, e.value.key) == ("--set", key) and message in e.value.message, str(e.value)
