@@ -7,6 +7,7 @@ refuses a bad file with a :class:`DeploymentError` naming the file, the line and
 
 from __future__ import annotations
 
+import datetime
 import difflib
 import json
 import math
@@ -424,11 +425,14 @@ _TOKEN = re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'
 """TOML strings, comments, newlines, brackets and ``key =``: enough to follow nesting and keys."""
 
 
-def _check_nesting(raw: dict, r: _Reader) -> None:
-    """Refuse arrays and tables nested deeper than :data:`MAX_NESTING` (without recursion)."""
+def _check_values(raw: dict, r: _Reader) -> None:
+    """Refuse arrays and tables nested deeper than :data:`MAX_NESTING` (without recursion), and
+    TOML's dates and times, which nothing takes and the run folder's JSON files cannot hold."""
     stack: list[tuple[Any, list[Any]]] = [(raw, [])]
     while stack:
         value, path = stack.pop()
+        if isinstance(value, (datetime.date, datetime.time)):
+            raise r.fail(path, f"a date or time ({value.isoformat()}) is not a value genomz takes")
         if len(path) > MAX_NESTING:
             named = max(i for i, k in enumerate(path) if isinstance(k, str)) + 1
             raise r.fail(path[:named], f"nested deeper than {MAX_NESTING} levels")
@@ -495,7 +499,7 @@ def apply_override(raw: dict, override: str, r: _Reader | None = None) -> None:
 
 
 def _validate(raw: dict, r: _Reader, file: Path, text: str, load_timeout_s: float) -> Deployment:
-    _check_nesting(raw, r)
+    _check_values(raw, r)
     r.known(raw, [], TOP)
     ns = r.get(raw, [], "namespace", str, "h2bis")
     if not re.fullmatch(r"[A-Za-z0-9_\-]+", ns):
@@ -672,7 +676,7 @@ def _processes(raw: dict, r: _Reader, components: dict[str, ComponentSpec]) -> l
         if max_restarts < 0:
             raise r.fail(path + ["max_restarts"], "expected 0 or more")
         host = r.get(t, path, "host", str, "127.0.0.1")
-        if not re.fullmatch(r"127\.\d{1,3}\.\d{1,3}\.\d{1,3}", host):
+        if not (re.fullmatch(r"127\.\d{1,3}\.\d{1,3}\.\d{1,3}", host) and max(map(int, host.split("."))) <= 255):
             raise r.fail(path + ["host"], f"expected a loopback address 127.x.y.z, got {host!r}")
         out.append(ProcessSpec(name, comps, restart, max_restarts, r.texts(t, path, "after", []), host))
     unplaced = [c for c in components if c not in placed]

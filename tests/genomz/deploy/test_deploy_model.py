@@ -156,6 +156,8 @@ HOSTILE = [
     ("max_payload_zero.toml", "max_payload_bytes", "max_payload_bytes", "expected a positive integer, got 0"),
     ("max_payload_string.toml", "component.demo.max_payload_bytes", "max_payload_bytes", "expected an integer, got 1MB"),
     ("endpoint_space.toml", "zenoh.listen.0", "listen", "expected endpoints like tcp/127.0.0.1:7447"),
+    ("date_value.toml", "component.driven.drivers.motor.since", "since", "a date or time (1979-05-27) is not a value"),
+    ("host_out_of_range.toml", "process.0.host", "host", "expected a loopback address 127.x.y.z, got '127.0.0.256'"),
     ("spec_exits.toml", "component.exits.spec", "spec", "../components/exits_at_import.py called sys.exit(0) while loading"),
     ("spec_interrupts.toml", "component.interrupts.spec", "spec", "cannot load ../components/interrupts_at_import.py: KeyboardInterrupt"),
     ("spec_os_exits.toml", "component.osexits.spec", "spec", "os_exits_at_import.py ended the process loading it (exit code 0)"),
