@@ -198,14 +198,17 @@ class Deployment:
 
 # -- where keys are in the file -----------------------------------------------------------
 
-_HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
-_KEY = re.compile(r"""^\s*((?:"[^"\n]*"|'[^'\n]*'|[A-Za-z0-9_\-.\s])+?)\s*=""")
-_KEY_PART = re.compile(r""""[^"]*"|'[^']*'|[^.]+""")
+_PARTS = r"""(?:"[^"\n]*"|'[^'\n]*'|[A-Za-z0-9_\-]+)(?:\s*\.\s*(?:"[^"\n]*"|'[^'\n]*'|[A-Za-z0-9_\-]+))*"""
+"""A dotted key: bare or quoted parts, blanks only around the dots (no two ways to match a
+blank: a hostile line of blanks costs linear time)."""
+_HEADER = re.compile(rf"^\s*\[\[?\s*({_PARTS})\s*\]\]?\s*(#.*)?$")
+_KEY = re.compile(rf"^\s*({_PARTS})\s*=")
+_KEY_PART = re.compile(r""""[^"]*"|'[^']*'|[^."'\s]+""")
 
 
 def _key_parts(dotted: str) -> list[str]:
     """``a."b.c".d`` -> ``["a", "b.c", "d"]``: a key path as the file writes it."""
-    return [p.strip().strip("\"'") for p in _KEY_PART.findall(dotted.strip())]
+    return [p[1:-1] if p[0] in "\"'" else p for p in _KEY_PART.findall(dotted)]
 
 
 class _Locator:
@@ -388,7 +391,7 @@ def _read(file: Path) -> str:
         raise DeploymentError(str(file), line, "", f"not UTF-8 text (byte {e.start})") from None
 
 
-_LONG_NUMBER = re.compile(r"[0-9_]{4000,}")
+_LONG_NUMBER = re.compile(r"(?<![0-9_])[0-9_]{4000,}")
 
 
 def _line_and_key(text: str, found: re.Match | None) -> tuple[int | None, str]:
@@ -421,7 +424,7 @@ def _deepest_line(text: str) -> tuple[int | None, str]:
     return None, key
 
 
-_TOKEN = re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*|\n|[\[\]{}]|[A-Za-z0-9_.\-]+\s*=')
+_TOKEN = re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*|\n|[\[\]{}]|(?<![A-Za-z0-9_.\-])[A-Za-z0-9_.\-]+\s*=')
 """TOML strings, comments, newlines, brackets and ``key =``: enough to follow nesting and keys."""
 
 

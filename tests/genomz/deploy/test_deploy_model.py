@@ -192,6 +192,7 @@ def check(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     ("components_nested.toml", "process.0.components.0", "components"),
     ("spec_exits.toml", "component.exits.spec", "spec"),
     ("spec_os_exits.toml", "component.osexits.spec", "spec"),
+    ("long_blank_line.toml", "record.mode", "mode ="),
 ])
 def test_check_refuses_a_hostile_file_in_one_line_with_exit_code_2(fixture, key, marker):
     out = check(str(FIXTURES / fixture))
