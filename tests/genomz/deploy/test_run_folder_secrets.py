@@ -10,12 +10,12 @@ from pathlib import Path
 from mcap.reader import make_reader
 
 from genomz.deploy.model import REDACTED, redact
+from tests.genomz.deploy.test_launch import TWO_PROCESSES, write
 from tests.support import ROOT, unique_ns
 
 PASSWORDS = {"robot": "robot-pw-7c1e", "operator": "operator-pw-93ad", "viewer": "viewer-pw-d02b"}
 
 SECURED = """
-namespace = "{ns}"
 [zenoh]
 router = true
 component_user = "robot"
@@ -26,30 +26,13 @@ viewer = "{viewer}"
 [zenoh.acl]
 operator = ["read", "call"]
 viewer = ["read"]
-[[process]]
-name = "probing"
-components = ["probe"]
-[[process]]
-name = "moving"
-components = ["demo"]
-[component.probe]
-spec = "{fixtures}/probe.py"
-[component.demo]
-spec = "components/demo.py"
-params = {{ speed = 1.0 }}
-[mission]
-call = "demo.GotoPosition"
-args = {{ position = 0.2 }}
-timeout_s = 60
 [record]
 path = "session.mcap"
 """
 
 
 def test_a_secured_run_folder_is_private_and_holds_no_password(tmp_path):
-    deployment = tmp_path / "secured.toml"
-    deployment.write_text(SECURED.format(ns=unique_ns("secrets"), fixtures=ROOT / "tests" / "fixtures" / "components",
-                                         **PASSWORDS))
+    deployment = write(tmp_path, "secured.toml", TWO_PROCESSES.format(ns=unique_ns("secrets")) + SECURED.format(**PASSWORDS))
     run_dir = tmp_path / "run"
     out = subprocess.run([sys.executable, "-m", "genomz.cli", "launch", str(deployment), "--run-dir", str(run_dir)],
                          cwd=ROOT, capture_output=True, text=True, timeout=180)
@@ -57,13 +40,13 @@ def test_a_secured_run_folder_is_private_and_holds_no_password(tmp_path):
     assert stat.S_IMODE(run_dir.stat().st_mode) == 0o700
     files = sorted(p for p in run_dir.rglob("*") if p.is_file())
     names = {p.name for p in files}
-    assert {"deployment.toml", "probing.plan.json", "moving.plan.json", "session.mcap"} <= names
+    assert {"deployment.toml", "first.plan.json", "second.plan.json", "session.mcap"} <= names
     assert "zenoh-users.txt" not in names
     for p in files:
         data = p.read_bytes()
         leaked = [user for user, pw in PASSWORDS.items() if pw.encode() in data]
         assert not leaked, f"{p.name} holds the password of {leaked}"
-    for name in ("deployment.toml", "probing.plan.json", "moving.plan.json"):
+    for name in ("deployment.toml", "first.plan.json", "second.plan.json"):
         assert stat.S_IMODE((run_dir / name).stat().st_mode) == 0o600, name
     copy = (run_dir / "deployment.toml").read_text()
     assert copy.count(REDACTED) == 3 and "viewer = [\"read\"]" in copy
