@@ -63,9 +63,11 @@ class LaunchError(RuntimeError):
 
 
 def make_private_dir(path: Path) -> None:
-    """The run folder, created or tightened to 0700: only its owner may list or read it."""
+    """The run folder, 0700: only its owner may list or read it. One that already holds files
+    keeps its mode (``--run-dir .`` must not lock the user's own folder)."""
     path.mkdir(mode=0o700, parents=True, exist_ok=True)
-    path.chmod(0o700)
+    if not any(path.iterdir()):
+        path.chmod(0o700)
 
 
 def cpu_time_s(pid: int) -> float | None:
