@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import importlib
 import importlib.util
 import json
@@ -91,7 +92,7 @@ def probe_components(specs: list[str], base: Path, timeout_s: float = LOAD_TIMEO
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p or os.getcwd() for p in sys.path))
     child = subprocess.Popen([sys.executable, "-m", "genomz.runtime.loader", str(base), *specs],
                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
-                             env=env, start_new_session=True)
+                             env=env, start_new_session=True, preexec_fn=_killed_with_parent)
     timed_out = False
     try:
         out, _ = child.communicate(timeout=timeout_s)
@@ -102,6 +103,13 @@ def probe_components(specs: list[str], base: Path, timeout_s: float = LOAD_TIMEO
     if timed_out:
         out, _ = child.communicate()
     return _refusal(specs, _reports(out), child.returncode, timed_out, timeout_s)
+
+
+def _killed_with_parent() -> None:
+    """In the child, before exec: SIGKILL when the caller dies, killed outright while the child
+    hangs (Linux ``PR_SET_PDEATHSIG``; elsewhere, nothing)."""
+    with contextlib.suppress(OSError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)
 
 
 def _kill_group(child: subprocess.Popen) -> None:
