@@ -6,6 +6,7 @@ component and names the culprit, so that a refused component says what to fix.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from typing import Iterable
 
@@ -29,8 +30,8 @@ def check_component(c: Component) -> None:
         if p.direction not in ("in", "out"):
             raise DeclarationError(f"{c.name}: port {p.name}: direction must be 'in' or 'out', not {p.direction!r}")
     for t in c.tasks:
-        if t.period_s is not None and not t.period_s > 0:
-            raise DeclarationError(f"{c.name}: task {t.name}: period_s must be > 0, got {t.period_s}")
+        if t.period_s is not None and not 0 < t.period_s < math.inf:
+            raise DeclarationError(f"{c.name}: task {t.name}: period_s must be > 0 and finite, got {t.period_s}")
         if t.phase_s and (t.period_s is None or not 0 <= t.phase_s < t.period_s):
             raise DeclarationError(f"{c.name}: task {t.name}: phase_s must be in [0, period_s), got {t.phase_s}")
         if t.cycle is not None and t.period_s is None:

@@ -158,6 +158,7 @@ HOSTILE = [
     ("endpoint_space.toml", "zenoh.listen.0", "listen", "expected endpoints like tcp/127.0.0.1:7447"),
     ("date_value.toml", "component.driven.drivers.motor.since", "since", "a date or time (1979-05-27) is not a value"),
     ("host_out_of_range.toml", "process.0.host", "host", "expected a loopback address 127.x.y.z, got '127.0.0.256'"),
+    ("infinite_period.toml", "component.infinite_period.spec", "spec", "period_s must be > 0 and finite, got inf"),
     ("spec_exits.toml", "component.exits.spec", "spec", "../components/exits_at_import.py called sys.exit(0) while loading"),
     ("spec_interrupts.toml", "component.interrupts.spec", "spec", "cannot load ../components/interrupts_at_import.py: KeyboardInterrupt"),
     ("spec_os_exits.toml", "component.osexits.spec", "spec", "os_exits_at_import.py ended the process loading it (exit code 0)"),
