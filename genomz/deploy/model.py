@@ -12,6 +12,7 @@ import difflib
 import json
 import math
 import re
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -376,8 +377,11 @@ def load(path: str | Path, overrides: list[str] | None = None,
 
 
 def _read(file: Path) -> str:
-    """The file's text: at most :data:`MAX_FILE_BYTES`, UTF-8."""
+    """The file's text: a regular file (a FIFO would block the read for ever), at most
+    :data:`MAX_FILE_BYTES`, UTF-8."""
     try:
+        if not stat.S_ISREG(file.stat().st_mode):
+            raise DeploymentError(str(file), None, "", "not a regular file")
         with open(file, "rb") as f:
             data = f.read(MAX_FILE_BYTES + 1)
     except OSError as e:

@@ -1,5 +1,6 @@
 """genomz check: every refusal names the file, the line and the key; --set overrides."""
 
+import os
 import subprocess
 import sys
 
@@ -239,3 +240,19 @@ def test_a_hostile_override_is_refused_naming_it(override, key, message):
     with pytest.raises(DeploymentError) as e:
         load(ROOT / "deploy" / "demo.toml", [override])
     assert (e.value.file, e.value.key) == ("--set", key) and message in e.value.message, str(e.value)
+
+
+def test_a_fifo_or_a_folder_is_refused_without_reading_it(tmp_path):
+    fifo = tmp_path / "d.toml"
+    os.mkfifo(fifo)
+    out = check(str(fifo), timeout=30)  # reading it would block until a writer came
+    assert (out.returncode, out.stderr) == (2, f"genomz check: {fifo}: not a regular file\n")
+    assert check(str(tmp_path)).stderr == f"genomz check: {tmp_path}: not a regular file\n"
+
+
+def test_a_file_over_one_mebibyte_is_refused_unparsed(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_text('namespace = "t"\n' + "# padding\n" * 110_000)
+    with pytest.raises(DeploymentError) as e:
+        load(big)
+    assert str(e.value) == f"{big}: larger than 1048576 bytes: not a deployment file"
