@@ -11,7 +11,7 @@ from genomz.deploy import model
 from genomz.deploy.model import Deployment, DeploymentError
 from tests.support import ROOT
 
-hypothesis = pytest.importorskip("hypothesis")
+pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, event, given, settings, strategies as st  # noqa: E402
 
 BASE = {

@@ -1,14 +1,13 @@
 """A secured run's folder: 0700, and no file in it holds a password (the copied deployment file
 is redacted, the plan files name the user only, the router's user file is gone once it opened)."""
 
-import os
 import stat
 import subprocess
 import sys
-from pathlib import Path
 
 from mcap.reader import make_reader
 
+from genomz.deploy.launch import make_private_dir
 from genomz.deploy.model import REDACTED, redact
 from tests.genomz.deploy.test_launch import TWO_PROCESSES, write
 from tests.support import ROOT, unique_ns
@@ -62,3 +61,13 @@ def test_redaction_leaves_nothing_of_a_password_or_withholds_the_file():
     assert "s3cret" not in redact(in_a_comment, ["s3cret"])
     assert redact(in_a_comment, ["s3cret"]).startswith("# the deployment file is not copied")
     assert redact(text, []) == text
+
+
+def test_a_new_or_empty_run_folder_is_made_0700_and_a_used_one_keeps_its_mode(tmp_path):
+    new, empty, used = tmp_path / "new", tmp_path / "empty", tmp_path / "used"
+    empty.mkdir(mode=0o755)
+    used.mkdir(mode=0o755)
+    (used / "notes.txt").write_text("the user's own")
+    for folder in (new, empty, used):
+        make_private_dir(folder)
+    assert [stat.S_IMODE(f.stat().st_mode) for f in (new, empty, used)] == [0o700, 0o700, 0o755]
