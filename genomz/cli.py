@@ -32,10 +32,10 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator, Sequence, TextIO
 
 from genomz.client import (
-    Client, ComponentProxy, NoAnswer, PortReader, RemoteError, Request, Sample, connect, remote_error,
+    Client, ComponentProxy, NoAnswer, PortReader, RemoteError, Request, Sample, connect, is_alive, remote_error,
 )
 from genomz.runtime.signals import forward_signals
-from genomz.transport import default_ns
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, default_ns
 
 __all__ = [
     "main", "build_parser", "parse_command", "dispatch", "Console", "UsageError", "VERB_MODULES",
@@ -51,6 +51,8 @@ EXIT_OK, EXIT_THREW, EXIT_USAGE, EXIT_NO_ANSWER = 0, 1, 2, 3
 EXIT_STOPPED = 130
 DEFAULT_TIMEOUT_S = 2.0
 """How long a verb waits for a component to show up before it says nothing answered."""
+RUN_ALIVE_CHECK_S = 0.5
+"""How long ``run`` looks for a component of the same name already alive in its namespace."""
 REPORT_EVERY_S = 1.0
 """How often ``hz`` prints its statistics."""
 WAIT_SLICE_S = 0.25
@@ -415,20 +417,34 @@ def _run(args: argparse.Namespace) -> int:
     from genomz.model import DeclarationError
     from genomz.runtime.host import ComponentHost
     from genomz.runtime.loader import load_component
+    from genomz.transport import open_session
 
     try:
         comp = load_component(args.spec)
     except DeclarationError as e:
         print(f"genomz run: {e}", file=sys.stderr)
         return 2
+    session = open_session()
     try:
-        host = ComponentHost(comp, ns=args.ns, realtime_priority=args.priority)
-    except ValueError as e:
-        print(f"genomz run: --priority: {e}", file=sys.stderr)
-        return 2
+        try:
+            host = ComponentHost(comp, ns=args.ns, realtime_priority=args.priority,
+                                 max_payload_bytes=args.max_payload_bytes, session=session)
+        except ValueError as e:
+            print(f"genomz run: --priority: {e}", file=sys.stderr)
+            return 2
+        if is_alive(session, host.ns, comp.name, RUN_ALIVE_CHECK_S):
+            print(f"genomz run: a component {comp.name!r} is already alive in namespace {host.ns!r}; "
+                  f"stop it, or run this one in another namespace (--ns OTHER)", file=sys.stderr)
+            return 1
+        return _host_until_stopped(host)
+    finally:
+        session.close()
+
+
+def _host_until_stopped(host: "ComponentHost") -> int:
     host.start()
     forward_signals([signal.SIGTERM], lambda _: host.shutdown())  # for the process's life
-    print(f"{comp.name} running in namespace {host.ns}", file=sys.stderr, flush=True)
+    print(f"{host.component.name} running in namespace {host.ns}", file=sys.stderr, flush=True)
     try:
         host.wait()
     except KeyboardInterrupt:
@@ -714,11 +730,24 @@ def _add_port_target(p: argparse.ArgumentParser) -> None:
     _add_timeout(p)
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
 def _add_own_verbs(sub: Any) -> None:
     run = sub.add_parser("run", help="host one component in this process")
     run.add_argument("spec", help="components/demo.py, or a module name such as components.demo")
     run.add_argument("--priority", type=int, metavar="N",
                      help="run the periodic exec tasks on SCHED_FIFO at priority N (1-99)")
+    run.add_argument("--max-payload-bytes", type=_positive_int, default=DEFAULT_MAX_PAYLOAD_BYTES, metavar="N",
+                     help=f"refuse requests and in-port samples larger than N bytes, undecoded "
+                          f"(default {DEFAULT_MAX_PAYLOAD_BYTES})")
     run.set_defaults(func=_run)
 
     ls = sub.add_parser("list", help="live components, their services and ports")

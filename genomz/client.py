@@ -11,8 +11,9 @@
         s = demo.port("Mobile").read()
 
 Remote exceptions raise :class:`RemoteError` (``.name``, ``.detail``); a component that does
-not answer raises :class:`NoAnswer`, whose message says plainly that it is not running or
-that access is denied (an ACL denial looks exactly like silence).
+not answer raises :class:`NoAnswer`, whose message says plainly that it is not running, or, when
+its liveliness token is seen, that it is alive but did not answer (an ACL denial looks exactly
+like silence).
 """
 
 from __future__ import annotations
@@ -34,10 +35,12 @@ from genomz.types import decode, encode
 
 __all__ = [
     "connect", "Client", "ComponentProxy", "Request", "PortReader", "RemoteError", "Interrupted",
-    "BadInput", "NoAnswer", "Sample",
+    "BadInput", "NoAnswer", "Sample", "is_alive",
 ]
 
 CALL_TIMEOUT_S = 10.0
+ALIVE_CHECK_S = 1.0
+"""How long a client looks for a silent component's liveliness token before saying why it is silent."""
 WAIT_SLICE_S = 2.0
 """A wait is a series of held queries of this length, so a dead component is noticed."""
 
@@ -70,6 +73,18 @@ _SUBCLASSES = {"genomz::interrupted": Interrupted, "genomz::bad_input": BadInput
 def remote_error(exception: dict) -> RemoteError:
     name = str(exception.get("name", "genomz::unknown"))
     return _SUBCLASSES.get(name, RemoteError)(name, exception.get("detail") or {})
+
+
+def is_alive(session: zenoh.Session, ns: str, name: str, timeout_s: float) -> bool:
+    """Whether component ``name``'s liveliness token is seen within ``timeout_s`` (a fresh
+    session hears of the others' tokens over a while: a subscriber with history waits for it)."""
+    alive = threading.Event()
+    sub = session.liveliness().declare_subscriber(
+        alive_key(ns, name), lambda s: alive.set() if s.kind == zenoh.SampleKind.PUT else None, history=True)
+    try:
+        return alive.wait(timeout_s)
+    finally:
+        sub.undeclare()
 
 
 def connect(ns: str | None = None, settings: ZenohSettings | None = None) -> "Client":
@@ -112,21 +127,14 @@ class Client:
 
     def wait_alive(self, name: str, timeout: float = 5.0) -> None:
         """Block until component ``name`` is alive, or raise :class:`NoAnswer`."""
-        alive = threading.Event()
-        sub = self.session.liveliness().declare_subscriber(
-            alive_key(self.ns, name), lambda s: alive.set() if s.kind == zenoh.SampleKind.PUT else None,
-            history=True)
-        try:
-            if not alive.wait(timeout):
-                raise NoAnswer(self._no_component(name))
-        finally:
-            sub.undeclare()
+        if not is_alive(self.session, self.ns, name, timeout):
+            raise NoAnswer(self._no_component(name))
 
     def interface(self, name: str, timeout: float = 2.0) -> dict:
         for reply in self.session.get(interface_key(self.ns, name), timeout=timeout):
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())
-        raise NoAnswer(self._no_component(name))
+        raise NoAnswer(self._silent(name, "its interface query"))
 
     def component(self, name: str, timeout: float = 5.0) -> "ComponentProxy":
         """A proxy of ``name``, once it is alive (waits up to ``timeout`` seconds)."""
@@ -135,6 +143,14 @@ class Client:
 
     def _no_component(self, name: str) -> str:
         return f"no component {name!r} in namespace {self.ns!r} (not running, or access denied)"
+
+    def _silent(self, name: str, what: str) -> str:
+        """Why component ``name`` did not answer ``what``: gone, or alive and silent (a router's
+        access control drops a denied query without a word)."""
+        if is_alive(self.session, self.ns, name, ALIVE_CHECK_S):
+            return (f"component {name!r} in namespace {self.ns!r} is alive but did not answer {what} "
+                    f"(access denied?)")
+        return self._no_component(name)
 
     def _register(self, reader: "PortReader") -> None:
         self._readers.append(reader)
@@ -183,17 +199,19 @@ class ComponentProxy:
         return _outputs(first)
 
     def _request(self, service: str, inputs: dict, timeout: float) -> dict:
-        payload = encode({"input": inputs})
-        return self._query(request_key(self._client.ns, self.name, service), payload, timeout)
+        payload = encode({"input": inputs})  # always a map with its input map, even an empty one
+        return self._query(request_key(self._client.ns, self.name, service), payload, timeout, service)
 
-    def _query(self, key: str, payload: bytes | None, timeout: float, parameters: str = "") -> dict:
+    def _query(self, key: str, payload: bytes | None, timeout: float, what: str,
+               parameters: str = "") -> dict:
+        """The first reply to a query on ``key`` (``what`` names it in a :class:`NoAnswer`)."""
         selector = f"{key}?{parameters}" if parameters else key
         for reply in self._client.session.get(selector, payload=payload, timeout=timeout,
                                               congestion_control=RELIABLE, express=True):
             ok = reply.ok  # one conversion: each read of it builds a new object
             if ok is not None:
                 return decode(ok.payload.to_bytes())
-        raise NoAnswer(self._client._no_component(self.name))
+        raise NoAnswer(self._client._silent(self.name, what))
 
     def request(self, rq_id: int) -> "Request":
         """A handle on an activity by id, for instance one started by another client."""
@@ -238,7 +256,7 @@ class Request:
     def poll(self) -> dict:
         """The latest status reply: ``status``, and ``state``/``elapsed_s`` while running."""
         if self._final is None:
-            self._update(self._proxy._query(self._key(), None, CALL_TIMEOUT_S))
+            self._update(self._proxy._query(self._key(), None, CALL_TIMEOUT_S, self._what()))
         return self.last
 
     def wait(self, timeout: float | None = None,
@@ -251,7 +269,7 @@ class Request:
             if remaining <= 0:
                 raise TimeoutError(f"{self._proxy.name} activity {self.id} still {self.last.get('status')} "
                                    f"after {timeout} s")
-            reply = self._proxy._query(self._key(), None, remaining + 1.0, f"wait={remaining:.3f}")
+            reply = self._proxy._query(self._key(), None, remaining + 1.0, self._what(), f"wait={remaining:.3f}")
             self._update(reply)
             if self._final is None and on_progress:
                 on_progress(self.last)
@@ -262,6 +280,9 @@ class Request:
 
     def _key(self) -> str:
         return result_key(self._proxy._client.ns, self._proxy.name, self.id)
+
+    def _what(self) -> str:
+        return f"the status query of activity {self.id}"
 
     def _update(self, reply: dict) -> None:
         self.last = reply

@@ -259,7 +259,7 @@ class Enum(Type):
 
         def check(value: Any) -> str:
             if value not in values:
-                raise ValidationError("", f"expected one of {', '.join(values)}, got {value!r}")
+                raise ValidationError("", f"expected one of {', '.join(values)}, got {_shown(value)}")
             return value
         return check
 
@@ -367,7 +367,7 @@ class Struct(Type):
                 raise ValidationError("", f"expected a struct {{{names}}}, got {_kind(value)}")
             if not known.issuperset(value):
                 extra = next(k for k in value if k not in known)
-                raise _FieldError(str(extra), f"unknown field (known: {names or 'none'})")
+                raise _FieldError(_excerpt(str(extra)), f"unknown field (known: {names or 'none'})")
             out = {}
             for name, check_member, fresh_default, described in members:
                 if name in value:
@@ -571,6 +571,19 @@ def _as_sequence(value: Any) -> Sequence:
     return value
 
 
+def _excerpt(value: Any) -> str:
+    """:func:`genomz.transport.excerpt`, imported here because the transport imports this module."""
+    from genomz.transport import excerpt
+
+    return excerpt(value)
+
+
+def _shown(value: Any) -> str:
+    """A refused value in a reason: a string quoted, anything else as it prints; an excerpt
+    either way, so that a reason never repeats a large value."""
+    return repr(_excerpt(value)) if isinstance(value, str) else _excerpt(value)
+
+
 def _kind(v: Any) -> str:
     if v is None:
         return "null"
@@ -579,7 +592,7 @@ def _kind(v: Any) -> str:
     if isinstance(v, (int, float)):
         return f"a number ({v})"
     if isinstance(v, str):
-        return f"a string ({v!r})"
+        return f"a string ({_shown(v)})"
     if isinstance(v, Mapping):
         return "a struct"
     if isinstance(v, Sequence):

@@ -1,15 +1,16 @@
 """Hosting one component: the control context, its exec tasks, ports and standard services.
 
-The control context answers requests on ``<ns>/<comp>/rq/<service>`` (DESIGN §2): it decodes and
-validates the input, runs attributes and functions at once, and hands activities to their task
-with a fresh id ("sent"). Final replies are kept by id for :attr:`RESULT_RETENTION_S` so that
-any client, including one that was not there when the request was made, can fetch them.
+The control context answers requests on ``<ns>/<comp>/rq/<service>`` (DESIGN §2): it checks
+the request's size, decodes and validates the input, runs attributes and functions at once, and
+hands activities to their task with a fresh id ("sent"). Final replies are kept by id for
+:data:`RESULT_RETENTION_S`, at most :data:`MAX_RESULTS` of them, so that any client, including
+one that was not there when the request was made, can fetch them.
 """
 
 from __future__ import annotations
 
-import itertools
 import json
+import re
 import sys
 import threading
 import time
@@ -31,8 +32,8 @@ from genomz.runtime.ports import InPort, OutPort
 from genomz.runtime.scheduling import check_priority
 from genomz.runtime.task import ExecTask
 from genomz.transport import (
-    DEFAULT_MAX_PAYLOAD_BYTES, RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session, pack_sample,
-    request_key, trace_key,
+    DEFAULT_MAX_PAYLOAD_BYTES, RELIABLE, ZenohSettings, alive_key, default_ns, excerpt, interface_key, open_session,
+    pack_sample, request_key, result_key, trace_key,
 )
 from genomz.types import Struct, ValidationError, decode, encode
 
@@ -40,7 +41,17 @@ __all__ = ["ComponentHost"]
 
 RESULT_RETENTION_S = 600.0
 """How long a finished activity's reply stays retrievable by id."""
-MAX_RESULTS = 1000
+MAX_RESULTS = 10_000
+"""At most this many finished activities' replies are kept, the oldest finished evicted first:
+a bound on memory (a few MB for small outputs) that ten minutes of normal use never reaches."""
+MAX_RESULT_WAIT_S = 60.0
+"""The longest a result query may ask to be held (``wait=S``); clients ask for a few seconds."""
+MAX_HELD_RESULT_QUERIES = 1000
+"""At most this many result queries are held at once; beyond, they are answered at once."""
+_ID_TEXT = re.compile(r"-?[0-9]{1,19}")
+"""An integer as a result key's last chunk may hold one; ids themselves are positive."""
+_ID_END = 2**63
+REQUEST_SHAPE = "a request is a map {input: {...}}"
 INTERRUPT_WAIT_S = 5.0
 """How long a function or abort waits for the activities it interrupted to end."""
 HOUSEKEEPING_PERIOD_S = 0.5
@@ -92,10 +103,14 @@ class ComponentHost:
         self._log = log or (lambda msg: print(f"[{component.name}] {msg}", file=sys.stderr, flush=True))
         self.interface = component.interface()
         self.stopped = threading.Event()
-        self._ids_counter = itertools.count(1)
+        self._last_id = 0
+        """The last activity id given; ids count up from 1."""
         self._lock = threading.RLock()
         self._instances: dict[int, ActivityInstance] = {}
-        self._finished_at: dict[int, float] = {}
+        """Activities not yet finished (and, for a moment, those just finished)."""
+        self._results: dict[int, tuple[float, dict]] = {}
+        """Finished activities' final replies by id, with their monotonic finishing time, in
+        finishing order."""
         self._waiters: dict[int, list[tuple[zenoh.Query, float]]] = {}
         self._shutdown_lock = threading.Lock()
         self._started = False
@@ -221,37 +236,50 @@ class ComponentHost:
 
     # -- requests ------------------------------------------------------------------------
     def _on_request(self, name: str) -> Callable[[zenoh.Query], None]:
+        """The callback of service ``name``'s queryable: it answers its own exact key only.
+
+        A query for a wildcard (``<ns>/**``, ``<ns>/demo/rq/*``) reaches every service queryable
+        it matches, ``kill`` included; it gets silence, not a typed error: an exploration of a
+        namespace is not a request to every service in it, and a reply from each service of each
+        component would bury what it is after (ports, interfaces) under errors that all say the
+        same thing. A client learns the services from ``@interface`` and calls them by name.
+        """
+        own_key = request_key(self.ns, self.component.name, name)
+
         def on_request(query: zenoh.Query) -> None:
+            if str(query.key_expr) != own_key:
+                query.drop()
+                return
             try:
-                zbytes = query.payload  # one conversion: each read of it builds a new object
-                payload = zbytes.to_bytes() if zbytes is not None else b""
-                reply = self.handle(name, payload)
+                received = self._receive(query.payload)  # one read: each builds a new object
+                reply = received.refusal or self._carry_out(name, received.inputs)
                 if self._wants_trace(name):
-                    self._trace(name, payload, reply)
+                    self._trace(name, received.shown, reply)
             except Exception as e:  # never let a request kill the control context
-                reply = exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}")
-                self._log(f"request {name}: {type(e).__name__}: {e}")
+                reply = exception_reply("genomz::internal", what=excerpt(f"{type(e).__name__}: {e}"))
+                self._log(f"request {name}: {type(e).__name__}: {excerpt(e)}")
             self._reply(query, reply)
         return on_request
 
     def _on_result_query(self, query: zenoh.Query) -> None:
-        rq_id = str(query.key_expr).rsplit("/", 1)[1]
+        """Answer ``rq/@result/<id>``; a wildcard is not an id, and gets silence as a wildcard
+        request does (:meth:`_on_request`)."""
+        key, prefix = str(query.key_expr), result_key(self.ns, self.component.name, "")
+        rq_id_text = key[len(prefix):]
+        if not key.startswith(prefix) or "*" in rq_id_text:  # '*', '**' and '$*' are wildcards
+            query.drop()
+            return
         try:
-            self._answer_result(query, rq_id)  # replies now, or holds the query until the end
+            self._answer_result(query, rq_id_text)  # replies now, or holds the query until the end
         except Exception as e:
-            self._log(f"result query {rq_id}: {type(e).__name__}: {e}")
-            self._reply(query, exception_reply("genomz::internal", what=f"{type(e).__name__}: {e}"))
+            self._log(f"result query {excerpt(rq_id_text)}: {type(e).__name__}: {excerpt(e)}")
+            self._reply(query, exception_reply("genomz::internal", what=excerpt(f"{type(e).__name__}: {e}")))
 
-    def _trace(self, service: str, payload: bytes, reply: dict) -> None:
+    def _trace(self, service: str, shown: Any, reply: dict) -> None:
         """Tell recorders, if any listen or tap, what was asked and answered."""
-        now = self.clock.now_s()
-        try:
-            message = decode(payload) if payload else {}
-        except ValueError:
-            message = {"raw": payload}
         self._trace_seq[service] += 1
-        self._publish_trace(service, pack_sample(now, self._trace_seq[service], {
-            "event": "request", "input": message.get("input", message) if isinstance(message, dict) else message}))
+        self._publish_trace(service, pack_sample(self.clock.now_s(), self._trace_seq[service],
+                                                 {"event": "request", "input": shown}))
         self._trace_reply(service, reply.get("id"), reply)
 
     def _on_matching(self, service: str) -> Callable[[zenoh.MatchingStatus], None]:
@@ -285,18 +313,35 @@ class ComponentHost:
 
     def handle(self, service_name: str, payload: bytes) -> dict:
         """Carry out one request; the first (or only) reply."""
+        received = self._receive(zenoh.ZBytes(payload))
+        return received.refusal or self._carry_out(service_name, received.inputs)
+
+    def _receive(self, payload: zenoh.ZBytes | None) -> "_Received":
+        """A request's input map, or why it is refused: by size first (``len`` of the ZBytes,
+        before it is copied or decoded), then as MessagePack, then by shape."""
+        size_bytes = len(payload) if payload is not None else 0
+        if size_bytes == 0:
+            return _Received.refused(None, exception_reply("genomz::bad_input", field="",
+                                                           reason=f"empty payload: {REQUEST_SHAPE}"))
+        if size_bytes > self.max_payload_bytes:
+            return _Received.refused({"size_bytes": size_bytes}, exception_reply(
+                "genomz::too_large", size_bytes=size_bytes, max_bytes=self.max_payload_bytes))
+        data = payload.to_bytes()
+        try:
+            message = decode(data)
+        except ValueError as e:
+            return _Received.refused({"raw": excerpt(data)},
+                                     exception_reply("genomz::bad_input", field="", reason=excerpt(str(e))))
+        if not (isinstance(message, dict) and message.keys() == {"input"} and isinstance(message["input"], dict)):
+            return _Received.refused({"raw": excerpt(message)},
+                                     exception_reply("genomz::bad_input", field="", reason=REQUEST_SHAPE))
+        return _Received(message["input"], message["input"], None)
+
+    def _carry_out(self, service_name: str, given: dict) -> dict:
+        """Validate a well-formed request's input and run its service."""
         plan = self._plans.get(service_name)
         if plan is None:
-            return exception_reply("genomz::unknown_service", service=service_name,
-                                   known=list(self._plans))
-        try:
-            message = decode(payload) if payload else {}
-        except ValueError as e:
-            return exception_reply("genomz::bad_input", field="", reason=str(e))
-        given = message.get("input", {}) if isinstance(message, dict) else None
-        if not isinstance(given, dict):
-            return exception_reply("genomz::bad_input", field="",
-                                   reason="a request is a map {input: {...}}")
+            return exception_reply("genomz::unknown_service", service=service_name, known=list(self._plans))
         try:
             inputs = plan.inputs.validate(given, "")
         except ValidationError as e:
@@ -343,7 +388,7 @@ class ComponentHost:
         s = plan.service
         assert isinstance(s, Activity)
         with self._lock:
-            rq_id = next(self._ids_counter)
+            self._last_id = rq_id = self._last_id + 1
             inst = ActivityInstance(rq_id, s, inputs, plan.states,
                                     lambda t: self._qualify(s, t), self.clock.now_s(), plan.outputs)
             inst.waiting_for = set(self._interrupt(s, wait=False))
@@ -390,8 +435,9 @@ class ComponentHost:
     def _abort(self, id: int) -> dict:
         with self._lock:
             inst = self._instances.get(id)
+            kept = id in self._results
         if inst is None:
-            return exception_reply("genomz::unknown_activity", id=id)
+            return done_reply({}) if kept else self._unknown_activity(id)
         inst.interrupt(by="abort_activity")
         inst.finished.wait(INTERRUPT_WAIT_S)
         return done_reply({})
@@ -408,38 +454,62 @@ class ComponentHost:
     # -- results ---------------------------------------------------------------------------
     def _answer_result(self, query: zenoh.Query, rq_id_text: str) -> bool:
         """Reply with an activity's status; True when the query is held for later."""
-        try:
-            rq_id = int(rq_id_text)
-        except ValueError:
-            self._reply(query, exception_reply("genomz::bad_input", field="id", reason="not an integer"))
+        rq_id = _activity_id(rq_id_text)
+        if rq_id is None:
+            self._reply(query, exception_reply("genomz::bad_input", field="id",
+                                               reason=f"expected an integer of 64 bits, got {excerpt(rq_id_text)!r}"))
             return False
-        try:
-            wait_s = float(query.parameters.get("wait") or 0.0)
-        except ValueError:
-            wait_s = 0.0
+        wait_s = _held_for_s(query.parameters.get("wait"))
+        if wait_s is None:
+            self._reply(query, exception_reply("genomz::bad_input", field="wait",
+                                               reason=f"expected seconds in [0, {MAX_RESULT_WAIT_S:g}]"))
+            return False
         with self._lock:
             inst = self._instances.get(rq_id)
-            if inst is not None and not inst.finished.is_set() and wait_s > 0:
+            if inst is not None and not inst.finished.is_set() and wait_s > 0 and self._may_hold():
                 self._waiters.setdefault(rq_id, []).append((query, time.monotonic() + wait_s))
                 return True
         self._reply(query, self._status(rq_id))
         return False
 
+    def _may_hold(self) -> bool:
+        """Whether one more result query may be held (the caller holds the lock)."""
+        return sum(map(len, self._waiters.values())) < MAX_HELD_RESULT_QUERIES
+
     def _status(self, rq_id: int) -> dict:
         with self._lock:
             inst = self._instances.get(rq_id)
-        if inst is None:
-            return exception_reply("genomz::unknown_activity", id=rq_id)
-        return inst.status_reply(self.clock.now_s())
+            kept = self._results.get(rq_id)
+        if inst is not None:
+            return inst.status_reply(self.clock.now_s())
+        return kept[1] if kept is not None else self._unknown_activity(rq_id)
+
+    def _unknown_activity(self, rq_id: int) -> dict:
+        """``unknown_activity``, saying whether the id was given and its result since evicted, or
+        never given: ids count up from 1, and only finished activities' results are evicted."""
+        with self._lock:
+            last_id = self._last_id
+        evicted = 0 < rq_id <= last_id
+        reason = (f"evicted (results are kept {RESULT_RETENTION_S:g} s, at most {MAX_RESULTS})" if evicted
+                  else f"never given (ids go from 1 to {last_id} so far)")
+        return exception_reply("genomz::unknown_activity", id=rq_id, evicted=evicted, reason=reason)
 
     def _on_finished(self, inst: ActivityInstance) -> None:
-        with self._lock:
-            self._finished_at[inst.id] = time.monotonic()
-            waiters = self._waiters.pop(inst.id, [])
+        """Keep the final reply alone (not the instance) by id, in finishing order."""
         reply = inst.status_reply(self.clock.now_s())
+        with self._lock:
+            self._results[inst.id] = (time.monotonic(), reply)
+            self._instances.pop(inst.id, None)
+            if len(self._results) > MAX_RESULTS:
+                self._evict_oldest_result()
+            waiters = self._waiters.pop(inst.id, [])
         self._trace_reply(inst.name, inst.id, reply)
         for query, _ in waiters:
             self._reply(query, reply)
+
+    def _evict_oldest_result(self) -> None:
+        """Forget the reply that finished first (the caller holds the lock)."""
+        del self._results[next(iter(self._results))]
 
     def _release_all_waiters(self) -> None:
         with self._lock:
@@ -474,14 +544,11 @@ class ComponentHost:
             self._reply(q, self._status(rq_id))
 
     def _prune_results(self) -> None:
-        now = time.monotonic()
+        """Forget the replies kept longer than RESULT_RETENTION_S (the oldest come first)."""
+        oldest_kept_s = time.monotonic() - RESULT_RETENTION_S
         with self._lock:
-            done = sorted(self._finished_at.items(), key=lambda kv: kv[1])
-            excess = max(0, len(done) - MAX_RESULTS)
-            for i, (rq_id, t) in enumerate(done):
-                if i < excess or now - t > RESULT_RETENTION_S:
-                    self._instances.pop(rq_id, None)
-                    self._finished_at.pop(rq_id, None)
+            while self._results and next(iter(self._results.values()))[0] < oldest_kept_s:
+                self._evict_oldest_result()
 
     def _publish_state(self) -> None:
         with self._lock:
@@ -508,6 +575,40 @@ class ComponentHost:
             return None
         return CodelCaller(codel, self.ids, self.ports, self.clock, f"{self.component.name}: {label}",
                            self.drivers)
+
+
+def _activity_id(text: str) -> int | None:
+    """The id of a result key (a signed integer of 64 bits at most), or None."""
+    if not _ID_TEXT.fullmatch(text):
+        return None
+    rq_id = int(text)
+    return rq_id if -_ID_END <= rq_id < _ID_END else None
+
+
+def _held_for_s(text: str | None) -> float | None:
+    """A result query's ``wait=S`` as seconds in [0, MAX_RESULT_WAIT_S] (0 when absent), or
+    None when it is not such a number (NaN and infinities included)."""
+    if not text:
+        return 0.0
+    try:
+        wait_s = float(text)
+    except ValueError:
+        return None
+    return wait_s if 0.0 <= wait_s <= MAX_RESULT_WAIT_S else None
+
+
+@dataclass(frozen=True)
+class _Received:
+    """A request as received: its input map when well-formed, else the reply that refuses it."""
+
+    inputs: dict | None
+    shown: Any
+    """What a trace shows of it: the input, or a bounded description of a refused payload."""
+    refusal: dict | None
+
+    @classmethod
+    def refused(cls, shown: Any, reply: dict) -> "_Received":
+        return cls(None, shown, reply)
 
 
 @dataclass(frozen=True)
