@@ -463,9 +463,11 @@ def test_secured_operator_calls_viewer_and_anonymous_are_refused(tmp_path):
         viewer_read = as_user("viewer", "viewer-secret", "echo", "demo/Mobile", "--once")
         assert viewer_read.returncode == 0 and "position" in viewer_read.stdout
         viewer_call = as_user("viewer", "viewer-secret", "call", "demo.GetSpeed")
-        assert viewer_call.returncode == 3 and "not running, or access denied" in viewer_call.stderr
+        assert viewer_call.returncode == 3  # the router drops a denied query: silence, from a live component
+        assert "component 'demo' in namespace 'secured' is alive but did not answer GetSpeed (access denied?)" \
+            in viewer_call.stderr
         viewer_write = as_user("viewer", "viewer-secret", "call", "demo.SetSpeed", "speed=0.9")
-        assert viewer_write.returncode == 3
+        assert viewer_write.returncode == 3 and "alive but did not answer SetSpeed" in viewer_write.stderr
         anonymous = as_user(None, "", "call", "demo.GetSpeed")
         assert anonymous.returncode == 3 and "not running, or access denied" in anonymous.stderr
         wrong = as_user("operator", "guess", "call", "demo.GetSpeed")
