@@ -9,6 +9,7 @@ one that was not there when the request was made, can fetch them.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import re
 import sys
@@ -112,6 +113,9 @@ class ComponentHost:
         """Finished activities' final replies by id, with their monotonic finishing time, in
         finishing order."""
         self._waiters: dict[int, list[tuple[zenoh.Query, float]]] = {}
+        self._refused_large = threading.Event()
+        """A request was refused by its size since the last housekeeping: zenoh reassembled it
+        in buffers since freed, which the allocator keeps unless told to give them back."""
         self._shutdown_lock = threading.Lock()
         self._started = False
 
@@ -324,6 +328,7 @@ class ComponentHost:
             return _Received.refused(None, exception_reply("genomz::bad_input", field="",
                                                            reason=f"empty payload: {REQUEST_SHAPE}"))
         if size_bytes > self.max_payload_bytes:
+            self._refused_large.set()
             return _Received.refused({"size_bytes": size_bytes}, exception_reply(
                 "genomz::too_large", size_bytes=size_bytes, max_bytes=self.max_payload_bytes))
         data = payload.to_bytes()
@@ -524,6 +529,9 @@ class ComponentHost:
             try:
                 self._expire_waiters()
                 self._prune_results()
+                if self._refused_large.is_set():
+                    self._refused_large.clear()
+                    _release_freed_memory()
                 self._publish_state()
             except Exception as e:  # housekeeping must outlive a transient transport error
                 if not self.stopped.is_set():
@@ -575,6 +583,17 @@ class ComponentHost:
             return None
         return CodelCaller(codel, self.ids, self.ports, self.clock, f"{self.component.name}: {label}",
                            self.drivers)
+
+
+def _release_freed_memory() -> None:
+    """Give the memory freed in the process's heaps back to the system (glibc's malloc_trim;
+    nothing elsewhere): after a 50 MB request, the allocator would otherwise keep its 50 MB."""
+    trim = getattr(_LIBC, "malloc_trim", None)
+    if trim is not None:
+        trim(0)
+
+
+_LIBC = ctypes.CDLL(None)
 
 
 def _activity_id(text: str) -> int | None:
