@@ -108,7 +108,8 @@ def test_every_fuzzed_request_gets_one_valid_or_typed_reply_and_the_component_is
     assert d.GetSpeed() == expected
     position = d.port("Mobile").read().value["position"]
     assert math.isfinite(position) and -10.0 <= position <= 10.0
-    assert motion_skipped(d) - skipped_before <= MAX_SKIPPED_PERIODS
+    skipped = motion_skipped(d) - skipped_before
+    assert skipped <= MAX_SKIPPED_PERIODS, f"{skipped} periods skipped during the fuzzing"
     assert sum(outcomes.values()) >= 1000
     assert {"done", "sent", "genomz::bad_input", "genomz::too_large"} <= set(outcomes), outcomes
 

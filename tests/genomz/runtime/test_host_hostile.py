@@ -15,7 +15,7 @@ import genomz
 from genomz.runtime import host as host_module
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
-from genomz.transport import open_session, request_key, result_key, trace_key
+from genomz.transport import request_key, result_key, trace_key
 from tests.support import DEMO, ROOT, hosted, unique_ns, wait_for
 
 
@@ -186,7 +186,7 @@ def local_demo():
     host = ComponentHost(load_component(DEMO, ROOT), ns=ns, log=lambda _: None).start()
     client = genomz.connect(ns=ns)
     try:
-        yield client.component("demo", timeout=15)
+        yield client, client.component("demo", timeout=15)
     finally:
         client.close()
         host.shutdown()
@@ -195,7 +195,7 @@ def local_demo():
 def test_results_are_evicted_oldest_first_by_count_and_age_and_say_so(local_demo, monkeypatch):
     monkeypatch.setattr(host_module, "MAX_RESULTS", 3)
     monkeypatch.setattr(host_module, "RESULT_RETENTION_S", 3.0)
-    d = local_demo
+    _, d = local_demo
     finished = [d.MoveDistance(distance=0.0).id for _ in range(5)]
     for rq_id in finished[:2]:
         assert error_of(d.request(rq_id).poll()) == (
@@ -208,20 +208,19 @@ def test_results_are_evicted_oldest_first_by_count_and_age_and_say_so(local_demo
 
 def test_held_result_queries_are_bounded_those_beyond_are_answered_at_once(local_demo, monkeypatch):
     monkeypatch.setattr(host_module, "MAX_HELD_RESULT_QUERIES", 3)
-    d = local_demo
+    client, d = local_demo
     d.SetSpeed(speed=0.1)
     rq = d.MoveDistance(distance=5.0, wait=False)
     answered: list[dict] = []
-    session = open_session()
     try:
         def ask() -> None:
-            for r in session.get(f"{rq._key()}?wait=30", timeout=60):
+            for r in client.session.get(f"{rq._key()}?wait=30", timeout=60):
                 if r.ok is not None:
                     answered.append(msgpack.unpackb(r.ok.payload.to_bytes()))
         threads = [threading.Thread(target=ask) for _ in range(6)]
         for t in threads:
             t.start()
-        assert wait_for(lambda: len(answered) == 3, 20)
+        assert wait_for(lambda: len(answered) == 3, 20), answered
         assert {a["status"] for a in answered} <= {"sent", "running"}
         rq.abort()
         for t in threads:
@@ -229,7 +228,6 @@ def test_held_result_queries_are_bounded_those_beyond_are_answered_at_once(local
         assert len(answered) == 6 and answered[-1]["exception"]["name"] == "genomz::interrupted"
     finally:
         rq.abort()
-        session.close()
 
 
 def test_a_second_run_of_a_live_name_is_refused_and_the_first_goes_on(demo):
