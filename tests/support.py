@@ -93,3 +93,11 @@ def hosted(spec: str, name: str, ns: str,
         client.close()
         if proc.stdout:
             proc.stdout.close()
+
+
+def skipped_periods(proxy: genomz.ComponentProxy, task: str) -> int:
+    """Task ``task``'s skipped periods, from a genom_state sample newer than the call."""
+    reader = proxy.port("genom_state")
+    first = reader.read().seq
+    assert wait_for(lambda: reader.read().seq > first, 10)
+    return next(t for t in reader.read().value["tasks"] if t["name"] == task)["skipped"]

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from genomz.runtime.loader import load_component
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, request_key, result_key
-from tests.support import DEMO, ROOT, hosted, unique_ns, wait_for
+from tests.support import DEMO, ROOT, hosted, skipped_periods, unique_ns
 
 SERVICES = [s.name for s in load_component(DEMO, ROOT).services if s.name != "kill"]
 """The demo's services, kill aside: a well-formed kill request would rightly end the component."""
@@ -72,14 +72,6 @@ def one_reply(session: zenoh.Session, selector: str, payload: bytes | None = Non
     return reply
 
 
-def motion_skipped(proxy) -> int:
-    """The motion task's skipped periods, from a genom_state sample newer than the call."""
-    reader = proxy.port("genom_state")
-    first = reader.read().seq
-    assert wait_for(lambda: reader.read().seq > first, 10)
-    return next(t for t in reader.read().value["tasks"] if t["name"] == "motion")["skipped"]
-
-
 @pytest.fixture(scope="module")
 def demo():
     with hosted(DEMO, "demo", unique_ns("fuzz")) as (client, proxy, proc):
@@ -91,7 +83,7 @@ def test_every_fuzzed_request_gets_one_valid_or_typed_reply_and_the_component_is
     d.SetSpeed(speed=0.25)
     expected = {"speed": 0.25}
     outcomes: dict[str, int] = {}
-    skipped_before = motion_skipped(d)
+    skipped_before = skipped_periods(d, "motion")
 
     @FUZZ
     @given(service=st.sampled_from(SERVICES), payload=requests)
@@ -108,7 +100,7 @@ def test_every_fuzzed_request_gets_one_valid_or_typed_reply_and_the_component_is
     assert d.GetSpeed() == expected
     position = d.port("Mobile").read().value["position"]
     assert math.isfinite(position) and -10.0 <= position <= 10.0
-    skipped = motion_skipped(d) - skipped_before
+    skipped = skipped_periods(d, "motion") - skipped_before
     assert skipped <= MAX_SKIPPED_PERIODS, f"{skipped} periods skipped during the fuzzing"
     assert sum(outcomes.values()) >= 1000
     assert {"done", "sent", "genomz::bad_input", "genomz::too_large"} <= set(outcomes), outcomes

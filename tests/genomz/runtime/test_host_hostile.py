@@ -16,7 +16,7 @@ from genomz.runtime import host as host_module
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
 from genomz.transport import request_key, result_key, trace_key
-from tests.support import DEMO, ROOT, hosted, unique_ns, wait_for
+from tests.support import DEMO, ROOT, hosted, skipped_periods, unique_ns, wait_for
 
 
 def replies(session: zenoh.Session, selector: str, payload: bytes | None = None,
@@ -40,14 +40,6 @@ def answer(session: zenoh.Session, key: str, payload: bytes | None = None, timeo
 def error_of(reply: dict) -> tuple[str, dict]:
     assert reply["status"] == "error", reply
     return reply["exception"]["name"], reply["exception"]["detail"]
-
-
-def motion_skipped(d: genomz.ComponentProxy) -> int:
-    """The motion task's skipped periods, from a genom_state sample newer than the call."""
-    reader = d.port("genom_state")
-    first = reader.read().seq
-    assert wait_for(lambda: reader.read().seq > first, 10)
-    return next(t for t in reader.read().value["tasks"] if t["name"] == "motion")["skipped"]
 
 
 @pytest.fixture(scope="module")
@@ -121,9 +113,9 @@ def test_a_request_over_the_bound_is_refused_by_its_size():
 def test_a_50_mb_request_neither_stalls_the_task_nor_comes_back_whole(demo):
     client, d, _ = demo
     payload = msgpack.packb({"input": {"speed": "x" * 50_000_000}})
-    before = motion_skipped(d)
+    before = skipped_periods(d, "motion")
     reply, size_bytes = answer(client.session, request_key(client.ns, "demo", "SetSpeed"), payload, 60)
-    after = motion_skipped(d)
+    after = skipped_periods(d, "motion")
     assert error_of(reply) == ("genomz::too_large", {"size_bytes": len(payload), "max_bytes": 1 << 20})
     assert size_bytes < 200
     assert after - before <= 20, after - before  # decoding it skipped ~100 periods of 10 ms
@@ -198,8 +190,8 @@ def test_results_are_evicted_oldest_first_by_count_and_age_and_say_so(local_demo
     _, d = local_demo
     finished = [d.MoveDistance(distance=0.0).id for _ in range(5)]
     for rq_id in finished[:2]:
-        assert error_of(d.request(rq_id).poll()) == (
-            "genomz::unknown_activity", {"id": rq_id, "evicted": True, "reason": "evicted (results are kept 3 s, at most 3)"})
+        assert error_of(d.request(rq_id).poll()) == ("genomz::unknown_activity", {
+            "id": rq_id, "evicted": True, "reason": "evicted (results are kept 3 s, at most 3)"})
     assert [d.request(rq_id).poll()["status"] for rq_id in finished[2:]] == ["done"] * 3
     assert error_of(d.request(finished[-1] + 1).poll())[1] == {
         "id": finished[-1] + 1, "evicted": False, "reason": f"never given (ids go from 1 to {finished[-1]} so far)"}
