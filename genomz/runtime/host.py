@@ -279,7 +279,7 @@ class ComponentHost:
             self._log(f"result query {excerpt(rq_id_text)}: {type(e).__name__}: {excerpt(e)}")
             self._reply(query, exception_reply("genomz::internal", what=excerpt(f"{type(e).__name__}: {e}")))
 
-    def _trace(self, service: str, shown: Any, reply: dict) -> None:
+    def _trace(self, service: str, shown: dict, reply: dict) -> None:
         """Tell recorders, if any listen or tap, what was asked and answered."""
         self._trace_seq[service] += 1
         self._publish_trace(service, pack_sample(self.clock.now_s(), self._trace_seq[service],
@@ -325,7 +325,7 @@ class ComponentHost:
         before it is copied or decoded), then as MessagePack, then by shape."""
         size_bytes = len(payload) if payload is not None else 0
         if size_bytes == 0:
-            return _Received.refused(None, exception_reply("genomz::bad_input", field="",
+            return _Received.refused({"raw": ""}, exception_reply("genomz::bad_input", field="",
                                                            reason=f"empty payload: {REQUEST_SHAPE}"))
         if size_bytes > self.max_payload_bytes:
             self._refused_large.set()
@@ -621,12 +621,13 @@ class _Received:
     """A request as received: its input map when well-formed, else the reply that refuses it."""
 
     inputs: dict | None
-    shown: Any
-    """What a trace shows of it: the input, or a bounded description of a refused payload."""
+    shown: dict
+    """What a trace shows of it: the input, or for a refused payload a bounded description of
+    it (``raw``: an excerpt, ``size_bytes``), which a replay sends back to be refused again."""
     refusal: dict | None
 
     @classmethod
-    def refused(cls, shown: Any, reply: dict) -> "_Received":
+    def refused(cls, shown: dict, reply: dict) -> "_Received":
         return cls(None, shown, reply)
 
 
