@@ -5,8 +5,9 @@ Verbs here: ``run`` (host one component), ``list``, ``doc``, ``call``, ``abort``
 :data:`VERB_MODULES` that exists has ``add_verbs(subparsers)``, which adds subparsers whose
 ``func`` default takes the parsed arguments and returns the exit code.
 
-Exit codes: 0 done; 1 the service threw; 2 usage or input error; 3 nothing answered (the
-component is not running, or access is denied); 130 the user stopped waiting (Ctrl-C).
+Exit codes: 0 done; 1 the service threw (``run``: a component of that name is already alive in
+the namespace); 2 usage or input error; 3 nothing answered (the component is not running, or
+access is denied); 130 the user stopped waiting (Ctrl-C).
 
 The pieces the shell reuses are plain functions: :func:`parse_command` and :func:`dispatch`
 run one command line; :func:`inputs_from_args` turns call arguments into inputs;
