@@ -9,7 +9,8 @@ silence, ``genomz::internal``), the motion task's periods skipped meanwhile (gen
 afterwards whether the component still answers (a crash otherwise: it is then restarted) and,
 for a wildcard, whether a service ran (the speed changed, the running activity ended, or the
 component stopped). Then ``--flooders`` processes send the same kinds of requests in a loop for
-``--flood-s`` seconds. Prints one table (a row per kind of attack, and the flood) and, last,
+``--flood-s`` seconds; the same flood then hits a bare zenoh queryable (no runtime), whose RSS
+growth is what zenoh itself keeps per peer. Prints one table (a row per kind of attack, and the flood) and, last,
 one JSON object. Goals: 0 crashes, 0 services run by a wildcard, at most 5 skipped periods for
 any single request, RSS growth of the component under 50 MB.
 """
@@ -215,14 +216,20 @@ def single_attacks(target: Target, session) -> tuple[dict[str, Counter], list[di
     return rows, details
 
 
-def flood(target: Target, flooders: int, duration_s: float) -> Counter:
-    before = target.motion_task()["skipped"]
-    procs = [subprocess.Popen([sys.executable, __file__, "--flood-ns", target.ns, "--flood-s", str(duration_s)],
+def flood_from(ns: str, flooders: int, duration_s: float) -> Counter:
+    """``flooders`` processes flooding namespace ``ns`` for ``duration_s``: their counts."""
+    procs = [subprocess.Popen([sys.executable, __file__, "--flood-ns", ns, "--flood-s", str(duration_s)],
                               cwd=ROOT, stdout=subprocess.PIPE, text=True) for _ in range(flooders)]
     row: Counter = Counter()
     for p in procs:
         out, _ = p.communicate(timeout=duration_s + 120)
         row.update(json.loads(out.strip().splitlines()[-1]))
+    return row
+
+
+def flood(target: Target, flooders: int, duration_s: float) -> Counter:
+    before = target.motion_task()["skipped"]
+    row = flood_from(target.ns, flooders, duration_s)
     row["skipped"] = target.motion_task()["skipped"] - before
     row["crashes"] = 0 if target.answers() else 1
     row["services_run"] = 0 if target.intact() else 1
@@ -233,17 +240,62 @@ def flood_loop(ns: str, duration_s: float) -> None:
     """One flooder: the mix without the 50 MB request, again and again; prints its counts."""
     mix = attacks(huge=False) + [Attack("valid", "GetSpeed", "demo/rq/GetSpeed", request({}))]
     counts: Counter = Counter()
-    with genomz.connect(ns=ns) as client:
-        client.component("demo", timeout=30).GetSpeed()  # a fresh session finds its peers first
+    session = open_session()
+    try:
+        ready_by = time.monotonic() + 30
+        while send(session, ns, mix[-1])[0] == "silence" and time.monotonic() < ready_by:
+            time.sleep(0.1)  # a fresh session finds its peers first
         end = time.monotonic() + duration_s
         while time.monotonic() < end:
             for attack in mix:
-                outcome, _ = send(client.session, ns, attack)
+                outcome, _ = send(session, ns, attack)
                 counts["attacks"] += 1
                 counts[outcome] += 1
                 if outcome == "silence":
                     counts["wildcard_silences" if attack.kind == "wildcard" else f"silence: {attack.name}"] += 1
+    finally:
+        session.close()
     print(json.dumps(counts))
+
+
+def bare_queryable(ns: str) -> None:
+    """The baseline: one zenoh queryable on the demo's request keys that answers every query
+    with the same small error, no runtime at all; it runs until stdin closes."""
+    reply = msgpack.packb({"status": "error", "exception": {"name": "genomz::bad_input", "detail": {}}})
+
+    def answer(query) -> None:
+        try:
+            query.reply(query.key_expr, reply)
+        except Exception:  # a reply on a wildcard key is refused: the baseline only needs the load
+            pass
+        query.drop()
+
+    session = open_session()
+    try:
+        queryables = [session.declare_queryable(f"{ns}/demo/rq/{k}", answer) for k in ("*", "@result/*")]
+        sys.stdin.read()
+        for q in queryables:
+            q.undeclare()
+    finally:
+        session.close()
+
+
+def bare_rss_growth_mb(flooders: int, duration_s: float) -> tuple[float, float]:
+    """RSS of the baseline process before and after the same flood (what zenoh itself keeps)."""
+    ns = f"bench_robust_bare_{int(time.time() * 1000) % 10**8}"
+    proc = subprocess.Popen([sys.executable, __file__, "--bare-ns", ns], cwd=ROOT, stdin=subprocess.PIPE)
+    try:
+        time.sleep(2.0)
+        before = rss_mb(proc.pid)
+        flood_from(ns, flooders, duration_s)
+        time.sleep(1.0)
+        return before, rss_mb(proc.pid)
+    finally:
+        proc.stdin.close()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
 
 
 def table(rows: dict[str, Counter]) -> list[str]:
@@ -264,9 +316,13 @@ def main() -> int:
     p.add_argument("--flood-s", type=float, default=10.0)
     p.add_argument("--flooders", type=int, default=4)
     p.add_argument("--flood-ns", help=argparse.SUPPRESS)
+    p.add_argument("--bare-ns", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.flood_ns:
         flood_loop(args.flood_ns, args.flood_s)
+        return 0
+    if args.bare_ns:
+        bare_queryable(args.bare_ns)
         return 0
     ns = f"bench_robust_{int(time.time() * 1000) % 10**8}"
     target = Target(ns)
@@ -281,6 +337,7 @@ def main() -> int:
     finally:
         session.close()
         target.close()
+    bare_before, bare_after = bare_rss_growth_mb(args.flooders, args.flood_s)
     total = Counter()
     for r in rows.values():
         total.update({k: v for k, v in r.items() if not k.startswith("worst")})
@@ -297,6 +354,7 @@ def main() -> int:
         "p99_start_lateness_ms": round(final["lateness_p99_s"] * 1e3, 3),
         "rss_before_mb": round(rss_before, 1), "rss_after_mb": round(rss_after, 1),
         "rss_growth_mb": round(rss_after - rss_before, 1),
+        "bare_zenoh_rss_growth_mb": round(bare_after - bare_before, 1),
         "worst_reply_bytes": max(d["reply_bytes"] for d in details),
         "per_request": details,
     }
@@ -307,7 +365,8 @@ def main() -> int:
     print(f"skipped periods: worst single request {result['worst_skipped_single_request']} "
           f"(goal <= {GOAL_SKIPPED_PER_REQUEST}), total {result['skipped_total']}; worst start lateness "
           f"{result['worst_start_lateness_ms']} ms; RSS {result['rss_before_mb']} -> {result['rss_after_mb']} MB "
-          f"(growth {result['rss_growth_mb']} MB, goal < {GOAL_RSS_GROWTH_MB:g})")
+          f"(growth {result['rss_growth_mb']} MB, goal < {GOAL_RSS_GROWTH_MB:g}); a bare zenoh queryable under the "
+          f"same flood: {bare_before:.1f} -> {bare_after:.1f} MB")
     print(json.dumps(result))
     met = (result["crashes"] == 0 and result["services_run_by_a_wildcard"] == 0
            and result["worst_skipped_single_request"] <= GOAL_SKIPPED_PER_REQUEST
