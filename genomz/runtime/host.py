@@ -44,7 +44,8 @@ RESULT_RETENTION_S = 600.0
 """How long a finished activity's reply stays retrievable by id."""
 MAX_RESULTS = 10_000
 """At most this many finished activities' replies are kept, the oldest finished evicted first:
-a bound on memory (a few MB for small outputs) that ten minutes of normal use never reaches."""
+a bound on memory (about 5 MB for the demo's one-float outputs) that ten minutes of normal use
+never reaches."""
 MAX_RESULT_WAIT_S = 60.0
 """The longest a result query may ask to be held (``wait=S``); clients ask for a few seconds."""
 MAX_HELD_RESULT_QUERIES = 1000
@@ -314,11 +315,6 @@ class ComponentHost:
             query.reply(query.key_expr, encode(reply), express=True)  # reliable by default; unbatched
         finally:
             query.drop()
-
-    def handle(self, service_name: str, payload: bytes) -> dict:
-        """Carry out one request; the first (or only) reply."""
-        received = self._receive(zenoh.ZBytes(payload))
-        return received.refusal or self._carry_out(service_name, received.inputs)
 
     def _receive(self, payload: zenoh.ZBytes | None) -> "_Received":
         """A request's input map, or why it is refused: by size first (``len`` of the ZBytes,
