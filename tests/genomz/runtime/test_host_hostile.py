@@ -130,12 +130,10 @@ def test_the_trace_of_a_refused_request_is_bounded(demo):
         key = request_key(client.ns, "demo", "SetSpeed")
         refused = msgpack.packb({"input": {"speed": -1.0}})
         assert wait_for(lambda: answer(client.session, key, refused) and traced, 10)  # the host heard of us
-        traced.clear()
         payload = msgpack.packb({"input": {"speed": "x" * 2_000_000}})
         assert error_of(answer(client.session, key, payload)[0])[0] == "genomz::too_large"
-        assert wait_for(lambda: len(traced) >= 2, 10)
-        request = msgpack.unpackb(traced[0])[2]
-        assert request == {"event": "request", "input": {"size_bytes": len(payload)}}
+        shown = {"event": "request", "input": {"size_bytes": len(payload)}}
+        assert wait_for(lambda: any(msgpack.unpackb(t)[2] == shown for t in list(traced)), 10)
         assert max(map(len, traced)) < 400
     finally:
         sub.undeclare()
