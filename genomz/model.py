@@ -402,7 +402,17 @@ STATE_PORT = Port.out("genom_state", Struct(
         scheduling=Field(Str(), doc="the task thread's scheduler: other, fifo:N, or other (fifo:N refused: why)"),
     )),
     activities=Array(Struct(id=Int(), service=Str(), state=Str(), status=Str())),
-), doc="Per task: codel durations, overruns, start lateness, running activities; the interface digest.")
+    ports=Field(Array(Struct(
+        name=Str(),
+        received=Field(Int(), doc="samples taken (valid; a sample already here is not counted again)"),
+        dropped_invalid=Field(Int(), doc="samples dropped undelivered: not [timestamp, seq, value] with a "
+                                         "finite timestamp, a 64-bit integer seq and a value of the port's type"),
+        dropped_too_large=Field(Int(), doc="samples refused by size, undecoded (over max_payload_bytes)"),
+        epochs=Field(Int(), doc="times the writer's seq went back (it restarted, or a forged sample): "
+                                "new writer epochs begun, the earlier one's samples dropped"),
+    )), [], doc="per in port, what it received and dropped since the component started"),
+), doc="Per task: codel durations, overruns, start lateness, running activities; per in port: samples "
+       "received and dropped; the interface digest.")
 """The state port every component has (GenoM's ``genom_state``)."""
 
 

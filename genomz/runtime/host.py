@@ -491,6 +491,7 @@ class ComponentHost:
             "tasks": [t.stats() for t in self.tasks.values()],
             "activities": [{"id": a.id, "service": a.name, "state": a.state, "status": a.status}
                            for a in active],
+            "ports": [p.counters() for p in self.ports.values() if isinstance(p, InPort)],
         }
         port = self.ports[STATE_PORT.name]
         assert isinstance(port, OutPort)

@@ -25,7 +25,18 @@ tick-0 sample, when it happened to be quick, made two runs differ.
 The master re-sends the current tick when a participant stays silent for a while (a subscriber
 declared late may have missed it); participants ignore ticks they have already run. A
 participant whose liveliness token goes away once ticking started (its process died) is dropped:
-the others tick on without it, and its in-port readers see its ports go stale.
+the others tick on without it, and its in-port readers see its ports go stale. When its token
+comes back (the launcher restarted it), it is a participant again from the tick under way: it
+takes that tick as its first, its in ports pin on the current seqs, and its out ports' seqs,
+begun again, are a new epoch for their readers (below). A tick that makes no progress for
+``stuck_after_s`` of wall time ends the run: the master stops and says which tick waited for
+whom (:attr:`ClockMaster.stuck`).
+
+A writer's seqs going back is a new epoch of it (:class:`~genomz.runtime.ports.InPort`): when the
+master's target for a port goes back (its writer restarted), the reader waits for the new
+epoch's samples; when a sample went back on its own (forged, or a restart not yet reported), the
+seq its earlier epoch reached still counts as received until a tick finds the current epoch at
+its target. Neither ever makes a tick wait for a sample that will not come.
 
 Between the launcher and the processes of its host, ticks and reports travel over the clock link
 (:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
@@ -44,6 +55,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import zenoh
@@ -67,10 +79,21 @@ STOP_WAKE_TIMEOUT_S = 1.0
 """How long stop() waits for the task blocked on the clock messages to wake and leave."""
 CENSUS_TICK = -1
 """The tick the master publishes before tick 0: participants answer with their out seqs."""
+STUCK_AFTER_S = 30.0
+"""Wall time a tick may go without a report before the master gives up."""
 
 
 def done_key(ns: str, comp: str = "*") -> str:
     return f"{clock_key(ns)}/done/{comp}"
+
+
+@dataclass
+class _Followed:
+    """Which writer epoch an in port's pins follow, and the seq last pinned in it."""
+
+    remote: str
+    epoch: int
+    target: int | None = None
 
 
 class PinnedPorts:
@@ -78,6 +101,7 @@ class PinnedPorts:
 
     def __init__(self, ports: Mapping[str, object]):
         self.ports = {n: p for n, p in ports.items() if hasattr(p, "pin")}
+        self._followed: dict[str, _Followed] = {}
 
     def targets(self, seqs: Mapping[str, int]) -> dict[str, int]:
         """For each connected in port, the sequence number its writer reached."""
@@ -91,8 +115,24 @@ class PinnedPorts:
     def caught_up(self, targets: Mapping[str, int]) -> bool:
         """Whether each port received what its writer reported, or its writer died (what it
         had published, or had still in flight, will not come: the report can outrun it)."""
-        return all(self.ports[n].seq_received() >= seq or not self.ports[n].writer_alive()
-                   for n, seq in targets.items())
+        return all(self._caught_up(n, seq) for n, seq in targets.items())
+
+    def _caught_up(self, name: str, target: int) -> bool:
+        port = self.ports[name]
+        if not port.writer_alive():
+            return True
+        epochs, latest, before = port.progress()
+        followed = self._follow(name, port, epochs)
+        restarted = followed.target is not None and target < followed.target  # its seqs began again
+        if epochs == followed.epoch:
+            return target <= 0 if restarted else latest >= target  # restarted: wait for its new epoch
+        return latest >= target or (not restarted and before >= target)
+
+    def _follow(self, name: str, port: object, epochs: int) -> _Followed:
+        followed = self._followed.get(name)
+        if followed is None or followed.remote != port.remote:  # a first tick, or connected elsewhere
+            followed = self._followed[name] = _Followed(port.remote, epochs)
+        return followed
 
     def take_relayed(self, samples: Mapping[str, bytes]) -> None:
         """Hand each in port the sample of its writer that a tick brought, if any."""
@@ -104,9 +144,22 @@ class PinnedPorts:
 
     def pin(self, targets: Mapping[str, int]) -> None:
         """Pin each port fed by a participant; one fed from outside the lockstep (a person at
-        the shell, a replay) reads its latest value, as it comes."""
+        the shell, a replay) reads its latest value, as it comes. A port whose current epoch
+        reached its target follows that epoch from now on."""
         for name, port in self.ports.items():
-            port.pin(targets.get(name))
+            target = targets.get(name)
+            port.pin(target)
+            if target is not None:
+                self._advance(name, port, target)
+
+    def _advance(self, name: str, port: object, target: int) -> None:
+        epochs, latest, _ = port.progress()
+        followed = self._follow(name, port, epochs)
+        if epochs != followed.epoch:
+            if latest >= target:  # the new epoch is the writer's
+                followed.epoch, followed.target = epochs, target
+        elif followed.target is None or target >= followed.target:
+            followed.target = target
 
 
 class ZenohTicks:
@@ -321,19 +374,27 @@ class ClockMaster:
     bounds the speed: None runs as fast as the CPUs allow, 1.0 at real time. ``link``: an
     address (:func:`genomz.runtime.clock_link.new_link_address`) where participants of this
     machine given it exchange ticks and reports over Unix datagrams; the others use Zenoh.
-    ``tap``: where the ticks are recorded (:mod:`genomz.record.tap`).
+    ``tap``: where the ticks are recorded (:mod:`genomz.record.tap`). ``stuck_after_s``: how long
+    a tick may wait without a single report before the master gives up (:attr:`stuck`).
     """
 
     RESEND_AFTER_S = 0.5
 
     def __init__(self, session: zenoh.Session, ns: str, participants: list[str], rate_hz: float,
                  pace: float | None = None, log: Callable[[str], None] | None = None,
-                 link: str | None = None, tap: Tap | None = None):
+                 link: str | None = None, tap: Tap | None = None, stuck_after_s: float = STUCK_AFTER_S):
         if rate_hz <= 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        if not stuck_after_s > 0:
+            raise ValueError(f"stuck_after_s must be > 0, got {stuck_after_s}")
         self._session = session
         self._ns = ns
         self.participants = sorted(participants)
+        self._members = frozenset(participants)
+        """Everyone who may take part: a participant lost and back is one of them."""
+        self.stuck_after_s = stuck_after_s
+        self.stuck: str | None = None
+        """Why the master gave up (``tick N stuck 30 s waiting for NAME``), or None."""
         self.period_s = 1.0 / rate_hz
         self._pace = pace
         self._log = log or (lambda msg: None)
@@ -359,7 +420,10 @@ class ClockMaster:
         self._link = MasterLink(link, self._on_link_message) if link else None
         self._tap = tap
         self.lost: list[str] = []
-        """Participants dropped because their liveliness token went away while ticking."""
+        """Participants dropped because their liveliness token went away while ticking (and
+        not back)."""
+        self.rejoined: list[str] = []
+        """Participants taken back when their token came back, once per return."""
         self._ticking = False
         self._alive_sub = session.liveliness().declare_subscriber(alive_key(ns, "*"), self._on_alive)
         self._thread = threading.Thread(target=self._run, name="clock-master", daemon=True)
@@ -441,7 +505,8 @@ class ClockMaster:
                     time.sleep(ahead)
 
     def _publish_and_collect(self, tick: int) -> bool:
-        """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included)."""
+        """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included);
+        False once stopped, or when the tick got no report for :attr:`stuck_after_s`."""
         body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
         data = pack_sample(body["t_s"], tick, body)
         link_data = tick_datagrams(body["t_s"], tick, body, self._relayed) if self._link else []
@@ -449,6 +514,8 @@ class ClockMaster:
             self._outstanding = (tick, link_data)
         self._send_tick(data, link_data)
         waited = 0.0
+        progress = (0, tuple(self.participants))
+        progress_at = time.monotonic()
         with self._cond:
             while not self._stop.is_set():
                 got = self._reports.get(tick, {})
@@ -460,14 +527,26 @@ class ClockMaster:
                     self._slowest_first = list(reversed(got))  # reports keep their arrival order
                     self._outstanding = None
                     return True
+                if (len(got), tuple(self.participants)) != progress:
+                    progress, progress_at = (len(got), tuple(self.participants)), time.monotonic()
+                missing = sorted(set(self.participants) - set(got))
+                if time.monotonic() - progress_at >= self.stuck_after_s:
+                    self._give_up(tick, missing)
+                    return False
                 if self._cond.wait(self.RESEND_AFTER_S):
                     continue
                 waited += self.RESEND_AFTER_S
-                missing = sorted(set(self.participants) - set(got))
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
                     self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
                 self._send_tick(data, link_data)
         return False
+
+    def _give_up(self, tick: int, missing: list[str]) -> None:
+        """Stop ticking for good and say why (under ``_cond``): wait_tick returns at once."""
+        self.stuck = f"tick {tick} stuck {self.stuck_after_s:g} s waiting for {', '.join(missing)}"
+        self._stop.set()
+        self._cond.notify_all()
+        self._log(f"lockstep: {self.stuck}; stopping")
 
     def _send_tick(self, data: bytes, link_data: list[bytes]) -> None:
         """To the participants on the link first (they wait on it), the samples of the last tick
@@ -486,17 +565,27 @@ class ClockMaster:
         return set(reports) >= set(self.participants)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        """A participant's token went away while ticking: tick on without it."""
-        if sample.kind != zenoh.SampleKind.DELETE:
-            return
+        """A participant's token went away while ticking: tick on without it. It came back (the
+        launcher restarted it): wait for it again from the tick under way, which it takes as its
+        first (it is sent again to it, or it asks for it with its hello)."""
         name = str(sample.key_expr).rsplit("/", 1)[1]
+        back = sample.kind != zenoh.SampleKind.DELETE
         with self._cond:
-            if not self._ticking or name not in self.participants:
+            if not self._ticking or name not in self._members or (name in self.participants) == back:
                 return
-            self.participants = [p for p in self.participants if p != name]
-            self.lost.append(name)
+            if back:
+                self.lost.remove(name)
+                self.rejoined.append(name)
+                self.participants = sorted([*self.participants, name])
+            else:
+                self.participants = [p for p in self.participants if p != name]
+                self.lost.append(name)
             self._cond.notify_all()
-        self._log(f"lockstep: {name} is gone (liveliness lost at tick {self.tick}); ticking on without it")
+            tick = self.tick
+        if back:
+            self._log(f"lockstep: {name} is back (liveliness at tick {tick}); it rejoins the ticks")
+        else:
+            self._log(f"lockstep: {name} is gone (liveliness lost at tick {tick}); ticking on without it")
 
     def _on_done(self, sample: zenoh.Sample) -> None:
         try:

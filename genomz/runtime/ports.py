@@ -4,10 +4,18 @@ An out port publishes ``[timestamp_s, seq, value]`` and answers queries on its o
 last sample, so that a late joiner gets the last value at once. An in port subscribes to its
 source and also queries it once when (re)connected. ``read()`` returns ``None`` while nothing
 was ever written: that state is distinct from every value.
+
+Whatever an in port receives is hostile until checked: a sample larger than its
+``max_payload_bytes`` is refused by size, undecoded; one that is not ``[timestamp_s, seq,
+value]`` with a finite timestamp, a 64-bit integer seq and a value of the port's type is
+dropped. Both are counted (:meth:`InPort.counters`, published on ``genom_state``); codels never
+see them. A writer whose seq goes back (it restarted, or someone forged a sample) begins a new
+*epoch*: the sample is taken, what the port kept of the writer's earlier epoch goes.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import deque
 from dataclasses import dataclass
@@ -17,9 +25,13 @@ import zenoh
 
 from genomz.model import Port
 from genomz.record.tap import Tap
-from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, LOSSY, RELIABLE, alive_key, pack_sample, port_key, unpack_sample
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, LOSSY, RELIABLE, alive_key, pack_sample, port_key
+from genomz.types import Type, ValidationError, decode
 
-__all__ = ["Sample", "OutPort", "InPort"]
+__all__ = ["Sample", "OutPort", "InPort", "InvalidSample", "decode_sample"]
+
+_SEQ_MIN, _SEQ_END = -(1 << 63), 1 << 63
+"""A seq is a signed 64-bit integer."""
 
 
 @dataclass(frozen=True)
@@ -29,6 +41,31 @@ class Sample:
     value: Any
     timestamp: float
     seq: int
+
+
+class InvalidSample(ValueError):
+    """Bytes that are not a sample of the port's type."""
+
+
+def decode_sample(data: bytes, value_type: Type) -> Sample:
+    """The sample ``data`` holds, checked: ``[timestamp_s, seq, value]`` with a finite number
+    for the timestamp, a 64-bit integer (not a bool) for the seq and a valid ``value_type``
+    value; else :class:`InvalidSample`. Size is the caller's to bound, before calling."""
+    try:
+        fields = decode(data)
+    except ValueError as e:
+        raise InvalidSample(str(e)) from None
+    if type(fields) is not list or len(fields) != 3:
+        raise InvalidSample("not [timestamp_s, seq, value]")
+    t, seq, value = fields
+    if (type(t) is not float and type(t) is not int) or not math.isfinite(t):
+        raise InvalidSample("the timestamp is not a finite number")
+    if type(seq) is not int or not _SEQ_MIN <= seq < _SEQ_END:
+        raise InvalidSample("the seq is not a 64-bit integer")
+    try:
+        return Sample(value_type.validate(value), float(t), seq)
+    except ValidationError as e:
+        raise InvalidSample(str(e)) from None
 
 
 class OutPort:
@@ -102,6 +139,9 @@ class InPort:
     even when newer ones have already arrived (see :mod:`genomz.runtime.lockstep`). When the
     writer is on the same clock link, its samples come with the ticks instead
     (:meth:`take_relayed`), and the zenoh subscription goes.
+
+    Every sample is checked once, when decoded (:func:`decode_sample`); the history holds only
+    valid samples of the writer's current epoch, in the order of their seqs.
     """
 
     HISTORY = 256
@@ -123,6 +163,14 @@ class InPort:
         self._writer_alive = True
         self._on_change = on_change
         self.remote: str | None = None
+        self.received = 0
+        """Samples taken (valid, and not one already here)."""
+        self.dropped_invalid = 0
+        self.dropped_too_large = 0
+        self.epochs = 0
+        """Times a writer's seq went back (a restart, or a forged sample): new epochs begun."""
+        self._epoch_before_last_seq = 0
+        """The last seq of the epoch before the current one (0: none)."""
 
     def connect(self, remote: str) -> None:
         """Read ``COMPONENT/PORT`` from now on (``COMPONENT`` alone: its port of our name)."""
@@ -133,6 +181,7 @@ class InPort:
         subscriber = self._session.declare_subscriber(key, zenoh.handlers.RingChannel(self.HISTORY))
         with self._lock:
             self._history.clear()
+            self._epoch_before_last_seq = 0
             self.remote = f"{comp}/{port}"
             self._subscriber = subscriber
         self._writer_alive = True  # until its liveliness token is seen going
@@ -178,28 +227,38 @@ class InPort:
         (:mod:`genomz.runtime.clock_link`): if we still read that port, its writer relays every
         sample of it from now on, so the zenoh subscription (a delivery through two more threads
         a side) goes. A sample already here is not taken twice."""
-        try:
-            t, seq, value = unpack_sample(data)
-        except (ValueError, TypeError):
-            return
         with self._lock:
             if remote != self.remote:  # connected elsewhere since the tick was read
                 return
+            sample = self._checked(data)
+            if sample is None:
+                return
             self._drain()
             subscriber, self._subscriber = self._subscriber, None
-            if subscriber is not None:  # the first: zenoh may have brought it, and newer ones
-                known = any(s.seq == seq for s in self._history)
-            else:
-                known = bool(self._history) and self._history[-1].seq == seq
-            if not known:
-                self._history.append(Sample(value, t, seq))
+            if subscriber is None or not any(s.seq == sample.seq for s in self._history):
+                self._take(sample)  # the first: zenoh may have brought it, and newer ones
         if subscriber is not None:
             subscriber.undeclare()
 
     def seq_received(self) -> int:
+        """The seq of the latest sample of the writer's current epoch (0: none)."""
         with self._lock:
             self._drain()
             return self._history[-1].seq if self._history else 0
+
+    def progress(self) -> tuple[int, int, int]:
+        """Where the writer is, as lockstep needs it: the epochs begun, the latest seq of the
+        current epoch (0: none) and the last seq of the epoch before it (0: none)."""
+        with self._lock:
+            self._drain()
+            return self.epochs, self._history[-1].seq if self._history else 0, self._epoch_before_last_seq
+
+    def counters(self) -> dict[str, Any]:
+        """This port's counts for ``genom_state``: samples taken, dropped and epochs begun."""
+        with self._lock:
+            self._drain()
+            return {"name": self.decl.name, "received": self.received, "dropped_invalid": self.dropped_invalid,
+                    "dropped_too_large": self.dropped_too_large, "epochs": self.epochs}
 
     def pin(self, seq: int | None) -> None:
         """Read at most sample ``seq`` from now on (None: the latest)."""
@@ -211,22 +270,50 @@ class InPort:
         subscriber = self._subscriber
         if subscriber is None:
             return
-        while (sample := subscriber.try_recv()) is not None:
-            self._append(sample.payload.to_bytes())
+        while (received := subscriber.try_recv()) is not None:
+            payload = received.payload
+            if len(payload) > self.max_payload_bytes:  # refused by size, never copied nor decoded
+                self.dropped_too_large += 1
+                continue
+            sample = self._checked(payload.to_bytes())
+            if sample is not None:
+                self._take(sample)
 
-    def _append(self, data: bytes) -> None:
+    def _checked(self, data: bytes) -> Sample | None:
+        """The sample ``data`` holds, or None, counted as dropped (under ``_lock``)."""
+        if len(data) > self.max_payload_bytes:
+            self.dropped_too_large += 1
+            return None
         try:
-            t, seq, value = unpack_sample(data)
-        except (ValueError, TypeError):
-            return  # not a sample: ignore rather than hand garbage to a codel
-        self._history.append(Sample(value, t, seq))
+            return decode_sample(data, self.decl.type)
+        except InvalidSample:
+            self.dropped_invalid += 1
+            return None
+
+    def _take(self, sample: Sample) -> None:
+        """Keep ``sample``; a seq below the latest begins a new epoch of the writer (it
+        restarted, or the sample is forged): what was kept of the earlier one goes. The latest
+        sample again is not taken twice (under ``_lock``)."""
+        history = self._history
+        if history:
+            latest = history[-1].seq
+            if sample.seq == latest:
+                return
+            if sample.seq < latest:
+                self._epoch_before_last_seq = latest
+                self.epochs += 1
+                history.clear()
+        history.append(sample)
+        self.received += 1
 
     def _store_initial(self, data: bytes) -> None:
         """The answer of the query made when connecting, unless a published sample came first."""
         with self._lock:
             self._drain()
             if not self._history:
-                self._append(data)
+                sample = self._checked(data)
+                if sample is not None:
+                    self._take(sample)
         if self._on_change:
             self._on_change()
 

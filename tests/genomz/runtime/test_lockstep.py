@@ -189,8 +189,8 @@ class FakeInPort:
     def pin(self, seq):
         pass
 
-    def seq_received(self) -> int:
-        return self.received
+    def progress(self) -> tuple[int, int, int]:
+        return 0, self.received, 0
 
     def writer_alive(self) -> bool:
         return self.alive
