@@ -35,7 +35,7 @@ from genomz.deploy.progress import ProgressPrinter
 from genomz.record.layout import META_DEPLOYMENT
 from genomz.record.tap import TAP_SUFFIX, Tap, merge_taps
 from genomz.runtime.clock_link import new_link_address
-from genomz.runtime.lockstep import ClockMaster
+from genomz.runtime.lockstep import STUCK_AFTER_S, ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from genomz.runtime.scheduling import CpuLatencyRequest
 from genomz.runtime.signals import forward_signals, ignore
@@ -60,6 +60,28 @@ LAUNCHER_HOST = "127.0.0.1"
 
 class LaunchError(RuntimeError):
     pass
+
+
+class ClockStuck(RuntimeError):
+    """The lockstep clock gave up on a tick (the reason names the tick and whom it waited for)."""
+
+
+STUCK_AFTER_ENV = "GENOMZ_LOCKSTEP_STUCK_AFTER_S"
+"""Wall seconds a lockstep tick may go without a report before the run ends (default 30)."""
+
+
+def clock_stuck_after_s() -> float:
+    """The bound on a stuck tick: :data:`STUCK_AFTER_ENV` when set, else the lockstep's default."""
+    text = os.environ.get(STUCK_AFTER_ENV)
+    if text is None:
+        return STUCK_AFTER_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise LaunchError(f"{STUCK_AFTER_ENV} must be a positive number of seconds, got {text!r}")
+    return value
 
 
 def cpu_time_s(pid: int) -> float | None:
@@ -219,6 +241,9 @@ class Launcher:
         except LaunchError as e:
             self._say(f"launch failed: {e}")
             code = EXIT_LAUNCH_FAILED
+        except ClockStuck as e:  # the master said why, once
+            self.mission_outcome = {"status": "error", "exception": "clock_stuck", "detail": str(e)}
+            code = EXIT_MISSION_FAILED
         except KeyboardInterrupt:
             self._say("interrupted: stopping")
             code = EXIT_INTERRUPTED
@@ -517,7 +542,11 @@ class Launcher:
         assert self.client is not None and self.d.rate_hz
         self.master = ClockMaster(self.client.session, self.d.namespace, list(self.d.components),
                                   self.d.rate_hz, pace=self.d.pace, log=self._say, link=self.clock_link,
-                                  tap=self.tap).start()
+                                  tap=self.tap, stuck_after_s=clock_stuck_after_s()).start()
+
+    def _raise_if_clock_stuck(self) -> None:
+        if self.master is not None and self.master.stuck is not None:
+            raise ClockStuck(self.master.stuck)
 
     def _run_mission(self) -> int:
         m = self.d.mission
@@ -560,12 +589,14 @@ class Launcher:
         background of a shell has SIGINT ignored: SIGTERM is how it is stopped)."""
         if self._stop.is_set():
             raise KeyboardInterrupt
+        self._raise_if_clock_stuck()
 
     def _wait_for_stop(self) -> int:
         self._ran = True
         self._start_clock()
         self._say("running; Ctrl-C stops")
         while not self._stop.wait(0.2):
+            self._raise_if_clock_stuck()
             if self.running and all(r.status == "gone" for r in self.running.values()):
                 self._say("every process has exited")
                 return EXIT_LAUNCH_FAILED

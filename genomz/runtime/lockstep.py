@@ -79,6 +79,9 @@ STOP_WAKE_TIMEOUT_S = 1.0
 """How long stop() waits for the task blocked on the clock messages to wake and leave."""
 CENSUS_TICK = -1
 """The tick the master publishes before tick 0: participants answer with their out seqs."""
+ASK_AGAIN_S = 0.5
+"""How often a reader waiting for a restarted writer's new epoch asks it for its last sample (a
+new session may not be known everywhere at once)."""
 STUCK_AFTER_S = 30.0
 """Wall time a tick may go without a report before the master gives up."""
 
@@ -94,6 +97,8 @@ class _Followed:
     remote: str
     epoch: int
     target: int | None = None
+    asked_at: float | None = None
+    """When the writer, restarted, was last asked for its last sample (``time.monotonic``)."""
 
 
 class PinnedPorts:
@@ -125,7 +130,13 @@ class PinnedPorts:
         followed = self._follow(name, port, epochs)
         restarted = followed.target is not None and target < followed.target  # its seqs began again
         if epochs == followed.epoch:
-            return target <= 0 if restarted else latest >= target  # restarted: wait for its new epoch
+            if not restarted:
+                return latest >= target
+            now = time.monotonic()
+            if followed.asked_at is None or now - followed.asked_at >= ASK_AGAIN_S:
+                port.ask_writer()  # its first samples may have been relayed to nobody
+                followed.asked_at = now
+            return target <= 0  # wait for its new epoch, if it wrote anything since it restarted
         return latest >= target or (not restarted and before >= target)
 
     def _follow(self, name: str, port: object, epochs: int) -> _Followed:
@@ -157,7 +168,7 @@ class PinnedPorts:
         followed = self._follow(name, port, epochs)
         if epochs != followed.epoch:
             if latest >= target:  # the new epoch is the writer's
-                followed.epoch, followed.target = epochs, target
+                followed.epoch, followed.target, followed.asked_at = epochs, target, None
         elif followed.target is None or target >= followed.target:
             followed.target = target
 

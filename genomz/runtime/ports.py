@@ -235,7 +235,7 @@ class InPort:
                 return
             self._drain()
             subscriber, self._subscriber = self._subscriber, None
-            if subscriber is None or not any(s.seq == sample.seq for s in self._history):
+            if subscriber is None or not self._has(sample):
                 self._take(sample)  # the first: zenoh may have brought it, and newer ones
         if subscriber is not None:
             subscriber.undeclare()
@@ -252,6 +252,35 @@ class InPort:
         with self._lock:
             self._drain()
             return self.epochs, self._history[-1].seq if self._history else 0, self._epoch_before_last_seq
+
+    def ask_writer(self) -> None:
+        """Ask the writer for its last sample, without waiting; the answer is taken when it comes,
+        unless already here. A restarted writer's first samples may have reached nobody: the
+        link relays a sample only with the tick after the report that brought it."""
+        remote = self.remote
+        if remote is not None:
+            comp, _, port = remote.partition("/")
+            self._session.get(port_key(self._ns, comp, port), lambda reply: self._take_answer(remote, reply),
+                              timeout=1.0)
+
+    def _take_answer(self, remote: str, reply: zenoh.Reply) -> None:
+        if reply.ok is None:
+            return
+        payload = reply.ok.payload
+        with self._lock:
+            if remote != self.remote:
+                return
+            if len(payload) > self.max_payload_bytes:
+                self.dropped_too_large += 1
+                return
+            sample = self._checked(payload.to_bytes())
+            if sample is None:
+                return
+            self._drain()
+            if not self._has(sample):
+                self._take(sample)
+        if self._on_change:
+            self._on_change()
 
     def counters(self) -> dict[str, Any]:
         """This port's counts for ``genom_state``: samples taken, dropped and epochs begun."""
@@ -289,6 +318,11 @@ class InPort:
         except InvalidSample:
             self.dropped_invalid += 1
             return None
+
+    def _has(self, sample: Sample) -> bool:
+        """Whether this very sample is here: its seq, and its writer's timestamp (the same seq
+        in another epoch of the writer is another sample) (under ``_lock``)."""
+        return any(s.seq == sample.seq and s.timestamp == sample.timestamp for s in self._history)
 
     def _take(self, sample: Sample) -> None:
         """Keep ``sample``; a seq below the latest begins a new epoch of the writer (it

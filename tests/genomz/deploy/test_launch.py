@@ -424,6 +424,64 @@ def test_processes_standing_in_for_other_hosts_take_their_ticks_through_zenoh(tm
     assert len(port_values(tmp_path / "run" / "session.mcap")["sink/port/Y"]) == 200
 
 
+FLAKY = """
+namespace = "{ns}"
+clock = {{ mode = "lockstep", rate_hz = 200, pace = {pace} }}
+[[process]]
+name = "a"
+components = ["flaky"]
+restart = "on-failure"
+max_restarts = 1
+[[process]]
+name = "b"
+components = ["sink"]
+[component.flaky]
+spec = "@FIX@/flaky.py"
+params = {{ {flaky} }}
+[component.sink]
+spec = "@FIX@/chain_sink.py"
+connections = {{ X = "flaky/X" }}
+[mission]
+call = "sink.Run"
+args = {{ n = {n} }}
+"""
+
+
+def test_a_participant_restarted_by_the_launcher_rejoins_the_ticks_and_its_reader_follows_it(tmp_path):
+    """flaky exits at its 50th cycle; restarted, its seqs begin again at 1: the master waits for
+    it again, and the sink reads its new samples tick by tick, as before the crash."""
+    marker = tmp_path / "crashed"
+    text = FLAKY.format(ns=f"launch_rejoin_{os.getpid()}", n=2400, pace=2.0,  # 6 s: time for a restart
+                        flaky=f'crash_at = 50, crash_marker = "{marker}"')
+    out = launch(write(tmp_path, "d.toml", text), tmp_path / "run")
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert marker.exists() and "restart 1/1" in out.stdout
+    assert "flaky is gone" in out.stdout and "flaky is back" in out.stdout and "rejoins the ticks" in out.stdout
+    seen = summary(tmp_path / "run")["mission"]["output"]["seen"]
+    assert seen[:90] == [(k + 1) // 2 for k in range(90)]  # flaky writes every other tick
+    restart = next(k for k in range(1, len(seen)) if seen[k] < seen[k - 1])  # its new epoch
+    after = seen[restart + 4:]
+    assert len(after) > 400, f"flaky rejoined only {len(after)} ticks before the end"
+    # in lockstep again: the sink sees at each tick what flaky wrote by the end of the last one
+    assert all(after[k] == after[k - 2] + 1 for k in range(2, len(after))), after[:40]
+    assert_all_gone(summary(tmp_path / "run"))
+
+
+def test_a_tick_stuck_past_the_bound_ends_the_run_saying_who_it_waited_for(tmp_path):
+    text = FLAKY.format(ns=f"launch_stuck_{os.getpid()}", n=4000, pace=1.0, flaky="hang_at = 30")
+    started = time.monotonic()
+    out = subprocess.run([sys.executable, "-m", "genomz.cli", "launch", str(write(tmp_path, "d.toml", text)),
+                          "--run-dir", str(tmp_path / "run")], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120, env=dict(os.environ, GENOMZ_LOCKSTEP_STUCK_AFTER_S="2"))
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert re.search(r"lockstep: tick \d+ stuck 2 s waiting for flaky; stopping", out.stdout), out.stdout
+    assert "Traceback" not in out.stdout + out.stderr
+    s = summary(tmp_path / "run")
+    assert s["exit_code"] == 1 and s["mission"]["exception"] == "clock_stuck" and "flaky" in s["mission"]["detail"]
+    assert time.monotonic() - started < 90
+    assert_all_gone(s)
+
+
 def test_multi_host_through_the_router_on_three_loopback_addresses(tmp_path):
     proc = start_launch(FIXTURES / "multihost.toml", tmp_path / "run")
     try:
