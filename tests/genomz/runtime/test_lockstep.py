@@ -15,7 +15,7 @@ from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_addr
 from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from genomz.transport import alive_key, open_session, pack_sample, unpack_sample
-from tests.support import ROOT, unique_ns
+from tests.support import ROOT, unique_ns, wait_for
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
 SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
@@ -278,3 +278,116 @@ def test_a_tick_whose_samples_were_lost_waits_for_the_tick_sent_again_and_then_r
         clock.stop()
         task.join(2)
         master.close()
+
+
+def test_a_forged_sample_with_a_low_seq_on_a_source_key_does_not_freeze_the_ticks(tmp_path):
+    """The source wrote 5 samples and is idle: a sample with seq -1 on its key was the latest the
+    sink had, below the 5 the master asks for, and the clock waited for good."""
+    ns = unique_ns("lockstep_forged")
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    with genomz.connect(ns=ns) as g:
+        master = None
+        try:
+            source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
+            source.Run(n=5, wait=False)
+            rq_sink = sink.Run(n=400, wait=False)
+            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start()
+            assert master.wait_tick(30, timeout_s=30)
+            g.session.put(f"{ns}/source/port/X", pack_sample(0.0, -1, 0.5))
+            reached = master.tick
+            assert master.wait_tick(reached + 100, timeout_s=30), f"the clock froze at tick {master.tick}"
+            seen = rq_sink.wait(timeout=30)["seen"]
+            assert seen[:10] == [(k + 1) // 2 for k in range(10)] and seen[20] == 5
+            expected = [{"name": "X", "received": 6, "dropped_invalid": 0, "dropped_too_large": 0, "epochs": 1}]
+            assert wait_for(lambda: sink.port("genom_state").read(timeout=5).value["ports"] == expected, 10)
+            source.kill()
+            sink.kill()
+        finally:
+            if master is not None:
+                master.stop()
+            for p in procs:
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+
+class EpochPort(FakeInPort):
+    """An in port whose writer may have begun epochs: (epochs, latest seq, last seq before)."""
+
+    def __init__(self, epochs: int, latest: int, before: int = 0):
+        super().__init__(received=latest, alive=True)
+        self.epochs, self.before, self.asked = epochs, before, 0
+
+    def progress(self) -> tuple[int, int, int]:
+        return self.epochs, self.received, self.before
+
+    def ask_writer(self) -> None:
+        self.asked += 1
+
+
+def test_a_restarted_writer_s_lower_seqs_are_waited_for_in_its_new_epoch():
+    port = EpochPort(epochs=0, latest=10)
+    ports = PinnedPorts({"X": port})
+    assert ports.caught_up({"X": 10})
+    ports.pin({"X": 10})
+    assert not ports.caught_up({"X": 3})  # restarted, at 3: the old epoch's 10 must not count
+    assert port.asked == 1  # and it is asked for its last sample
+    assert ports.caught_up({"X": 0})  # restarted, nothing written yet: nothing to wait for
+    port.epochs, port.received, port.before = 1, 3, 10
+    assert ports.caught_up({"X": 3})
+    ports.pin({"X": 3})
+    assert not ports.caught_up({"X": 4})  # from now on the new epoch is followed, tick by tick
+    port.received = 4
+    assert ports.caught_up({"X": 4})
+
+
+def test_a_new_epoch_seen_before_its_writer_reported_it_is_followed_once_it_does():
+    port = EpochPort(epochs=0, latest=10)
+    ports = PinnedPorts({"X": port})
+    ports.pin({"X": 10})
+    port.epochs, port.received, port.before = 1, 1, 10  # the restarted writer's first sample came first
+    assert ports.caught_up({"X": 10})  # its report of 1 did not come yet: the 10 it had reached counts
+    ports.pin({"X": 10})
+    assert ports.caught_up({"X": 1})
+    ports.pin({"X": 1})
+    assert not ports.caught_up({"X": 2})
+
+
+MUTE_AFTER_TICK_0 = """
+import sys, zenoh
+from genomz.runtime.lockstep import done_key
+from genomz.transport import alive_key, clock_key, open_session, unpack_sample
+from genomz.types import encode
+ns = sys.argv[1]
+session = open_session()
+token = session.liveliness().declare_token(alive_key(ns, "mute"))
+ticks = session.declare_subscriber(clock_key(ns), zenoh.handlers.FifoChannel(64))
+print("ready", flush=True)
+while True:
+    _, tick, _ = unpack_sample(ticks.recv().payload.to_bytes())
+    if tick <= 0:
+        session.put(done_key(ns, "mute"), encode({"tick": tick, "seqs": {}}))
+"""
+
+
+def test_a_tick_with_no_report_for_the_bound_stops_the_master_saying_who_it_waited_for():
+    ns = unique_ns("lockstep_stuck")
+    proc = subprocess.Popen([sys.executable, "-c", MUTE_AFTER_TICK_0, ns], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    said: list[str] = []
+    with genomz.connect(ns=ns) as g:
+        master = None
+        try:
+            assert proc.stdout.readline().strip() == "ready"
+            started = time.monotonic()
+            master = ClockMaster(g.session, ns, ["mute"], rate_hz=200, log=said.append, stuck_after_s=1.5).start()
+            master.wait_tick(10, timeout_s=30)
+            assert master.stuck == "tick 1 stuck 1.5 s waiting for mute" and master.tick == 1
+            assert said[-1] == "lockstep: tick 1 stuck 1.5 s waiting for mute; stopping"
+            assert 1.5 <= time.monotonic() - started < 20
+        finally:
+            if master is not None:
+                master.stop()
+            proc.kill()
+            proc.wait(10)
