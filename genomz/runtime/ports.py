@@ -189,7 +189,7 @@ class InPort:
                                                                          self._on_liveliness)
         for reply in self._session.get(key, timeout=1.0):
             if reply.ok is not None:
-                self._store_initial(reply.ok.payload.to_bytes())
+                self._store_initial(reply.ok.payload)
 
     def disconnect(self) -> None:
         with self._lock:
@@ -266,14 +266,10 @@ class InPort:
     def _take_answer(self, remote: str, reply: zenoh.Reply) -> None:
         if reply.ok is None:
             return
-        payload = reply.ok.payload
         with self._lock:
             if remote != self.remote:
                 return
-            if len(payload) > self.max_payload_bytes:
-                self.dropped_too_large += 1
-                return
-            sample = self._checked(payload.to_bytes())
+            sample = self._checked(reply.ok.payload)
             if sample is None:
                 return
             self._drain()
@@ -300,21 +296,18 @@ class InPort:
         if subscriber is None:
             return
         while (received := subscriber.try_recv()) is not None:
-            payload = received.payload
-            if len(payload) > self.max_payload_bytes:  # refused by size, never copied nor decoded
-                self.dropped_too_large += 1
-                continue
-            sample = self._checked(payload.to_bytes())
+            sample = self._checked(received.payload)
             if sample is not None:
                 self._take(sample)
 
-    def _checked(self, data: bytes) -> Sample | None:
-        """The sample ``data`` holds, or None, counted as dropped (under ``_lock``)."""
+    def _checked(self, data: bytes | zenoh.ZBytes) -> Sample | None:
+        """The sample ``data`` holds, or None, counted as dropped; one over the size bound is
+        neither copied out of zenoh's buffer nor decoded (under ``_lock``)."""
         if len(data) > self.max_payload_bytes:
             self.dropped_too_large += 1
             return None
         try:
-            return decode_sample(data, self.decl.type)
+            return decode_sample(data if isinstance(data, bytes) else data.to_bytes(), self.decl.type)
         except InvalidSample:
             self.dropped_invalid += 1
             return None
@@ -340,7 +333,7 @@ class InPort:
         history.append(sample)
         self.received += 1
 
-    def _store_initial(self, data: bytes) -> None:
+    def _store_initial(self, data: zenoh.ZBytes) -> None:
         """The answer of the query made when connecting, unless a published sample came first."""
         with self._lock:
             self._drain()
