@@ -543,21 +543,22 @@ class ClockMaster:
                 missing = sorted(set(self.participants) - set(got))
                 if time.monotonic() - progress_at >= self.stuck_after_s:
                     self._give_up(tick, missing)
-                    return False
+                    break
                 if self._cond.wait(self.RESEND_AFTER_S):
                     continue
                 waited += self.RESEND_AFTER_S
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
                     self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
                 self._send_tick(data, link_data)
+        if self.stuck is not None:
+            self._log(f"lockstep: {self.stuck}; stopping")
         return False
 
     def _give_up(self, tick: int, missing: list[str]) -> None:
-        """Stop ticking for good and say why (under ``_cond``): wait_tick returns at once."""
+        """Stop ticking for good, saying why (under ``_cond``): wait_tick returns at once."""
         self.stuck = f"tick {tick} stuck {self.stuck_after_s:g} s waiting for {', '.join(missing)}"
         self._stop.set()
         self._cond.notify_all()
-        self._log(f"lockstep: {self.stuck}; stopping")
 
     def _send_tick(self, data: bytes, link_data: list[bytes]) -> None:
         """To the participants on the link first (they wait on it), the samples of the last tick

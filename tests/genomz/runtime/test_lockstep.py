@@ -41,6 +41,16 @@ def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None =
     return subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)], cwd=ROOT)
 
 
+def reap(procs: list[subprocess.Popen]) -> None:
+    """Wait for each process to exit (asked to), kill it if it lingers."""
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
               transport: str = "zenoh") -> tuple[list[bytes], list[bytes], list[int]]:
     """Run source and sink in two lockstep processes for TICKS ticks; their raw port samples."""
@@ -73,12 +83,7 @@ def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
             source.kill()
             sink.kill()
         finally:
-            for p in procs:
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            reap(procs)
     return got["source"], got["sink"], seen
 
 
@@ -305,12 +310,7 @@ def test_a_forged_sample_with_a_low_seq_on_a_source_key_does_not_freeze_the_tick
         finally:
             if master is not None:
                 master.stop()
-            for p in procs:
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            reap(procs)
 
 
 class EpochPort(FakeInPort):
