@@ -391,3 +391,14 @@ def test_a_tick_with_no_report_for_the_bound_stops_the_master_saying_who_it_wait
                 master.stop()
             proc.kill()
             proc.wait(10)
+
+
+def test_a_forged_seq_far_ahead_makes_no_tick_wait_and_the_writer_s_own_seqs_are_followed_again():
+    port = EpochPort(epochs=0, latest=10**12)  # a forged sample after the writer's 50
+    ports = PinnedPorts({"X": port})
+    assert ports.caught_up({"X": 51})
+    ports.pin({"X": 51})
+    port.epochs, port.received, port.before = 1, 51, 10**12  # the writer's 51: below, a new epoch
+    assert ports.caught_up({"X": 51})
+    ports.pin({"X": 51})
+    assert not ports.caught_up({"X": 52})  # the writer's epoch is followed again: its 52 is waited for
