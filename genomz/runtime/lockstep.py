@@ -36,7 +36,9 @@ A writer's seqs going back is a new epoch of it (:class:`~genomz.runtime.ports.I
 master's target for a port goes back (its writer restarted), the reader waits for the new
 epoch's samples; when a sample went back on its own (forged, or a restart not yet reported), the
 seq its earlier epoch reached still counts as received until a tick finds the current epoch at
-its target. Neither ever makes a tick wait for a sample that will not come.
+its target. Neither ever makes a tick wait for a sample that will not come. Ticks and reports
+are checked as samples are (their seqs 64-bit integers, a tick's time finite); a participant
+takes the ticks one after the other, and one that skips ahead is not the master's.
 
 Between the launcher and the processes of its host, ticks and reports travel over the clock link
 (:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
@@ -52,6 +54,7 @@ wakes two (zenoh hands each message to a Python thread of its own, which then wa
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -62,7 +65,8 @@ import zenoh
 
 from genomz.record.tap import Tap
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, relayed, tick_datagrams
-from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample, unpack_sample
+from genomz.runtime.ports import is_seq
+from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample
 from genomz.types import decode, encode
 
 __all__ = ["LockstepClock", "ClockMaster", "done_key"]
@@ -88,6 +92,21 @@ STUCK_AFTER_S = 30.0
 
 def done_key(ns: str, comp: str = "*") -> str:
     return f"{clock_key(ns)}/done/{comp}"
+
+
+def checked_seqs(value: object) -> dict[str, int]:
+    """The ``{port: seq}`` map of a tick or a report, checked (a forged one must not reach the
+    ports' comparisons): ``ValueError`` when it is not a map of names to sequence numbers."""
+    if not isinstance(value, dict) or not all(type(k) is str and is_seq(s) for k, s in value.items()):
+        raise ValueError("not a map of names to sequence numbers")
+    return value
+
+
+def checked_samples(value: object) -> dict[str, bytes]:
+    """The ``{port: sample bytes}`` map of a tick or a report, checked, or ``ValueError``."""
+    if not isinstance(value, dict) or not all(type(k) is str and type(d) is bytes for k, d in value.items()):
+        raise ValueError("not a map of names to sample bytes")
+    return value
 
 
 @dataclass
@@ -364,16 +383,20 @@ class LockstepClock:
 
     def _take_tick(self, data: bytes) -> None:
         try:
-            _, _, body = unpack_sample(data)
-            self._ports.take_relayed(body.get("samples") or {})
+            body = decode(data)[2]
+            self._ports.take_relayed(checked_samples(body.get("samples") or {}))
             if body.get("part"):  # more samples of the tick that follows
                 return
-            tick, t_s, seqs = int(body["tick"]), float(body["t_s"]), dict(body.get("seqs") or {})
-        except (ValueError, KeyError, TypeError, AttributeError):
+            tick, t_s, seqs = body["tick"], body["t_s"], checked_seqs(body.get("seqs") or {})
+            if not is_seq(tick) or type(t_s) is not float or not math.isfinite(t_s):
+                return
+        except (ValueError, KeyError, TypeError, AttributeError, IndexError):  # not the master's
             return
         if tick <= self._tick:
             if tick == self._tick and self._reported:  # the master missed our report: resend
                 self._resend_report()
+            return
+        if self._tick >= 0 and tick > self._tick + 1:  # the master never skips one: not its
             return
         self._pending = (tick, t_s, seqs)
 
@@ -620,9 +643,11 @@ class ClockMaster:
 
     def _take_report(self, comp: str, body: dict) -> None:
         try:
-            tick, seqs = int(body["tick"]), dict(body["seqs"])
-            samples = {str(p): bytes(d) for p, d in (body.get("samples") or {}).items()}
+            tick, seqs = body["tick"], checked_seqs(body["seqs"])
+            samples = checked_samples(body.get("samples") or {})
         except (ValueError, KeyError, TypeError):
+            return
+        if not is_seq(tick) or comp not in self._members:
             return
         with self._cond:
             if tick >= self.tick or (tick == CENSUS_TICK and not self._ticking):

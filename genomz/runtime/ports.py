@@ -28,7 +28,7 @@ from genomz.record.tap import Tap
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, LOSSY, RELIABLE, alive_key, pack_sample, port_key
 from genomz.types import Type, ValidationError, decode
 
-__all__ = ["Sample", "OutPort", "InPort", "InvalidSample", "decode_sample"]
+__all__ = ["Sample", "OutPort", "InPort", "InvalidSample", "decode_sample", "is_seq"]
 
 _SEQ_MIN, _SEQ_END = -(1 << 63), 1 << 63
 """A seq is a signed 64-bit integer."""
@@ -41,6 +41,11 @@ class Sample:
     value: Any
     timestamp: float
     seq: int
+
+
+def is_seq(value: Any) -> bool:
+    """Whether ``value`` is a sequence number: a 64-bit integer (not a bool)."""
+    return type(value) is int and _SEQ_MIN <= value < _SEQ_END
 
 
 class InvalidSample(ValueError):
@@ -60,7 +65,7 @@ def decode_sample(data: bytes, value_type: Type) -> Sample:
     t, seq, value = fields
     if (type(t) is not float and type(t) is not int) or not math.isfinite(t):
         raise InvalidSample("the timestamp is not a finite number")
-    if type(seq) is not int or not _SEQ_MIN <= seq < _SEQ_END:
+    if not is_seq(seq):
         raise InvalidSample("the seq is not a 64-bit integer")
     try:
         return Sample(value_type.validate(value), float(t), seq)

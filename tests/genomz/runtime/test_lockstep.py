@@ -1,6 +1,7 @@
 """Lockstep across processes: deterministic to the bit, and readers pinned to the tick, with the
 ticks through Zenoh, through the clock link (Unix datagrams) or a mix of both."""
 
+import math
 import queue
 import subprocess
 import sys
@@ -8,13 +9,14 @@ import threading
 import time
 from types import SimpleNamespace
 
+import msgpack
 import pytest
 
 import genomz
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_address, tick_datagrams
-from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts
+from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts, done_key
 from genomz.runtime.process import ComponentPlan, ProcessPlan
-from genomz.transport import alive_key, open_session, pack_sample, unpack_sample
+from genomz.transport import alive_key, clock_key, open_session, pack_sample, unpack_sample
 from tests.support import ROOT, unique_ns, wait_for
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
@@ -402,3 +404,31 @@ def test_a_forged_seq_far_ahead_makes_no_tick_wait_and_the_writer_s_own_seqs_are
     assert ports.caught_up({"X": 51})
     ports.pin({"X": 51})
     assert not ports.caught_up({"X": 52})  # the writer's epoch is followed again: its 52 is waited for
+
+
+def test_forged_clock_messages_and_reports_stop_neither_a_participant_nor_the_master(tmp_path):
+    ns = unique_ns("lockstep_forged_clock")
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    with genomz.connect(ns=ns) as g:
+        master = None
+        try:
+            source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
+            rq_sink = sink.Run(n=300, wait=False)
+            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start()
+            assert master.wait_tick(20, timeout_s=30)
+            forged = [{"tick": math.inf, "t_s": 0.0, "seqs": {}}, {"tick": 10**6, "t_s": math.nan, "seqs": {}},
+                      {"tick": 10**6, "t_s": 1.0, "seqs": {"source/X": "five"}}, {"tick": 10**6, "t_s": 1.0, "seqs": []},
+                      {"tick": 10**6, "t_s": 1.0, "samples": {"source/X": 5}}, "not a tick", [1, 2]]
+            for body in forged:
+                g.session.put(clock_key(ns), msgpack.packb([0.0, 0, body]))
+                g.session.put(done_key(ns, "source"), msgpack.packb({"tick": master.tick + 1, "seqs": {"X": "five"}}))
+            g.session.put(clock_key(ns), b"\xc1 garbage")
+            reached = master.tick
+            assert master.wait_tick(reached + 100, timeout_s=30), f"the clock stopped at tick {master.tick}"
+            assert len(rq_sink.wait(timeout=30)["seen"]) == 300
+            source.kill()
+            sink.kill()
+        finally:
+            if master is not None:
+                master.stop()
+            reap(procs)
