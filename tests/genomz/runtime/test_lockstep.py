@@ -1,6 +1,7 @@
 """Lockstep across processes: deterministic to the bit, and readers pinned to the tick, with the
 ticks through Zenoh, through the clock link (Unix datagrams) or a mix of both."""
 
+import contextlib
 import math
 import queue
 import subprocess
@@ -8,6 +9,7 @@ import sys
 import threading
 import time
 from types import SimpleNamespace
+from typing import Callable, Iterator
 
 import msgpack
 import pytest
@@ -287,32 +289,45 @@ def test_a_tick_whose_samples_were_lost_waits_for_the_tick_sent_again_and_then_r
         master.close()
 
 
+@contextlib.contextmanager
+def source_and_sink(tmp_path, ns: str) -> Iterator[tuple[genomz.Client, object, object, Callable[[], ClockMaster]]]:
+    """The chain's source and sink in two lockstep processes, their ticks through Zenoh: a
+    client, their proxies and what starts their master; all of it stopped afterwards."""
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    masters: list[ClockMaster] = []
+
+    def start_master() -> ClockMaster:
+        masters.append(ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start())
+        return masters[-1]
+
+    with genomz.connect(ns=ns) as g:
+        try:
+            source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
+            yield g, source, sink, start_master
+            source.kill()
+            sink.kill()
+        finally:
+            for master in masters:
+                master.stop()
+            reap(procs)
+
+
 def test_a_forged_sample_with_a_low_seq_on_a_source_key_does_not_freeze_the_ticks(tmp_path):
     """The source wrote 5 samples and is idle: a sample with seq -1 on its key was the latest the
     sink had, below the 5 the master asks for, and the clock waited for good."""
     ns = unique_ns("lockstep_forged")
-    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
-    with genomz.connect(ns=ns) as g:
-        master = None
-        try:
-            source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
-            source.Run(n=5, wait=False)
-            rq_sink = sink.Run(n=400, wait=False)
-            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start()
-            assert master.wait_tick(30, timeout_s=30)
-            g.session.put(f"{ns}/source/port/X", pack_sample(0.0, -1, 0.5))
-            reached = master.tick
-            assert master.wait_tick(reached + 100, timeout_s=30), f"the clock froze at tick {master.tick}"
-            seen = rq_sink.wait(timeout=30)["seen"]
-            assert seen[:10] == [(k + 1) // 2 for k in range(10)] and seen[20] == 5
-            expected = [{"name": "X", "received": 6, "dropped_invalid": 0, "dropped_too_large": 0, "epochs": 1}]
-            assert wait_for(lambda: sink.port("genom_state").read(timeout=5).value["ports"] == expected, 10)
-            source.kill()
-            sink.kill()
-        finally:
-            if master is not None:
-                master.stop()
-            reap(procs)
+    with source_and_sink(tmp_path, ns) as (g, source, sink, start_master):
+        source.Run(n=5, wait=False)
+        rq_sink = sink.Run(n=400, wait=False)
+        master = start_master()
+        assert master.wait_tick(30, timeout_s=30)
+        g.session.put(f"{ns}/source/port/X", pack_sample(0.0, -1, 0.5))
+        reached = master.tick
+        assert master.wait_tick(reached + 100, timeout_s=30), f"the clock froze at tick {master.tick}"
+        seen = rq_sink.wait(timeout=30)["seen"]
+        assert seen[:10] == [(k + 1) // 2 for k in range(10)] and seen[20] == 5
+        expected = [{"name": "X", "received": 6, "dropped_invalid": 0, "dropped_too_large": 0, "epochs": 1}]
+        assert wait_for(lambda: sink.port("genom_state").read(timeout=5).value["ports"] == expected, 10)
 
 
 class EpochPort(FakeInPort):
@@ -408,27 +423,17 @@ def test_a_forged_seq_far_ahead_makes_no_tick_wait_and_the_writer_s_own_seqs_are
 
 def test_forged_clock_messages_and_reports_stop_neither_a_participant_nor_the_master(tmp_path):
     ns = unique_ns("lockstep_forged_clock")
-    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
-    with genomz.connect(ns=ns) as g:
-        master = None
-        try:
-            source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
-            rq_sink = sink.Run(n=300, wait=False)
-            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start()
-            assert master.wait_tick(20, timeout_s=30)
-            forged = [{"tick": math.inf, "t_s": 0.0, "seqs": {}}, {"tick": 10**6, "t_s": math.nan, "seqs": {}},
-                      {"tick": 10**6, "t_s": 1.0, "seqs": {"source/X": "five"}}, {"tick": 10**6, "t_s": 1.0, "seqs": []},
-                      {"tick": 10**6, "t_s": 1.0, "samples": {"source/X": 5}}, "not a tick", [1, 2]]
-            for body in forged:
-                g.session.put(clock_key(ns), msgpack.packb([0.0, 0, body]))
-                g.session.put(done_key(ns, "source"), msgpack.packb({"tick": master.tick + 1, "seqs": {"X": "five"}}))
-            g.session.put(clock_key(ns), b"\xc1 garbage")
-            reached = master.tick
-            assert master.wait_tick(reached + 100, timeout_s=30), f"the clock stopped at tick {master.tick}"
-            assert len(rq_sink.wait(timeout=30)["seen"]) == 300
-            source.kill()
-            sink.kill()
-        finally:
-            if master is not None:
-                master.stop()
-            reap(procs)
+    with source_and_sink(tmp_path, ns) as (g, source, sink, start_master):
+        rq_sink = sink.Run(n=300, wait=False)
+        master = start_master()
+        assert master.wait_tick(20, timeout_s=30)
+        forged = [{"tick": math.inf, "t_s": 0.0, "seqs": {}}, {"tick": 10**6, "t_s": math.nan, "seqs": {}},
+                  {"tick": 10**6, "t_s": 1.0, "seqs": {"source/X": "five"}}, {"tick": 10**6, "t_s": 1.0, "seqs": []},
+                  {"tick": 10**6, "t_s": 1.0, "samples": {"source/X": 5}}, "not a tick", [1, 2]]
+        for body in forged:
+            g.session.put(clock_key(ns), msgpack.packb([0.0, 0, body]))
+            g.session.put(done_key(ns, "source"), msgpack.packb({"tick": master.tick + 1, "seqs": {"X": "five"}}))
+        g.session.put(clock_key(ns), b"\xc1 garbage")
+        reached = master.tick
+        assert master.wait_tick(reached + 100, timeout_s=30), f"the clock stopped at tick {master.tick}"
+        assert len(rq_sink.wait(timeout=30)["seen"]) == 300
