@@ -71,6 +71,10 @@ def make_private_dir(path: Path) -> None:
         path.chmod(0o700)
 
 
+class ClockStuck(RuntimeError):
+    """The lockstep clock gave up on a tick (the reason names the tick and whom it waited for)."""
+
+
 def cpu_time_s(pid: int) -> float | None:
     """User + system CPU time a live process has used so far, all its threads, s (Linux
     ``/proc``; None elsewhere, or once it is gone)."""
@@ -236,6 +240,9 @@ class Launcher:
         except LaunchError as e:
             self._say(f"launch failed: {e}")
             code = EXIT_LAUNCH_FAILED
+        except ClockStuck as e:  # the master said why, once
+            self.mission_outcome = {"status": "error", "exception": "clock_stuck", "detail": str(e)}
+            code = EXIT_MISSION_FAILED
         except KeyboardInterrupt:
             self._say("interrupted: stopping")
             code = EXIT_INTERRUPTED
@@ -603,7 +610,11 @@ class Launcher:
         assert self.client is not None and self.d.rate_hz
         self.master = ClockMaster(self.client.session, self.d.namespace, list(self.d.components),
                                   self.d.rate_hz, pace=self.d.pace, log=self._say, link=self.clock_link,
-                                  tap=self.tap).start()
+                                  tap=self.tap, stuck_after_s=self.d.stuck_after_s).start()
+
+    def _raise_if_clock_stuck(self) -> None:
+        if self.master is not None and self.master.stuck is not None:
+            raise ClockStuck(self.master.stuck)
 
     def _run_mission(self) -> int:
         m = self.d.mission
@@ -646,12 +657,14 @@ class Launcher:
         background of a shell has SIGINT ignored: SIGTERM is how it is stopped)."""
         if self._stop.is_set():
             raise KeyboardInterrupt
+        self._raise_if_clock_stuck()
 
     def _wait_for_stop(self) -> int:
         self._ran = True
         self._start_clock()
         self._say("running; Ctrl-C stops")
         while not self._stop.wait(0.2):
+            self._raise_if_clock_stuck()
             if self.running and all(r.status == "gone" for r in self.running.values()):
                 self._say("every process has exited")
                 return EXIT_LAUNCH_FAILED

@@ -21,6 +21,7 @@ from typing import Any, Mapping
 from genomz.model import Component, DeclarationError
 from genomz.runtime.drivers import driver_choices
 from genomz.runtime.loader import LOAD_TIMEOUT_S, describe_load_error, load_component, probe_components
+from genomz.runtime.lockstep import STUCK_AFTER_S
 from genomz.runtime.scheduling import check_priority
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, excerpt
 from genomz.types import ValidationError, fields_of
@@ -169,6 +170,9 @@ class Deployment:
     deployment runs (Linux's CPU latency QoS, held by the launcher); None: no request."""
     max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES
     """The deployment-wide bound on requests and in-port samples (a component may set its own)."""
+    stuck_after_s: float = STUCK_AFTER_S
+    """``clock.stuck_after_s``: wall seconds a lockstep tick may wait for a report before the
+    run ends, naming whom it waited for."""
 
     @property
     def base(self) -> Path:
@@ -511,7 +515,7 @@ def _validate(raw: dict, r: _Reader, file: Path, text: str, load_timeout_s: floa
     ns = r.get(raw, [], "namespace", str, "h2bis")
     if not re.fullmatch(r"[A-Za-z0-9_\-]+", ns):
         raise r.fail(["namespace"], "expected letters, digits, - and _ only")
-    clock, rate, pace, priority, cpu_latency = _clock(raw, r)
+    clock, rate, pace, priority, cpu_latency, stuck_after_s = _clock(raw, r)
     max_payload_bytes = r.count(raw, [], "max_payload_bytes", DEFAULT_MAX_PAYLOAD_BYTES)
     zenoh = _zenoh(raw, r)
     components = _components(raw, r, file.parent, max_payload_bytes, load_timeout_s)
@@ -520,7 +524,7 @@ def _validate(raw: dict, r: _Reader, file: Path, text: str, load_timeout_s: floa
     record = _record(raw, r)
     return Deployment(file, redact(text, list(zenoh.users.values())), ns, clock, rate, pace, zenoh, processes,
                       components, mission, record, _report(raw, r), priority, _cpus(raw, r, processes, record),
-                      cpu_latency, max_payload_bytes)
+                      cpu_latency, max_payload_bytes, stuck_after_s)
 
 
 def _cpus(raw: dict, r: _Reader, processes: list[ProcessSpec],
@@ -562,9 +566,9 @@ def _core_list(table: dict, path: list[str], key: str, count: int, r: _Reader) -
     return tuple(sorted(set(cores)))
 
 
-def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int | None, int | None]:
+def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int | None, int | None, float]:
     c = r.get(raw, [], "clock", dict, {"mode": "realtime"})
-    r.known(c, ["clock"], ("mode", "rate_hz", "pace", "priority", "cpu_latency_us"))
+    r.known(c, ["clock"], ("mode", "rate_hz", "pace", "priority", "cpu_latency_us", "stuck_after_s"))
     mode = r.get(c, ["clock"], "mode", str, "realtime")
     if mode not in ("realtime", "lockstep"):
         raise r.fail(["clock", "mode"], f"expected realtime or lockstep, got {mode!r}")
@@ -583,7 +587,8 @@ def _clock(raw: dict, r: _Reader) -> tuple[str, float | None, float | None, int 
     if cpu_latency is not None and not 0 <= cpu_latency <= MAX_CPU_LATENCY_US:
         raise r.fail(["clock", "cpu_latency_us"],
                      f"expected a wake-up latency in [0, {MAX_CPU_LATENCY_US}] µs, got {cpu_latency}")
-    return mode, rate, pace, priority, cpu_latency
+    stuck_after_s = r.positive(c, ["clock"], "stuck_after_s", STUCK_AFTER_S)
+    return mode, rate, pace, priority, cpu_latency, stuck_after_s
 
 
 COMPONENT_KEYS = ("spec", "params", "connections", "drivers", "max_payload_bytes")

@@ -25,7 +25,20 @@ tick-0 sample, when it happened to be quick, made two runs differ.
 The master re-sends the current tick when a participant stays silent for a while (a subscriber
 declared late may have missed it); participants ignore ticks they have already run. A
 participant whose liveliness token goes away once ticking started (its process died) is dropped:
-the others tick on without it, and its in-port readers see its ports go stale.
+the others tick on without it, and its in-port readers see its ports go stale. When its token
+comes back (the launcher restarted it), it is a participant again from the tick under way: it
+takes that tick as its first, its in ports pin on the current seqs, and its out ports' seqs,
+begun again, are a new epoch for their readers (below). A tick that makes no progress for
+``stuck_after_s`` of wall time ends the run: the master stops and says which tick waited for
+whom (:attr:`ClockMaster.stuck`).
+
+A writer's seqs going back is a new epoch of it (:class:`~genomz.runtime.ports.InPort`): when the
+master's target for a port goes back (its writer restarted), the reader waits for the new
+epoch's samples; when a sample went back on its own (forged, or a restart not yet reported), the
+seq its earlier epoch reached still counts as received until a tick finds the current epoch at
+its target. Neither ever makes a tick wait for a sample that will not come. Ticks and reports
+are checked as samples are (their seqs 64-bit integers, a tick's time finite); a participant
+takes the ticks one after the other, and one that skips ahead is not the master's.
 
 Between the launcher and the processes of its host, ticks and reports travel over the clock link
 (:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
@@ -41,16 +54,19 @@ wakes two (zenoh hands each message to a Python thread of its own, which then wa
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import zenoh
 
 from genomz.record.tap import Tap
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, relayed, tick_datagrams
-from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample, unpack_sample
+from genomz.runtime.ports import is_seq
+from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample
 from genomz.types import decode, encode
 
 __all__ = ["LockstepClock", "ClockMaster", "done_key"]
@@ -67,10 +83,41 @@ STOP_WAKE_TIMEOUT_S = 1.0
 """How long stop() waits for the task blocked on the clock messages to wake and leave."""
 CENSUS_TICK = -1
 """The tick the master publishes before tick 0: participants answer with their out seqs."""
+ASK_AGAIN_S = 0.5
+"""How often a reader waiting for a restarted writer's new epoch asks it for its last sample (a
+new session may not be known everywhere at once)."""
+STUCK_AFTER_S = 30.0
+"""Wall time a tick may go without a report before the master gives up."""
 
 
 def done_key(ns: str, comp: str = "*") -> str:
     return f"{clock_key(ns)}/done/{comp}"
+
+
+def checked_seqs(value: object) -> dict[str, int]:
+    """The ``{port: seq}`` map of a tick or a report, checked (a forged one must not reach the
+    ports' comparisons): ``ValueError`` when it is not a map of names to sequence numbers."""
+    if not isinstance(value, dict) or not all(type(k) is str and is_seq(s) for k, s in value.items()):
+        raise ValueError("not a map of names to sequence numbers")
+    return value
+
+
+def checked_samples(value: object) -> dict[str, bytes]:
+    """The ``{port: sample bytes}`` map of a tick or a report, checked, or ``ValueError``."""
+    if not isinstance(value, dict) or not all(type(k) is str and type(d) is bytes for k, d in value.items()):
+        raise ValueError("not a map of names to sample bytes")
+    return value
+
+
+@dataclass
+class _Followed:
+    """Which writer epoch an in port's pins follow, and the seq last pinned in it."""
+
+    remote: str
+    epoch: int
+    target: int | None = None
+    asked_at: float | None = None
+    """When the writer, restarted, was last asked for its last sample (``time.monotonic``)."""
 
 
 class PinnedPorts:
@@ -78,6 +125,7 @@ class PinnedPorts:
 
     def __init__(self, ports: Mapping[str, object]):
         self.ports = {n: p for n, p in ports.items() if hasattr(p, "pin")}
+        self._followed: dict[str, _Followed] = {}
 
     def targets(self, seqs: Mapping[str, int]) -> dict[str, int]:
         """For each connected in port, the sequence number its writer reached."""
@@ -91,8 +139,30 @@ class PinnedPorts:
     def caught_up(self, targets: Mapping[str, int]) -> bool:
         """Whether each port received what its writer reported, or its writer died (what it
         had published, or had still in flight, will not come: the report can outrun it)."""
-        return all(self.ports[n].seq_received() >= seq or not self.ports[n].writer_alive()
-                   for n, seq in targets.items())
+        return all(self._caught_up(n, seq) for n, seq in targets.items())
+
+    def _caught_up(self, name: str, target: int) -> bool:
+        port = self.ports[name]
+        if not port.writer_alive():
+            return True
+        epochs, latest, before = port.progress()
+        followed = self._follow(name, port, epochs)
+        restarted = followed.target is not None and target < followed.target  # its seqs began again
+        if epochs == followed.epoch:
+            if not restarted:
+                return latest >= target
+            now = time.monotonic()
+            if followed.asked_at is None or now - followed.asked_at >= ASK_AGAIN_S:
+                port.ask_writer()  # its first samples may have been relayed to nobody
+                followed.asked_at = now
+            return target <= 0  # wait for its new epoch, if it wrote anything since it restarted
+        return latest >= target or (not restarted and before >= target)
+
+    def _follow(self, name: str, port: object, epochs: int) -> _Followed:
+        followed = self._followed.get(name)
+        if followed is None or followed.remote != port.remote:  # a first tick, or connected elsewhere
+            followed = self._followed[name] = _Followed(port.remote, epochs)
+        return followed
 
     def take_relayed(self, samples: Mapping[str, bytes]) -> None:
         """Hand each in port the sample of its writer that a tick brought, if any."""
@@ -104,9 +174,22 @@ class PinnedPorts:
 
     def pin(self, targets: Mapping[str, int]) -> None:
         """Pin each port fed by a participant; one fed from outside the lockstep (a person at
-        the shell, a replay) reads its latest value, as it comes."""
+        the shell, a replay) reads its latest value, as it comes. A port whose current epoch
+        reached its target follows that epoch from now on."""
         for name, port in self.ports.items():
-            port.pin(targets.get(name))
+            target = targets.get(name)
+            port.pin(target)
+            if target is not None:
+                self._advance(name, port, target)
+
+    def _advance(self, name: str, port: object, target: int) -> None:
+        epochs, latest, _ = port.progress()
+        followed = self._follow(name, port, epochs)
+        if epochs != followed.epoch:
+            if latest >= target:  # the new epoch is the writer's
+                followed.epoch, followed.target, followed.asked_at = epochs, target, None
+        elif followed.target is None or target >= followed.target:
+            followed.target = target
 
 
 class ZenohTicks:
@@ -300,16 +383,20 @@ class LockstepClock:
 
     def _take_tick(self, data: bytes) -> None:
         try:
-            _, _, body = unpack_sample(data)
-            self._ports.take_relayed(body.get("samples") or {})
+            body = decode(data)[2]
+            self._ports.take_relayed(checked_samples(body.get("samples") or {}))
             if body.get("part"):  # more samples of the tick that follows
                 return
-            tick, t_s, seqs = int(body["tick"]), float(body["t_s"]), dict(body.get("seqs") or {})
-        except (ValueError, KeyError, TypeError, AttributeError):
+            tick, t_s, seqs = body["tick"], body["t_s"], checked_seqs(body.get("seqs") or {})
+            if not is_seq(tick) or type(t_s) is not float or not math.isfinite(t_s):
+                return
+        except (ValueError, KeyError, TypeError, AttributeError, IndexError):  # not the master's
             return
         if tick <= self._tick:
             if tick == self._tick and self._reported:  # the master missed our report: resend
                 self._resend_report()
+            return
+        if self._tick >= 0 and tick > self._tick + 1:  # the master never skips one: not its
             return
         self._pending = (tick, t_s, seqs)
 
@@ -321,19 +408,27 @@ class ClockMaster:
     bounds the speed: None runs as fast as the CPUs allow, 1.0 at real time. ``link``: an
     address (:func:`genomz.runtime.clock_link.new_link_address`) where participants of this
     machine given it exchange ticks and reports over Unix datagrams; the others use Zenoh.
-    ``tap``: where the ticks are recorded (:mod:`genomz.record.tap`).
+    ``tap``: where the ticks are recorded (:mod:`genomz.record.tap`). ``stuck_after_s``: how long
+    a tick may wait without a single report before the master gives up (:attr:`stuck`).
     """
 
     RESEND_AFTER_S = 0.5
 
     def __init__(self, session: zenoh.Session, ns: str, participants: list[str], rate_hz: float,
                  pace: float | None = None, log: Callable[[str], None] | None = None,
-                 link: str | None = None, tap: Tap | None = None):
+                 link: str | None = None, tap: Tap | None = None, stuck_after_s: float = STUCK_AFTER_S):
         if rate_hz <= 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        if not stuck_after_s > 0:
+            raise ValueError(f"stuck_after_s must be > 0, got {stuck_after_s}")
         self._session = session
         self._ns = ns
         self.participants = sorted(participants)
+        self._members = frozenset(participants)
+        """Everyone who may take part: a participant lost and back is one of them."""
+        self.stuck_after_s = stuck_after_s
+        self.stuck: str | None = None
+        """Why the master gave up (``tick N stuck 30 s waiting for NAME``), or None."""
         self.period_s = 1.0 / rate_hz
         self._pace = pace
         self._log = log or (lambda msg: None)
@@ -359,7 +454,10 @@ class ClockMaster:
         self._link = MasterLink(link, self._on_link_message) if link else None
         self._tap = tap
         self.lost: list[str] = []
-        """Participants dropped because their liveliness token went away while ticking."""
+        """Participants dropped because their liveliness token went away while ticking (and
+        not back)."""
+        self.rejoined: list[str] = []
+        """Participants taken back when their token came back, once per return."""
         self._ticking = False
         self._alive_sub = session.liveliness().declare_subscriber(alive_key(ns, "*"), self._on_alive)
         self._thread = threading.Thread(target=self._run, name="clock-master", daemon=True)
@@ -441,7 +539,8 @@ class ClockMaster:
                     time.sleep(ahead)
 
     def _publish_and_collect(self, tick: int) -> bool:
-        """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included)."""
+        """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included);
+        False once stopped, or when the tick got no report for :attr:`stuck_after_s`."""
         body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
         data = pack_sample(body["t_s"], tick, body)
         link_data = tick_datagrams(body["t_s"], tick, body, self._relayed) if self._link else []
@@ -449,6 +548,8 @@ class ClockMaster:
             self._outstanding = (tick, link_data)
         self._send_tick(data, link_data)
         waited = 0.0
+        progress = (0, tuple(self.participants))
+        progress_at = time.monotonic()
         with self._cond:
             while not self._stop.is_set():
                 got = self._reports.get(tick, {})
@@ -460,14 +561,27 @@ class ClockMaster:
                     self._slowest_first = list(reversed(got))  # reports keep their arrival order
                     self._outstanding = None
                     return True
+                if (len(got), tuple(self.participants)) != progress:
+                    progress, progress_at = (len(got), tuple(self.participants)), time.monotonic()
+                missing = sorted(set(self.participants) - set(got))
+                if time.monotonic() - progress_at >= self.stuck_after_s:
+                    self._give_up(tick, missing)
+                    break
                 if self._cond.wait(self.RESEND_AFTER_S):
                     continue
                 waited += self.RESEND_AFTER_S
-                missing = sorted(set(self.participants) - set(got))
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
                     self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
                 self._send_tick(data, link_data)
+        if self.stuck is not None:
+            self._log(f"lockstep: {self.stuck}; stopping")
         return False
+
+    def _give_up(self, tick: int, missing: list[str]) -> None:
+        """Stop ticking for good, saying why (under ``_cond``): wait_tick returns at once."""
+        self.stuck = f"tick {tick} stuck {self.stuck_after_s:g} s waiting for {', '.join(missing)}"
+        self._stop.set()
+        self._cond.notify_all()
 
     def _send_tick(self, data: bytes, link_data: list[bytes]) -> None:
         """To the participants on the link first (they wait on it), the samples of the last tick
@@ -486,17 +600,27 @@ class ClockMaster:
         return set(reports) >= set(self.participants)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        """A participant's token went away while ticking: tick on without it."""
-        if sample.kind != zenoh.SampleKind.DELETE:
-            return
+        """A participant's token went away while ticking: tick on without it. It came back (the
+        launcher restarted it): wait for it again from the tick under way, which it takes as its
+        first (it is sent again to it, or it asks for it with its hello)."""
         name = str(sample.key_expr).rsplit("/", 1)[1]
+        back = sample.kind != zenoh.SampleKind.DELETE
         with self._cond:
-            if not self._ticking or name not in self.participants:
+            if not self._ticking or name not in self._members or (name in self.participants) == back:
                 return
-            self.participants = [p for p in self.participants if p != name]
-            self.lost.append(name)
+            if back:
+                self.lost.remove(name)
+                self.rejoined.append(name)
+                self.participants = sorted([*self.participants, name])
+            else:
+                self.participants = [p for p in self.participants if p != name]
+                self.lost.append(name)
             self._cond.notify_all()
-        self._log(f"lockstep: {name} is gone (liveliness lost at tick {self.tick}); ticking on without it")
+            tick = self.tick
+        if back:
+            self._log(f"lockstep: {name} is back (liveliness at tick {tick}); it rejoins the ticks")
+        else:
+            self._log(f"lockstep: {name} is gone (liveliness lost at tick {tick}); ticking on without it")
 
     def _on_done(self, sample: zenoh.Sample) -> None:
         try:
@@ -519,9 +643,11 @@ class ClockMaster:
 
     def _take_report(self, comp: str, body: dict) -> None:
         try:
-            tick, seqs = int(body["tick"]), dict(body["seqs"])
-            samples = {str(p): bytes(d) for p, d in (body.get("samples") or {}).items()}
+            tick, seqs = body["tick"], checked_seqs(body["seqs"])
+            samples = checked_samples(body.get("samples") or {})
         except (ValueError, KeyError, TypeError):
+            return
+        if not is_seq(tick) or comp not in self._members:
             return
         with self._cond:
             if tick >= self.tick or (tick == CENSUS_TICK and not self._ticking):

@@ -1,21 +1,25 @@
 """Lockstep across processes: deterministic to the bit, and readers pinned to the tick, with the
 ticks through Zenoh, through the clock link (Unix datagrams) or a mix of both."""
 
+import contextlib
+import math
 import queue
 import subprocess
 import sys
 import threading
 import time
 from types import SimpleNamespace
+from typing import Callable, Iterator
 
+import msgpack
 import pytest
 
 import genomz
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_address, tick_datagrams
-from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts
+from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts, done_key
 from genomz.runtime.process import ComponentPlan, ProcessPlan
-from genomz.transport import alive_key, open_session, pack_sample, unpack_sample
-from tests.support import ROOT, unique_ns
+from genomz.transport import alive_key, clock_key, open_session, pack_sample, unpack_sample
+from tests.support import ROOT, unique_ns, wait_for
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
 SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
@@ -39,6 +43,16 @@ def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None =
     path = tmp_path / f"{name}.json"
     path.write_text(plan.to_json())
     return subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)], cwd=ROOT)
+
+
+def reap(procs: list[subprocess.Popen]) -> None:
+    """Wait for each process to exit (asked to), kill it if it lingers."""
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
@@ -73,12 +87,7 @@ def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
             source.kill()
             sink.kill()
         finally:
-            for p in procs:
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            reap(procs)
     return got["source"], got["sink"], seen
 
 
@@ -189,8 +198,8 @@ class FakeInPort:
     def pin(self, seq):
         pass
 
-    def seq_received(self) -> int:
-        return self.received
+    def progress(self) -> tuple[int, int, int]:
+        return 0, self.received, 0
 
     def writer_alive(self) -> bool:
         return self.alive
@@ -278,3 +287,153 @@ def test_a_tick_whose_samples_were_lost_waits_for_the_tick_sent_again_and_then_r
         clock.stop()
         task.join(2)
         master.close()
+
+
+@contextlib.contextmanager
+def source_and_sink(tmp_path, ns: str) -> Iterator[tuple[genomz.Client, object, object, Callable[[], ClockMaster]]]:
+    """The chain's source and sink in two lockstep processes, their ticks through Zenoh: a
+    client, their proxies and what starts their master; all of it stopped afterwards."""
+    procs = [start_process(tmp_path, ns, "p_source", SOURCE), start_process(tmp_path, ns, "p_sink", SINK)]
+    masters: list[ClockMaster] = []
+
+    def start_master() -> ClockMaster:
+        masters.append(ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200).start())
+        return masters[-1]
+
+    with genomz.connect(ns=ns) as g:
+        try:
+            source, sink = g.component("source", timeout=15), g.component("sink", timeout=15)
+            yield g, source, sink, start_master
+            source.kill()
+            sink.kill()
+        finally:
+            for master in masters:
+                master.stop()
+            reap(procs)
+
+
+def test_a_forged_sample_with_a_low_seq_on_a_source_key_does_not_freeze_the_ticks(tmp_path):
+    """The source wrote 5 samples and is idle: a sample with seq -1 on its key was the latest the
+    sink had, below the 5 the master asks for, and the clock waited for good."""
+    ns = unique_ns("lockstep_forged")
+    with source_and_sink(tmp_path, ns) as (g, source, sink, start_master):
+        source.Run(n=5, wait=False)
+        rq_sink = sink.Run(n=400, wait=False)
+        master = start_master()
+        assert master.wait_tick(30, timeout_s=30)
+        g.session.put(f"{ns}/source/port/X", pack_sample(0.0, -1, 0.5))
+        reached = master.tick
+        assert master.wait_tick(reached + 100, timeout_s=30), f"the clock froze at tick {master.tick}"
+        seen = rq_sink.wait(timeout=30)["seen"]
+        assert seen[:10] == [(k + 1) // 2 for k in range(10)] and seen[20] == 5
+        expected = [{"name": "X", "received": 6, "dropped_invalid": 0, "dropped_too_large": 0, "epochs": 1}]
+        assert wait_for(lambda: sink.port("genom_state").read(timeout=5).value["ports"] == expected, 10)
+
+
+class EpochPort(FakeInPort):
+    """An in port whose writer may have begun epochs: (epochs, latest seq, last seq before)."""
+
+    def __init__(self, epochs: int, latest: int, before: int = 0):
+        super().__init__(received=latest, alive=True)
+        self.epochs, self.before, self.asked = epochs, before, 0
+
+    def progress(self) -> tuple[int, int, int]:
+        return self.epochs, self.received, self.before
+
+    def ask_writer(self) -> None:
+        self.asked += 1
+
+
+def test_a_restarted_writer_s_lower_seqs_are_waited_for_in_its_new_epoch():
+    port = EpochPort(epochs=0, latest=10)
+    ports = PinnedPorts({"X": port})
+    assert ports.caught_up({"X": 10})
+    ports.pin({"X": 10})
+    assert not ports.caught_up({"X": 3})  # restarted, at 3: the old epoch's 10 must not count
+    assert port.asked == 1  # and it is asked for its last sample
+    assert ports.caught_up({"X": 0})  # restarted, nothing written yet: nothing to wait for
+    port.epochs, port.received, port.before = 1, 3, 10
+    assert ports.caught_up({"X": 3})
+    ports.pin({"X": 3})
+    assert not ports.caught_up({"X": 4})  # from now on the new epoch is followed, tick by tick
+    port.received = 4
+    assert ports.caught_up({"X": 4})
+
+
+def test_a_new_epoch_seen_before_its_writer_reported_it_is_followed_once_it_does():
+    port = EpochPort(epochs=0, latest=10)
+    ports = PinnedPorts({"X": port})
+    ports.pin({"X": 10})
+    port.epochs, port.received, port.before = 1, 1, 10  # the restarted writer's first sample came first
+    assert ports.caught_up({"X": 10})  # its report of 1 did not come yet: the 10 it had reached counts
+    ports.pin({"X": 10})
+    assert ports.caught_up({"X": 1})
+    ports.pin({"X": 1})
+    assert not ports.caught_up({"X": 2})
+
+
+MUTE_AFTER_TICK_0 = """
+import sys, zenoh
+from genomz.runtime.lockstep import done_key
+from genomz.transport import alive_key, clock_key, open_session, unpack_sample
+from genomz.types import encode
+ns = sys.argv[1]
+session = open_session()
+token = session.liveliness().declare_token(alive_key(ns, "mute"))
+ticks = session.declare_subscriber(clock_key(ns), zenoh.handlers.FifoChannel(64))
+print("ready", flush=True)
+while True:
+    _, tick, _ = unpack_sample(ticks.recv().payload.to_bytes())
+    if tick <= 0:
+        session.put(done_key(ns, "mute"), encode({"tick": tick, "seqs": {}}))
+"""
+
+
+def test_a_tick_with_no_report_for_the_bound_stops_the_master_saying_who_it_waited_for():
+    ns = unique_ns("lockstep_stuck")
+    proc = subprocess.Popen([sys.executable, "-c", MUTE_AFTER_TICK_0, ns], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    said: list[str] = []
+    with genomz.connect(ns=ns) as g:
+        master = None
+        try:
+            assert proc.stdout.readline().strip() == "ready"
+            started = time.monotonic()
+            master = ClockMaster(g.session, ns, ["mute"], rate_hz=200, log=said.append, stuck_after_s=1.5).start()
+            master.wait_tick(10, timeout_s=30)
+            assert master.stuck == "tick 1 stuck 1.5 s waiting for mute" and master.tick == 1
+            assert said[-1] == "lockstep: tick 1 stuck 1.5 s waiting for mute; stopping"
+            assert 1.5 <= time.monotonic() - started < 20
+        finally:
+            if master is not None:
+                master.stop()
+            proc.kill()
+            proc.wait(10)
+
+
+def test_a_forged_seq_far_ahead_makes_no_tick_wait_and_the_writer_s_own_seqs_are_followed_again():
+    port = EpochPort(epochs=0, latest=10**12)  # a forged sample after the writer's 50
+    ports = PinnedPorts({"X": port})
+    assert ports.caught_up({"X": 51})
+    ports.pin({"X": 51})
+    port.epochs, port.received, port.before = 1, 51, 10**12  # the writer's 51: below, a new epoch
+    assert ports.caught_up({"X": 51})
+    ports.pin({"X": 51})
+    assert not ports.caught_up({"X": 52})  # the writer's epoch is followed again: its 52 is waited for
+
+
+def test_forged_clock_messages_and_reports_stop_neither_a_participant_nor_the_master(tmp_path):
+    ns = unique_ns("lockstep_forged_clock")
+    with source_and_sink(tmp_path, ns) as (g, source, sink, start_master):
+        rq_sink = sink.Run(n=300, wait=False)
+        master = start_master()
+        assert master.wait_tick(20, timeout_s=30)
+        forged = [{"tick": math.inf, "t_s": 0.0, "seqs": {}}, {"tick": 10**6, "t_s": math.nan, "seqs": {}},
+                  {"tick": 10**6, "t_s": 1.0, "seqs": {"source/X": "five"}}, {"tick": 10**6, "t_s": 1.0, "seqs": []},
+                  {"tick": 10**6, "t_s": 1.0, "samples": {"source/X": 5}}, "not a tick", [1, 2]]
+        for body in forged:
+            g.session.put(clock_key(ns), msgpack.packb([0.0, 0, body]))
+            g.session.put(done_key(ns, "source"), msgpack.packb({"tick": master.tick + 1, "seqs": {"X": "five"}}))
+        g.session.put(clock_key(ns), b"\xc1 garbage")
+        reached = master.tick
+        assert master.wait_tick(reached + 100, timeout_s=30), f"the clock stopped at tick {master.tick}"
+        assert len(rq_sink.wait(timeout=30)["seen"]) == 300
