@@ -95,9 +95,15 @@ def hosted(spec: str, name: str, ns: str,
             proc.stdout.close()
 
 
-def skipped_periods(proxy: genomz.ComponentProxy, task: str) -> int:
-    """Task ``task``'s skipped periods, from a genom_state sample newer than the call."""
+def task_stats(proxy: genomz.ComponentProxy, task: str) -> dict:
+    """Task ``task``'s statistics (``cycles``, ``skipped``, ...) from a genom_state sample newer
+    than the call."""
     reader = proxy.port("genom_state")
     first = reader.read().seq
     assert wait_for(lambda: reader.read().seq > first, 10)
-    return next(t for t in reader.read().value["tasks"] if t["name"] == task)["skipped"]
+    return next(t for t in reader.read().value["tasks"] if t["name"] == task)
+
+
+def skipped_periods(proxy: genomz.ComponentProxy, task: str) -> int:
+    """Task ``task``'s skipped periods, from a genom_state sample newer than the call."""
+    return task_stats(proxy, task)["skipped"]

@@ -2,30 +2,33 @@
 every generated payload sent to a real service key, or every generated id on the result key,
 gets exactly one reply, valid or a typed error, never silence and never ``genomz::internal``;
 afterwards the component still answers, its speed is what the accepted requests set, and its
-10 ms task skipped few periods."""
+10 ms task kept its period."""
 
 from __future__ import annotations
 
 import math
+import time
 
 import msgpack
 import pytest
 import zenoh
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from genomz.runtime.loader import load_component
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, request_key, result_key
-from tests.support import DEMO, ROOT, hosted, skipped_periods, unique_ns
+from tests.support import DEMO, ROOT, hosted, task_stats, unique_ns
 
 SERVICES = [s.name for s in load_component(DEMO, ROOT).services if s.name != "kill"]
 """The demo's services, kill aside: a well-formed kill request would rightly end the component."""
 TYPED_ERRORS = {"genomz::bad_input", "genomz::too_large", "genomz::unknown_activity",
                 "demo::bad_speed", "demo::out_of_range"}
 """The errors a request may get from the demo; genomz::internal is not one of them."""
-MAX_SKIPPED_PERIODS = 25
-"""Skipped periods of the 10 ms task allowed over a whole fuzz run on a loaded machine (decoding a
-50 MB request skipped 100 of them at once)."""
+PERIOD_S = 0.01
+"""The demo's motion task."""
+MAX_SKIPPED_SHARE = 0.1
+"""The share of the fuzzing's periods the task may skip: on two cores the fuzzing client, zenoh
+and the component compete for the CPU (a 50 MB request decoded used to skip 100 at once)."""
 FUZZ = settings(max_examples=1000, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
@@ -83,10 +86,12 @@ def test_every_fuzzed_request_gets_one_valid_or_typed_reply_and_the_component_is
     d.SetSpeed(speed=0.25)
     expected = {"speed": 0.25}
     outcomes: dict[str, int] = {}
-    skipped_before = skipped_periods(d, "motion")
+    before, started_s = task_stats(d, "motion"), time.monotonic()
 
     @FUZZ
     @given(service=st.sampled_from(SERVICES), payload=requests)
+    @example(service="SetSpeed", payload=msgpack.packb({"input": {"speed": 0.5}}))    # a valid request of each
+    @example(service="GotoPosition", payload=msgpack.packb({"input": {"position": 1.0}}))  # kind, whatever is drawn
     def fuzz(service: str, payload: bytes) -> None:
         reply = one_reply(client.session, request_key(client.ns, "demo", service), payload)
         outcome = reply["exception"]["name"] if reply["status"] == "error" else reply["status"]
@@ -100,8 +105,10 @@ def test_every_fuzzed_request_gets_one_valid_or_typed_reply_and_the_component_is
     assert d.GetSpeed() == expected
     position = d.port("Mobile").read().value["position"]
     assert math.isfinite(position) and -10.0 <= position <= 10.0
-    skipped = skipped_periods(d, "motion") - skipped_before
-    assert skipped <= MAX_SKIPPED_PERIODS, f"{skipped} periods skipped during the fuzzing"
+    after, periods = task_stats(d, "motion"), (time.monotonic() - started_s) / PERIOD_S
+    skipped, cycles = after["skipped"] - before["skipped"], after["cycles"] - before["cycles"]
+    assert skipped <= MAX_SKIPPED_SHARE * periods, f"{skipped} of {periods:.0f} periods skipped during the fuzzing"
+    assert cycles >= 0.5 * periods, f"{cycles} cycles in {periods:.0f} periods"
     assert sum(outcomes.values()) >= 1000
     assert {"done", "sent", "genomz::bad_input", "genomz::too_large"} <= set(outcomes), outcomes
 

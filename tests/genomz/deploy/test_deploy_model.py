@@ -147,6 +147,7 @@ HOSTILE = [
     ("mission_timeout_negative.toml", "mission.timeout_s", "timeout_s", "expected a positive finite number, got -1.0"),
     ("mission_timeout_inf.toml", "mission.timeout_s", "timeout_s", "expected a positive finite number, got inf"),
     ("pace_nan.toml", "clock.pace", "pace = nan", "expected a positive finite number, got nan"),
+    ("stuck_after_zero.toml", "clock.stuck_after_s", "stuck_after_s = 0", "expected a positive finite number, got 0.0"),
     ("rate_inf.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got inf"),
     ("password_newline.toml", "zenoh.users.operator", "operator", "control character '\\n' refused"),
     ("password_cr.toml", "zenoh.users.operator", "operator", "control character '\\r' refused"),
