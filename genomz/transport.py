@@ -155,6 +155,12 @@ class ZenohSettings:
         return s
 
     def to_config(self) -> zenoh.Config:
+        """The zenoh configuration, zenoh's shared memory off (``extra`` may turn it on).
+
+        With it, zenoh carries every message over 3 kB between two processes of one machine
+        through a 16 MiB segment of the sender's, resident in the receiver too while the two are
+        connected: four peers flooding a component with such requests grew it by 69 MB, and a
+        component's first interface reply (7 kB) costs it 16 MiB of its own."""
         if self.config_file:
             return zenoh.Config.from_file(self.config_file)
         conf = zenoh.Config()
@@ -163,6 +169,7 @@ class ZenohSettings:
         conf.insert_json5("connect/endpoints", json.dumps(self.connect))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast))
         conf.insert_json5("scouting/multicast/interface", json.dumps(self.multicast_interface))
+        conf.insert_json5("transport/shared_memory/enabled", "false")
         for path, value in self.extra.items():
             conf.insert_json5(path, value)
         return conf

@@ -15,7 +15,7 @@ import genomz
 from genomz.runtime import host as host_module
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
-from genomz.transport import request_key, result_key, trace_key
+from genomz.transport import ZenohSettings, request_key, result_key, trace_key
 from tests.support import DEMO, ROOT, hosted, skipped_periods, unique_ns, wait_for
 
 
@@ -119,6 +119,32 @@ def test_a_50_mb_request_neither_stalls_the_task_nor_comes_back_whole(demo):
     assert error_of(reply) == ("genomz::too_large", {"size_bytes": len(payload), "max_bytes": 1 << 20})
     assert size_bytes < 200
     assert after - before <= 20, after - before  # decoding it skipped ~100 periods of 10 ms
+
+
+def shared_memory_mapped(pid: int) -> list[str]:
+    """The shared-memory files (``/dev/shm``) process ``pid`` maps."""
+    with open(f"/proc/{pid}/maps") as maps:
+        return sorted({line.split()[-1] for line in maps if " /dev/shm/" in line})
+
+
+def test_a_peer_s_large_requests_leave_none_of_its_shared_memory_mapped_in_the_component():
+    """Requests over 3 kB from a peer that offers zenoh's shared memory: with it, the component
+    would map a 16 MiB segment per such peer and keep it (four flooding peers: 69 MB)."""
+    ns = unique_ns("shm")
+    with hosted(DEMO, "demo", ns) as (_, d, proc):
+        config = ZenohSettings().to_config()
+        config.insert_json5("transport/shared_memory/enabled", "true")
+        peer = zenoh.open(config)
+        try:
+            key = request_key(ns, "demo", "SetSpeed")
+            assert wait_for(lambda: len(replies(peer, key, msgpack.packb({"input": {"speed": 0.2}}))) == 1, 15)
+            for size in (4096, 100_000, 500_000):
+                big = msgpack.packb({"input": {"speed": "x" * size}})
+                assert error_of(answer(peer, key, big)[0])[0] == "genomz::bad_input"
+        finally:
+            peer.close()
+        assert d.GetSpeed() == {"speed": 0.2}
+        assert shared_memory_mapped(proc.pid) == []
 
 
 def test_the_trace_of_a_refused_request_is_bounded(demo):
