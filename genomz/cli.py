@@ -35,7 +35,7 @@ from typing import Any, Callable, Iterator, Sequence, TextIO
 from genomz.client import (
     Client, ComponentProxy, NoAnswer, PortReader, RemoteError, Request, Sample, connect, is_alive, remote_error,
 )
-from genomz.runtime.signals import forward_signals
+from genomz.signals import forward_signals
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, default_ns
 
 __all__ = [

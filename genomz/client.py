@@ -26,9 +26,8 @@ from typing import Any, Callable, Iterator
 
 import zenoh
 
-from genomz.runtime.ports import Sample
 from genomz.transport import (
-    RELIABLE, ZenohSettings, alive_key, alive_prefix, default_ns, interface_key, open_session,
+    RELIABLE, Sample, ZenohSettings, alive_key, alive_prefix, default_ns, interface_key, open_session,
     port_key, request_key, result_key, unpack_sample,
 )
 from genomz.types import decode, encode

@@ -46,7 +46,7 @@ from genomz.types import decode, encode
 __all__ = [
     "ZenohSettings", "open_session", "port_key", "request_key", "result_key", "interface_key",
     "alive_key", "alive_prefix", "clock_key", "trace_key", "pack_sample", "unpack_sample",
-    "RELIABLE", "default_ns", "DEFAULT_MAX_PAYLOAD_BYTES", "excerpt",
+    "RELIABLE", "default_ns", "Sample", "DEFAULT_MAX_PAYLOAD_BYTES", "excerpt",
 ]
 
 RELIABLE = zenoh.CongestionControl.BLOCK
@@ -111,6 +111,15 @@ def alive_prefix(ns: str) -> str:
 
 def clock_key(ns: str) -> str:
     return f"{ns}/@clock"
+
+
+@dataclass(frozen=True)
+class Sample:
+    """A port value with its source timestamp (seconds, writer's clock) and sequence number."""
+
+    value: Any
+    timestamp: float
+    seq: int
 
 
 def pack_sample(timestamp_s: float, seq: int, value: Any) -> bytes:

@@ -39,7 +39,7 @@ from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import PASSWORD_ENV, ComponentPlan, ProcessPlan
 from genomz.runtime.scheduling import CpuLatencyRequest
-from genomz.runtime.signals import forward_signals, ignore
+from genomz.signals import forward_signals, ignore
 from genomz.transport import ZenohSettings
 
 __all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LAUNCH_FAILED"]

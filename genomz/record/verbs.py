@@ -12,7 +12,7 @@ import threading
 from pathlib import Path
 
 from genomz.record.layout import META_DEPLOYMENT
-from genomz.runtime.signals import forward_signals
+from genomz.signals import forward_signals
 from genomz.transport import default_ns, excerpt
 
 __all__ = ["add_verbs"]

@@ -13,7 +13,8 @@ import threading
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 from genomz.model import Codel, Component, codel_parameters
-from genomz.runtime.ports import InPort, OutPort, Sample
+from genomz.runtime.ports import InPort, OutPort
+from genomz.transport import Sample
 from genomz.types import Field
 
 __all__ = ["CodelCaller", "HeldLocks", "IdsStore"]

@@ -18,29 +18,19 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
-from dataclasses import dataclass
 from typing import Any, Callable
 
 import zenoh
 
 from genomz.model import Port
 from genomz.record.tap import Tap
-from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, LOSSY, RELIABLE, alive_key, pack_sample, port_key
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, LOSSY, RELIABLE, Sample, alive_key, pack_sample, port_key
 from genomz.types import Type, ValidationError, decode
 
-__all__ = ["Sample", "OutPort", "InPort", "InvalidSample", "decode_sample", "is_seq"]
+__all__ = ["OutPort", "InPort", "InvalidSample", "decode_sample", "is_seq"]
 
 _SEQ_MIN, _SEQ_END = -(1 << 63), 1 << 63
 """A seq is a signed 64-bit integer."""
-
-
-@dataclass(frozen=True)
-class Sample:
-    """A port value with its source timestamp (seconds, writer's clock) and sequence number."""
-
-    value: Any
-    timestamp: float
-    seq: int
 
 
 def is_seq(value: Any) -> bool:

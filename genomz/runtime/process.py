@@ -21,7 +21,7 @@ from typing import Any
 from genomz.record.tap import Tap
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
-from genomz.runtime.signals import forward_signals
+from genomz.signals import forward_signals
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, ZenohSettings, open_session
 
 __all__ = ["ProcessPlan", "ComponentPlan", "run_plan", "PASSWORD_ENV"]

@@ -8,7 +8,7 @@ import pytest
 from codels import arm, force, locomotion
 from codels.freshness import NEVER_S, NEVER_SEQ, is_fresh, observe
 from codels.control.model import NOMINAL_WRITING_Q_ARM
-from genomz.runtime.ports import Sample
+from genomz.transport import Sample
 
 
 def test_odometry_integrates_exact_arcs():

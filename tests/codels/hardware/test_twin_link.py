@@ -8,7 +8,7 @@ from codels.hardware.faults import DriverFault, NoMeasurement
 from codels.hardware.force_sensor import ForceSensorDriver
 from codels.hardware.platform import PlatformDriver, WheelAngles
 from genomz.runtime.drivers import DriverContext
-from genomz.runtime.ports import Sample
+from genomz.transport import Sample
 from sim.board_emulator import BoardEmulator
 
 

@@ -6,7 +6,8 @@ import signal
 import time
 
 from genomz.model import Field, Port
-from genomz.runtime.ports import InPort, OutPort, Sample
+from genomz.runtime.ports import InPort, OutPort
+from genomz.transport import Sample
 from genomz.transport import open_session, pack_sample
 from tests.support import DEMO, hosted, unique_ns, wait_for
 

@@ -6,7 +6,8 @@ import math
 import msgpack
 
 from genomz.model import Port
-from genomz.runtime.ports import InPort, Sample
+from genomz.runtime.ports import InPort
+from genomz.transport import Sample
 from genomz.transport import open_session, pack_sample, port_key
 from tests.support import PROBE, hosted, unique_ns, wait_for
 

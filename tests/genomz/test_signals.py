@@ -9,12 +9,12 @@ import sys
 import threading
 import time
 
-from genomz.runtime.signals import forward_signals
+from genomz.signals import forward_signals
 from tests.support import ROOT
 
 WAITER = """
 import signal, threading
-from genomz.runtime.signals import forward_signals
+from genomz.signals import forward_signals
 stop = threading.Event()
 forward_signals([signal.SIGTERM], lambda _: stop.set())
 print("ready", flush=True)
