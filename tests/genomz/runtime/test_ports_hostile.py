@@ -7,8 +7,7 @@ import msgpack
 
 from genomz.model import Port
 from genomz.runtime.ports import InPort
-from genomz.transport import Sample
-from genomz.transport import open_session, pack_sample, port_key
+from genomz.transport import Sample, open_session, pack_sample, port_key
 from tests.support import PROBE, hosted, unique_ns, wait_for
 
 X = Port.in_("X", float)
@@ -56,7 +55,8 @@ def test_a_query_reply_or_a_relayed_sample_that_is_not_a_sample_is_dropped_and_c
     queryable = writer.declare_queryable(port_key(ns, "w", "X"),
                                          lambda q: q.reply(q.key_expr, msgpack.packb([1.0, 1, "no float"])))
     port = InPort(X, reader, ns, max_payload_bytes=64)
-    try:
+    try:  # two fresh sessions find each other over a while: the port's one query must reach the forger
+        assert wait_for(lambda: any(r.ok is not None for r in reader.get(port_key(ns, "w", "X"), timeout=1.0)), 20)
         port.connect("w/X")  # its query is answered by the forger
         assert port.read() is None and port.dropped_invalid == 1
         invalid, too_large = forged_samples(64)
