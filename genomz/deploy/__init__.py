@@ -1,74 +1,7 @@
-"""Deployments: ``genomz check FILE`` validates, ``genomz launch FILE`` runs (docs/deployment.md)."""
-
-from __future__ import annotations
-
-import argparse
-import sys
+"""Deployments: the model of a deployment file and its checks (:mod:`genomz.deploy.model`), and
+the launcher that runs one (:mod:`genomz.deploy.launch`); the ``check`` and ``launch`` verbs are
+in :mod:`genomz.cli.deploy` (docs/deployment.md)."""
 
 from genomz.deploy.model import Deployment, DeploymentError, load
-from genomz.runtime.loader import LOAD_TIMEOUT_S
 
-__all__ = ["Deployment", "DeploymentError", "load", "add_verbs"]
-
-
-def _load(verb: str, args: argparse.Namespace) -> Deployment | None:
-    """The validated deployment, or None after saying why on stderr."""
-    try:
-        return load(args.file, args.set, load_timeout_s=args.load_timeout)
-    except DeploymentError as e:
-        print(f"genomz {verb}: {e}", file=sys.stderr)
-        return None
-
-
-def _check(args: argparse.Namespace) -> int:
-    d = _load("check", args)
-    if d is None:
-        return 2
-    procs = ", ".join(f"{p.name}[{' '.join(p.components)}]" for p in d.start_order())
-    print(f"{args.file}: ok — namespace {d.namespace}, clock {d.clock_text()}, processes {procs}"
-          + (f", mission {d.mission.call}" if d.mission else "")
-          + (f", cpu placements for {', '.join(map(str, sorted(d.cpus)))} cores" if d.cpus else ""))
-    return 0
-
-
-def _launch(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from genomz.deploy.launch import Launcher
-
-    d = _load("launch", args)
-    if d is None:
-        return 2
-    return Launcher(d, Path(args.run_dir) if args.run_dir else None,
-                    alive_timeout_s=args.alive_timeout).run()
-
-
-def _positive_s(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return value
-
-
-def _add_file_options(verb: argparse.ArgumentParser) -> None:
-    verb.add_argument("file")
-    verb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                      help="override a key (value read as JSON when it parses)")
-    verb.add_argument("--load-timeout", type=_positive_s, default=LOAD_TIMEOUT_S, metavar="S",
-                      help="seconds the component specs have to load, in a child process "
-                           f"(default {LOAD_TIMEOUT_S:g})")
-
-
-def add_verbs(subparsers: argparse._SubParsersAction) -> None:
-    check = subparsers.add_parser("check", help="validate a deployment file")
-    _add_file_options(check)
-    check.set_defaults(func=_check)
-    launch = subparsers.add_parser("launch", help="start a deployment, run its mission, stop it")
-    _add_file_options(launch)
-    launch.add_argument("--run-dir", help="folder for logs and results (default runs/<time>-<name>)")
-    launch.add_argument("--alive-timeout", type=float, default=30.0,
-                        help="seconds each process has to bring its components up")
-    launch.set_defaults(func=_launch)
+__all__ = ["Deployment", "DeploymentError", "load"]

@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from genomz.record.verbs import add_verbs
+from genomz.cli.record import add_verbs
 from genomz.transport import default_ns
 
 

@@ -43,10 +43,8 @@ benchmarks/record.py, since tests check behaviour, not timings, on a shared mach
 
 # -- helpers ----------------------------------------------------------------------------------
 def genomz_cmd(*args: str) -> list[str]:
-    """The recording verbs through ``genomz`` once its CLI loads them, else standalone."""
-    cli = (ROOT / "genomz" / "cli.py").read_text()
-    module = "genomz.cli" if "VERB_MODULES" in cli else "genomz.record"
-    return [sys.executable, "-m", module, *args]
+    """The recording verbs through ``genomz``."""
+    return [sys.executable, "-m", "genomz.cli", *args]
 
 
 def run_verb(*args: str, timeout_s: float = 30) -> subprocess.CompletedProcess:

@@ -1,4 +1,5 @@
-"""The recording verbs of the ``genomz`` command: record, merge, info, replay, export, plot."""
+"""The recording verbs: record, merge, info, replay, export, plot. Each body imports what it
+uses of :mod:`genomz.record` (and so the MCAP library) itself: the other verbs start without it."""
 
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ import sys
 import threading
 from pathlib import Path
 
-from genomz.record.layout import META_DEPLOYMENT
 from genomz.signals import forward_signals
 from genomz.transport import default_ns, excerpt
 
@@ -97,6 +97,7 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from genomz.record.layout import META_DEPLOYMENT
     from genomz.record.output import why_not_write
     from genomz.record.writer import Recorder
 
@@ -130,6 +131,7 @@ def _merge(args: argparse.Namespace) -> int:
     """What ``genomz launch`` does at shutdown, for taps it could not merge (it was killed)."""
     import tomllib
 
+    from genomz.record.layout import META_DEPLOYMENT
     from genomz.record.tap import TAP_SUFFIX, merge_taps
 
     run_dir = Path(args.run_dir)

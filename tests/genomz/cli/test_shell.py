@@ -11,8 +11,9 @@ from prompt_toolkit.completion import CompleteEvent
 from prompt_toolkit.document import Document
 
 from genomz.cli import UsageError, build_parser
-from genomz.shell import InterfaceCache, LiveCompleter, history_path, to_argv, verb_options
-from tests.genomz.pty_terminal import Terminal
+from genomz.cli.completion import InterfaceCache, LiveCompleter
+from genomz.cli.shell import history_path, to_argv, verb_options
+from tests.genomz.cli.pty_terminal import Terminal
 from tests.support import DEMO, ROOT, hosted, unique_ns
 
 NS = unique_ns("test_shell")

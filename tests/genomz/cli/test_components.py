@@ -13,8 +13,8 @@ import time
 import pytest
 
 import genomz
-from genomz import cli
-from tests.genomz.pty_terminal import Terminal
+from genomz.cli.console import EXIT_STOPPED
+from tests.genomz.cli.pty_terminal import Terminal
 from tests.support import DEMO, ROOT, hosted, unique_ns
 
 NS = unique_ns("test_cli")
@@ -214,7 +214,7 @@ def test_a_terminal_shows_a_live_line_and_ctrl_c_says_how_to_abort(still):
         m = term.expect(r"stopped waiting: demo\.GotoPosition #(\d+) keeps running; "
                         r"abort it with: genomz abort demo (\d+)")
         assert m.group(1) == m.group(2)
-        assert term.wait() == cli.EXIT_STOPPED
+        assert term.wait() == EXIT_STOPPED
     finally:
         term.close()
     assert still.request(int(m.group(1))).status == "running"
@@ -265,65 +265,3 @@ def test_hz_measures_the_rate_of_a_moving_point(still):
 def test_hz_of_an_idle_port_says_no_new_samples(still):
     r = run("hz", "demo/Mobile", "--duration", "0.5")
     assert (r.returncode, r.stdout) == (0, "demo/Mobile: no new samples\n")
-
-
-# -- the pieces the shell shares ------------------------------------------------------------
-
-def test_rate_meter_counts_sequence_gaps_as_drops_but_not_a_writer_restart():
-    meter = cli.RateMeter(window=10)
-    for t, seq in [(0.0, 1), (0.1, 2), (0.2, 5), (0.3, 6), (0.4, 1), (0.5, 2)]:
-        meter.add(t, seq)
-    rate = meter.rate()
-    assert rate.dropped == 2 and rate.samples == 6
-    assert rate.rate_hz == pytest.approx(10.0) and rate.jitter_s == pytest.approx(0.0, abs=1e-12)
-    assert cli.RateMeter().rate() is None
-
-
-def test_values_print_readably():
-    value = {"position": -2.0, "q": [0.0, 1.5], "pose": {"x": 1, "ok": True}, "tasks": [{"name": "motion"}]}
-    assert cli.format_value(value) == ["position: -2.0", "q: [0.0, 1.5]", "pose:", "  x: 1", "  ok: true",
-                                       "tasks:", "  - name: motion"]
-    assert [cli.parse_value(t) for t in ("0.5", "-2", "hello", '{"x": 1}')] == [0.5, -2, "hello", {"x": 1}]
-    assert cli.parse_value("123", {"type": "string"}) == "123"
-
-
-def test_types_read_from_json_schema_as_the_runtime_names_them():
-    from genomz.types import Array, Bool, Enum, Float, Int, Optional, Str, Struct
-
-    for t in (Float(), Int(), Bool(), Str(), Enum("up", "down"), Array(Float(), size=6), Array(Int()),
-              Optional(Float()), Struct(x=Float(), q=Array(Float(), size=2), mode=Enum("a", "b"))):
-        assert cli.describe_schema(t.schema()) == t.describe()
-
-
-def test_input_errors_from_the_component_map_to_exit_2_and_throws_to_1():
-    assert cli.exit_code_for("genomz::bad_input") == cli.exit_code_for("genomz::unknown_service") == 2
-    assert cli.exit_code_for("demo::out_of_range") == cli.exit_code_for("genomz::interrupted") == 1
-    e = genomz.RemoteError("genomz::unknown_service", {"service": "Nope", "known": ["A", "B"]})
-    assert cli.describe_remote_error("demo.Nope", e) == "demo.Nope: no such service (services: A, B)"
-
-
-OPTIONAL = {"name": "Move", "kind": "function", "doc": "", "throws": [], "interrupts": [], "task": None,
-            "period_s": None, "outputs": {"properties": {}},
-            "inputs": {"properties": {"to": {"type": "number"},
-                                      "speed": {"type": "number", "default": 0.1, "description": "m/s"},
-                                      "label": {"type": "string", "default": ""}},
-                       "required": ["to"]}}
-
-
-def test_optional_inputs_show_their_default_and_take_it_when_not_given():
-    iface = {"name": "c", "exceptions": []}
-    assert cli.service_usage("c", OPTIONAL) == "c.Move to=<float> [speed=<float>] [label=<str>]"
-    assert "  speed: float = 0.1  m/s" in cli.service_doc(iface, OPTIONAL)
-    assert cli.inputs_from_args(OPTIONAL, ["-1", "label=7"]) == [-1, 0.1, "7"]
-    assert cli.inputs_from_args(OPTIONAL, ["to=2"], '{"speed": 0.5}') == [2, 0.5, ""]
-
-
-def test_verb_modules_that_exist_add_their_verbs(tmp_path, monkeypatch):
-    (tmp_path / "extra_verbs_for_test.py").write_text(
-        "def add_verbs(sub):\n"
-        "    p = sub.add_parser('extra')\n"
-        "    p.set_defaults(func=lambda args: 42)\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(cli, "VERB_MODULES", ["extra_verbs_for_test", "genomz.not_written_yet"])
-    args = cli.parse_command(cli.build_parser(), ["extra", "--ns", "elsewhere"])
-    assert args.func(args) == 42 and args.ns == "elsewhere"

@@ -1,0 +1,327 @@
+"""The verbs on live components: ``run`` (host one component), ``list``, ``doc``, ``call``,
+``abort``, ``echo`` and ``hz``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from typing import TYPE_CHECKING, Any, Callable, Iterator
+
+from genomz.cli.console import EXIT_NO_ANSWER, EXIT_OK, EXIT_STOPPED, EXIT_USAGE, Console, UsageError, report_remote_error
+from genomz.cli.rates import RateMeter, rate_line
+from genomz.cli.render import (
+    component_doc, format_value, is_inline, list_lines, print_value, progress_text, service_doc, service_usage,
+)
+from genomz.cli.values import extract_field, find_port, find_service, inputs_from_args, positive_int, split_target
+from genomz.client import Client, ComponentProxy, PortReader, RemoteError, Request, Sample, is_alive, remote_error
+from genomz.signals import forward_signals
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
+
+if TYPE_CHECKING:
+    from genomz.runtime.host import ComponentHost
+
+__all__ = ["add_verbs", "wait_for", "samples_until"]
+
+DEFAULT_TIMEOUT_S = 2.0
+"""How long a verb waits for a component to show up before it says nothing answered."""
+RUN_ALIVE_CHECK_S = 0.5
+"""How long ``run`` looks for a component of the same name already alive in its namespace."""
+REPORT_EVERY_S = 1.0
+"""How often ``hz`` prints its statistics."""
+WAIT_SLICE_S = 0.25
+"""An activity is waited for in slices this long: the live line's refresh, Ctrl-C's latency."""
+
+
+def add_verbs(sub: argparse._SubParsersAction) -> None:
+    """Define run, list, doc, call, abort, echo and hz on the ``genomz`` command's subparsers."""
+    run = sub.add_parser("run", help="host one component in this process")
+    run.add_argument("spec", help="components/demo.py, or a module name such as components.demo")
+    run.add_argument("--priority", type=int, metavar="N",
+                     help="run the periodic exec tasks on SCHED_FIFO at priority N (1-99)")
+    run.add_argument("--max-payload-bytes", type=positive_int, default=DEFAULT_MAX_PAYLOAD_BYTES, metavar="N",
+                     help=f"refuse requests and in-port samples larger than N bytes, undecoded "
+                          f"(default {DEFAULT_MAX_PAYLOAD_BYTES})")
+    run.set_defaults(func=_run)
+    ls = sub.add_parser("list", help="live components, their services and ports")
+    ls.add_argument("--json", action="store_true", help="the interfaces as JSON")
+    _add_timeout(ls)
+    ls.set_defaults(func=_list)
+
+    doc = sub.add_parser("doc", help="a component's or a service's declaration, as help text")
+    doc.add_argument("target", metavar="COMP[.SERVICE]")
+    _add_timeout(doc)
+    doc.set_defaults(func=_doc)
+
+    call = sub.add_parser("call", help="call a service: COMP.SERVICE [name=value | value ...]",
+                          usage="genomz call COMP.SERVICE [name=value | value ...] [--input JSON] [--json] "
+                                "[--no-wait] [--timeout S] [--ns NS]",
+                          description="Arguments: name=value (JSON when it parses, else a string), "
+                                      "or values in declaration order, or --input JSON.")
+    call.add_argument("target", metavar="COMP.SERVICE")
+    call.add_argument("--input", metavar="JSON", help="the inputs as one JSON object")
+    call.add_argument("--json", action="store_true", help="print the outputs as JSON")
+    call.add_argument("--no-wait", action="store_true", help="activities: print the id and return")
+    _add_timeout(call)
+    call.set_defaults(func=_call, takes_extra=True)
+
+    abort = sub.add_parser("abort", help="abort an activity by id")
+    abort.add_argument("component", metavar="COMP")
+    abort.add_argument("id", type=int, metavar="ID")
+    _add_timeout(abort)
+    abort.set_defaults(func=_abort)
+
+    echo = sub.add_parser("echo", help="print a port's values as they come")
+    _add_port_target(echo)
+    echo.add_argument("--once", action="store_true", help="print one value and exit")
+    echo.add_argument("--count", type=int, metavar="N", help="exit after N values")
+    echo.add_argument("--json", action="store_true", help="one JSON value per line")
+    echo.add_argument("--field", metavar="A.B", help="print only this field (a.b, or a.0.b)")
+    echo.set_defaults(func=_echo)
+
+    hz = sub.add_parser("hz", help="a port's rate, jitter and dropped samples, every second")
+    _add_port_target(hz)
+    hz.add_argument("--window", type=int, default=100, metavar="N", help="samples per statistic (default 100)")
+    hz.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    hz.set_defaults(func=_hz)
+
+
+def _add_timeout(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help=f"seconds to wait for the component (default {DEFAULT_TIMEOUT_S:g})")
+
+
+def _add_port_target(p: argparse.ArgumentParser) -> None:
+    p.add_argument("target", metavar="COMP/PORT")
+    _add_timeout(p)
+
+
+def _component(args: argparse.Namespace, name: str) -> ComponentProxy:
+    return args.console.client(args.ns).component(name, timeout=args.timeout)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from genomz.model import DeclarationError
+    from genomz.runtime.host import ComponentHost
+    from genomz.runtime.loader import load_component
+    from genomz.transport import open_session
+
+    try:
+        comp = load_component(args.spec)
+    except DeclarationError as e:
+        print(f"genomz run: {e}", file=sys.stderr)
+        return 2
+    session = open_session()
+    try:
+        try:
+            host = ComponentHost(comp, ns=args.ns, realtime_priority=args.priority,
+                                 max_payload_bytes=args.max_payload_bytes, session=session)
+        except ValueError as e:
+            print(f"genomz run: --priority: {e}", file=sys.stderr)
+            return 2
+        if is_alive(session, host.ns, comp.name, RUN_ALIVE_CHECK_S):
+            print(f"genomz run: a component {comp.name!r} is already alive in namespace {host.ns!r}; "
+                  f"stop it, or run this one in another namespace (--ns OTHER)", file=sys.stderr)
+            return 1
+        return _host_until_stopped(host)
+    finally:
+        session.close()
+
+
+def _host_until_stopped(host: ComponentHost) -> int:
+    host.start()
+    forward_signals([signal.SIGTERM], lambda _: host.shutdown())  # for the process's life
+    print(f"{host.component.name} running in namespace {host.ns}", file=sys.stderr, flush=True)
+    try:
+        host.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        host.shutdown()
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    console = args.console
+    client = console.client(args.ns)
+    names = _live_components(client, args.timeout)
+    if not names:
+        console.error("list", f"no live component in namespace {client.ns!r} (not running, or access denied)")
+        return EXIT_NO_ANSWER
+    interfaces = [client.interface(n, timeout=args.timeout) for n in names]
+    if args.json:
+        console.print(json.dumps(interfaces))
+        return EXIT_OK
+    for i, iface in enumerate(interfaces):
+        console.print(("\n" if i else "") + "\n".join(list_lines(iface)))
+    return EXIT_OK
+
+
+def _live_components(client: Client, timeout_s: float) -> list[str]:
+    """The live components, asking again for up to ``timeout_s`` while there is none."""
+    end = time.monotonic() + timeout_s
+    while True:
+        names = client.components(timeout_s=min(1.0, timeout_s))
+        if names or time.monotonic() >= end:
+            return names
+        time.sleep(0.1)
+
+
+def _doc(args: argparse.Namespace) -> int:
+    comp, _, service = args.target.partition(".")
+    iface = _component(args, comp).interface
+    lines = service_doc(iface, find_service(iface, service)) if service else component_doc(iface)
+    args.console.print("\n".join(lines))
+    return EXIT_OK
+
+
+def _call(args: argparse.Namespace) -> int:
+    console = args.console
+    comp, service = split_target(args.target, ".", "SERVICE")
+    proxy = _component(args, comp)
+    decl = find_service(proxy.interface, service)
+    label = f"{comp}.{service}"
+    try:
+        values = inputs_from_args(decl, args.extra, args.input)
+    except UsageError as e:
+        raise UsageError(f"{label}: {e}; usage: {service_usage(comp, decl)}") from None
+    try:
+        result = proxy.call(service, *values, wait=False)
+        if isinstance(result, Request):
+            if args.no_wait:
+                return _report_sent(console, comp, result, args.json)
+            result = _wait(console, label, result)
+    except RemoteError as e:
+        return report_remote_error(console, "call", label, e, proxy.interface)
+    except KeyboardInterrupt:
+        return EXIT_STOPPED
+    if args.json:
+        console.print(json.dumps(result or {}))
+    else:
+        console.print("\n".join(format_value(result)) if result else "done")
+    return EXIT_OK
+
+
+def _report_sent(console: Console, comp: str, rq: Request, as_json: bool) -> int:
+    console.print(json.dumps({"id": rq.id}) if as_json else str(rq.id))
+    if console.live:
+        console.err.write(f"{comp}.{rq.service} #{rq.id} sent; abort it with: "
+                          f"{console.command(f'abort {comp} {rq.id}')}\n")
+    return EXIT_OK
+
+
+def _wait(console: Console, label: str, rq: Request) -> Any:
+    """Wait for an activity, with a live line on a terminal; on Ctrl-C say how to abort it."""
+    show: Callable[[dict], None] | None = None
+    if console.live:
+        def show(status: dict) -> None:
+            console.err.write(f"\r\x1b[K{progress_text(label, rq.id, status)}")
+            console.err.flush()
+    try:
+        if show is not None:
+            show(rq.last)
+        return wait_for(rq, show)
+    except KeyboardInterrupt:
+        comp = label.split(".", 1)[0]
+        console.err.write(f"\nstopped waiting: {label} #{rq.id} keeps running; abort it with: "
+                          f"{console.command(f'abort {comp} {rq.id}')}\n")
+        raise
+    finally:
+        if show is not None:
+            console.err.write("\r\x1b[K")
+            console.err.flush()
+
+
+def wait_for(rq: Request, show: Callable[[dict], None] | None = None) -> Any:
+    """The outputs of activity ``rq`` once it ends (or its exception), waiting in slices of
+    :data:`WAIT_SLICE_S` so that Ctrl-C is seen and ``show`` gets each status."""
+    while True:
+        try:
+            return rq.wait(WAIT_SLICE_S)
+        except TimeoutError:
+            if show is not None:
+                show(rq.last)
+
+
+def _abort(args: argparse.Namespace) -> int:
+    console = args.console
+    proxy = _component(args, args.component)
+    label = f"{args.component} #{args.id}"
+    status = proxy.request(args.id).poll()
+    if status.get("status") == "error" and status["exception"].get("name") == "genomz::unknown_activity":
+        console.error("abort", f"{args.component} has no activity {args.id} (finished ones are kept for a while)")
+        return EXIT_USAGE
+    if status.get("status") in ("done", "error"):
+        console.print(f"{label} had already ended ({_final_text(status)})")
+        return EXIT_OK
+    proxy.abort(args.id)
+    console.print(f"{label} aborted (it was {status.get('status')} in state {status.get('state')})")
+    return EXIT_OK
+
+
+def _final_text(status: dict) -> str:
+    return "done" if status.get("status") == "done" else str(remote_error(status.get("exception") or {}))
+
+
+def _echo(args: argparse.Namespace) -> int:
+    console = args.console
+    comp, port = split_target(args.target, "/", "PORT")
+    proxy = _component(args, comp)
+    find_port(proxy.interface, port)
+    reader = proxy.port(port).subscribe()
+    if reader.read() is None:
+        console.err.write(f"{args.target} was never written; waiting for a first value\n")
+    count = 1 if args.once else args.count
+    try:
+        for n, sample in enumerate(reader.samples(), start=1):
+            value = extract_field(sample.value, args.field)
+            print_value(console, value, args.json)
+            if not args.json and not is_inline(value):
+                console.print("---")
+            if count and n >= count:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        reader.close()
+    return EXIT_OK
+
+
+def _hz(args: argparse.Namespace) -> int:
+    console = args.console
+    comp, port = split_target(args.target, "/", "PORT")
+    proxy = _component(args, comp)
+    find_port(proxy.interface, port)
+    reader = proxy.port(port)
+    before = reader.read()
+    old_seq = before.seq if before is not None else 0  # what a late joiner gets first: no arrival
+    meter = RateMeter(args.window)
+    end = None if args.duration is None else time.monotonic() + args.duration
+    last_report = time.monotonic()
+    try:
+        for sample in samples_until(reader, end):
+            if sample is not None and (meter.received or sample.seq > old_seq):
+                meter.add(sample.timestamp, sample.seq)
+            if time.monotonic() >= last_report + REPORT_EVERY_S:
+                last_report = time.monotonic()
+                console.print(rate_line(args.target, meter))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        reader.close()
+    if time.monotonic() - last_report > REPORT_EVERY_S / 4:
+        console.print(rate_line(args.target, meter))
+    return EXIT_OK
+
+
+def samples_until(reader: PortReader, end: float | None, tick_s: float = 0.1) -> Iterator[Sample | None]:
+    """Samples as they arrive, and None after every ``tick_s`` without one, until ``end``
+    (``time.monotonic()``; None: forever)."""
+    while end is None or time.monotonic() < end:
+        for sample in reader.samples(timeout=tick_s):
+            yield sample
+            if end is not None and time.monotonic() >= end:
+                return
+        yield None

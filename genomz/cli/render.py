@@ -1,0 +1,182 @@
+"""Text for people: an interface's types, usage and help (``list``, ``doc``), values
+(``call``, ``echo``), and an activity's live line."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from genomz.cli.console import Console
+from genomz.table import table
+
+__all__ = ["describe_schema", "input_signature", "service_usage", "shorten", "format_value", "is_inline",
+           "print_value", "progress_text", "list_lines", "component_doc", "service_doc"]
+
+
+# -- the interface as text ------------------------------------------------------------------
+
+def describe_schema(schema: dict) -> str:
+    """A JSON Schema of the interface as a short type name: ``float``, ``float[6]``,
+    ``{x: float, y: float}``, ``enum{a|b}``, ``int?``."""
+    if "anyOf" in schema:
+        others = [s for s in schema["anyOf"] if s.get("type") != "null"]
+        inner = " | ".join(describe_schema(s) for s in others)
+        return f"{inner}?" if len(others) < len(schema["anyOf"]) else inner
+    kind = schema.get("type")
+    if "enum" in schema:
+        return "enum{" + "|".join(map(str, schema["enum"])) + "}"
+    if kind == "array":
+        fixed = schema.get("minItems") is not None and schema.get("minItems") == schema.get("maxItems")
+        return f"{describe_schema(schema.get('items', {}))}[{schema['minItems'] if fixed else ''}]"
+    if kind == "object":
+        props = schema.get("properties", {})
+        return "{" + ", ".join(f"{n}: {describe_schema(p)}" for n, p in props.items()) + "}"
+    return {"number": "float", "integer": "int", "boolean": "bool", "string": "str"}.get(kind, "any")
+
+
+def input_signature(name: str, schema: dict) -> str:
+    """``speed: float = 0.1`` or ``position: float``."""
+    text = f"{name}: {describe_schema(schema)}"
+    return f"{text} = {json.dumps(schema['default'])}" if "default" in schema else text
+
+
+def service_usage(component: str, service: dict) -> str:
+    """How to call it: ``demo.GotoPosition position=<float>``, optional inputs in brackets."""
+    parts = [f"{component}.{service['name']}"]
+    required = set(service["inputs"].get("required", []))
+    for name, schema in service["inputs"].get("properties", {}).items():
+        arg = f"{name}=<{describe_schema(schema)}>"
+        parts.append(arg if name in required else f"[{arg}]")
+    return " ".join(parts)
+
+
+def shorten(text: str, width: int = 60) -> str:
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def list_lines(interface: dict) -> list[str]:
+    """One component for ``genomz list``: its services (kind, inputs) and ports."""
+    services = [[s["name"], s["kind"], ", ".join(input_signature(n, p) for n, p in
+                                                  s["inputs"].get("properties", {}).items())]
+                for s in interface["services"]]
+    ports = [[p["name"], p["direction"], shorten(p["type"])] for p in interface["ports"]]
+    return [f"{interface['name']}  {interface.get('doc', '')}".rstrip(),
+            "  services:", *table(services, "    "), "  ports:", *table(ports, "    ")]
+
+
+def component_doc(iface: dict) -> list[str]:
+    lines = [f"{iface['name']} {iface.get('version', '')}  {iface.get('doc', '')}".rstrip(), ""]
+    if iface.get("tasks"):
+        lines += ["tasks:", *table([[t["name"], _period(t["period_s"]), t.get("doc", "")]
+                                    for t in iface["tasks"]])]
+    lines += ["services:", *table([[s["name"], s["kind"], s.get("doc", "")] for s in iface["services"]])]
+    lines += ["ports:", *table([[p["name"], p["direction"], shorten(p["type"], 40), p.get("doc", "")]
+                                for p in iface["ports"]])]
+    if iface.get("exceptions"):
+        lines += ["exceptions:", *table([[x["name"] + " " + describe_schema(x["detail"]), x.get("doc", "")]
+                                         for x in iface["exceptions"]])]
+    return lines
+
+
+def service_doc(iface: dict, s: dict) -> list[str]:
+    """The help text of one service: usage, inputs, outputs, exceptions, interrupts, task."""
+    where = f" in task {s['task']} ({_period(s['period_s'])})" if s.get("task") else ""
+    lines = [f"{iface['name']}.{s['name']}  {s['kind']}{where}"]
+    if s.get("doc"):
+        lines.append(f"  {s['doc']}")
+    lines += ["", f"usage: {service_usage(iface['name'], s)}"]
+    lines += _fields_doc("inputs", s["inputs"], show_required=True)
+    lines += _fields_doc("outputs", s["outputs"], show_required=False)
+    docs = {x["name"]: x for x in iface.get("exceptions", [])}
+    if s.get("throws"):
+        lines += ["throws:", *table([[t + (" " + describe_schema(docs[t]["detail"]) if t in docs else ""),
+                                      docs.get(t, {}).get("doc", "")] for t in s["throws"]])]
+    if s.get("interrupts"):
+        lines.append(f"interrupts: {', '.join(s['interrupts'])}")
+    return lines
+
+
+def _fields_doc(title: str, schema: dict, show_required: bool) -> list[str]:
+    props = schema.get("properties", {})
+    if not props:
+        return [f"{title}: none"]
+    required = set(schema.get("required", []))
+    rows = [[input_signature(n, p) if show_required else f"{n}: {describe_schema(p)}",
+             ("(required) " if show_required and n in required else "") + p.get("description", "")]
+            for n, p in props.items()]
+    return [f"{title}:", *table(rows)]
+
+
+def _period(period_s: float | None) -> str:
+    return "no period" if period_s is None else f"period {period_s:g} s"
+
+
+# -- values as text -------------------------------------------------------------------------
+
+def format_scalar(value: Any) -> str:
+    if isinstance(value, bool) or value is None:
+        return json.dumps(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return str(value)
+        text = f"{value:.10g}"
+        return text if any(c in text for c in ".e") else text + ".0"
+    if isinstance(value, str):
+        return value if value and value.strip() == value and "\n" not in value else json.dumps(value)
+    return str(value)
+
+
+def format_value(value: Any, indent: str = "") -> list[str]:
+    """A value as readable lines: ``name: value``, nested structs indented, arrays of numbers
+    inline, arrays of structs as ``- `` items."""
+    if isinstance(value, dict):
+        lines = []
+        for k, v in value.items():
+            if is_inline(v):
+                lines.append(f"{indent}{k}: {_inline(v)}")
+            else:
+                lines.append(f"{indent}{k}:")
+                lines += format_value(v, indent + "  ")
+        return lines or [f"{indent}{{}}"]
+    if isinstance(value, list) and not is_inline(value):
+        lines = []
+        for item in value:
+            sub = format_value(item, indent + "  ")
+            lines.append(f"{indent}- {sub[0].lstrip()}")
+            lines += sub[1:]
+        return lines
+    return [f"{indent}{_inline(value)}"]
+
+
+def is_inline(value: Any) -> bool:
+    if isinstance(value, dict):
+        return not value
+    if isinstance(value, list):
+        return all(not isinstance(v, (dict, list)) for v in value)
+    return True
+
+
+def _inline(value: Any) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(format_scalar(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{}"
+    return format_scalar(value)
+
+
+def print_value(console: Console, value: Any, as_json: bool) -> None:
+    if as_json:
+        console.print(json.dumps(value))
+    else:
+        console.print("\n".join(format_value(value)))
+
+
+def progress_text(label: str, rq_id: int, status: dict) -> str:
+    """The live line: ``demo.GotoPosition #3 running main 1.2 s``."""
+    parts = [f"{label} #{rq_id}", str(status.get("status", ""))]
+    if status.get("state"):
+        parts.append(str(status["state"]))
+    if status.get("elapsed_s") is not None:
+        parts.append(f"{status['elapsed_s']:.1f} s")
+    return " ".join(parts)

@@ -1,0 +1,155 @@
+"""Values typed on the command line: call inputs (``name=value``, positional, ``--input`` JSON),
+targets (``demo.SetSpeed``, ``demo/Mobile``), fields of a value (``pose.x``), and the types of
+numeric options."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from typing import Any, Sequence
+
+from genomz.cli.console import UsageError
+from genomz.cli.render import describe_schema
+from genomz.suggest import closest
+
+__all__ = ["parse_value", "inputs_from_args", "extract_field", "split_target", "find_service", "find_port",
+           "did_you_mean", "positive_int", "positive_s"]
+
+_NAME_VALUE = re.compile(r"^([A-Za-z_]\w*)=(.*)$", re.DOTALL)
+
+
+def did_you_mean(name: str, known: Sequence[str]) -> str:
+    """``; did you mean GotoPosition?`` for the closest of ``known``, or nothing."""
+    close = closest(name, known)
+    return f"; did you mean {close}?" if close else ""
+
+
+def split_target(target: str, separator: str, what: str) -> tuple[str, str]:
+    """``demo.SetSpeed`` → (demo, SetSpeed); ``demo/Mobile`` with separator "/"."""
+    comp, sep, name = target.partition(separator)
+    if not (comp and sep and name):
+        raise UsageError(f"expected COMPONENT{separator}{what}, got {target!r}")
+    return comp, name
+
+
+def parse_value(text: str, schema: dict | None = None) -> Any:
+    """A command-line value: JSON when it parses (``0.5``, ``-2``, ``true``, ``{"x": 1}``),
+    else the text itself. For a string input, the text is taken as it is unless quoted JSON."""
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return text
+    if schema is not None and schema.get("type") == "string" and not isinstance(value, str):
+        return text
+    return value
+
+
+def inputs_from_args(service: dict, tokens: Sequence[str], input_json: str | None = None) -> list[Any]:
+    """The full input list of a call, in declaration order, defaults filled in, from
+    ``name=value`` tokens, positional tokens (declaration order) and ``--input`` JSON.
+    Raises :class:`UsageError` naming the argument at fault."""
+    props: dict[str, dict] = service["inputs"].get("properties", {})
+    names = list(props)
+    given: dict[str, Any] = _json_object(input_json) if input_json is not None else {}
+    for name in given:
+        _check_input_name(service, name)
+    positional = 0
+    for token in tokens:
+        if token == "--":
+            continue
+        if token.startswith("--"):
+            raise UsageError(f"unknown option {token}")
+        named = _NAME_VALUE.match(token)
+        if named:
+            name, text = named.groups()
+            _check_input_name(service, name)
+        else:
+            if positional >= len(names):
+                raise UsageError(f"takes {len(names)} input{'s' * (len(names) != 1)}, got an extra argument {token!r}")
+            name, text = names[positional], token
+            positional += 1
+        if name in given:
+            raise UsageError(f"input {name!r} given twice")
+        given[name] = parse_value(text, props[name])
+    missing = [n for n in service["inputs"].get("required", []) if n not in given]
+    if missing:
+        n = missing[0]
+        raise UsageError(f"missing input {n!r} ({describe_schema(props[n])}"
+                         f"{': ' + props[n]['description'] if props[n].get('description') else ''})")
+    return [given[n] if n in given else props[n].get("default") for n in names]
+
+
+def _check_input_name(service: dict, name: str) -> None:
+    names = list(service["inputs"].get("properties", {}))
+    if name not in names:
+        raise UsageError(f"no input {name!r}{did_you_mean(name, names)} (inputs: {', '.join(names) or 'none'})")
+
+
+def _json_object(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except ValueError as e:
+        raise UsageError(f"--input is not JSON: {e}") from None
+    if not isinstance(value, dict):
+        raise UsageError("--input must be a JSON object {\"name\": value, ...}")
+    return value
+
+
+def extract_field(value: Any, path: str | None) -> Any:
+    """``value`` at a dotted path: ``pose.x``, ``tasks.0.name`` (or ``tasks[0].name``)."""
+    if not path:
+        return value
+    here = value
+    for part in path.replace("[", ".").replace("]", "").split("."):
+        if isinstance(here, dict) and part in here:
+            here = here[part]
+        elif isinstance(here, list) and part.lstrip("-").isdigit() and -len(here) <= int(part) < len(here):
+            here = here[int(part)]
+        else:
+            there = (f"fields {', '.join(here)}" if isinstance(here, dict) else
+                     f"indexes 0..{len(here) - 1}" if isinstance(here, list) else "a value, no fields")
+            raise UsageError(f"no field {part!r} in {path!r} (there: {there})")
+    return here
+
+
+def positive_int(text: str) -> int:
+    """An option's positive integer (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def positive_s(text: str) -> float:
+    """An option's positive, finite number of seconds (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
+def find_service(interface: dict, service: str) -> dict:
+    """The declaration of ``service``, or a :class:`UsageError` that lists the known ones."""
+    known = [s["name"] for s in interface["services"]]
+    for s in interface["services"]:
+        if s["name"] == service:
+            return s
+    raise UsageError(f"{interface['name']} has no service {service!r}{did_you_mean(service, known)}"
+                     f" (services: {', '.join(known)})")
+
+
+def find_port(interface: dict, port: str) -> dict:
+    """The declaration of ``port``, or a :class:`UsageError` that lists the known ones."""
+    known = [p["name"] for p in interface["ports"]]
+    for p in interface["ports"]:
+        if p["name"] == port:
+            return p
+    raise UsageError(f"{interface['name']} has no port {port!r}{did_you_mean(port, known)}"
+                     f" (ports: {', '.join(known)})")
