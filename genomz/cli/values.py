@@ -137,19 +137,19 @@ def positive_s(text: str) -> float:
 
 def find_service(interface: dict, service: str) -> dict:
     """The declaration of ``service``, or a :class:`UsageError` that lists the known ones."""
-    known = [s["name"] for s in interface["services"]]
-    for s in interface["services"]:
-        if s["name"] == service:
-            return s
-    raise UsageError(f"{interface['name']} has no service {service!r}{did_you_mean(service, known)}"
-                     f" (services: {', '.join(known)})")
+    return _find_declared(interface, "services", "service", service)
 
 
 def find_port(interface: dict, port: str) -> dict:
     """The declaration of ``port``, or a :class:`UsageError` that lists the known ones."""
-    known = [p["name"] for p in interface["ports"]]
-    for p in interface["ports"]:
-        if p["name"] == port:
-            return p
-    raise UsageError(f"{interface['name']} has no port {port!r}{did_you_mean(port, known)}"
-                     f" (ports: {', '.join(known)})")
+    return _find_declared(interface, "ports", "port", port)
+
+
+def _find_declared(interface: dict, kind: str, what: str, name: str) -> dict:
+    declared = interface[kind]
+    for d in declared:
+        if d["name"] == name:
+            return d
+    known = [d["name"] for d in declared]
+    raise UsageError(f"{interface['name']} has no {what} {name!r}{did_you_mean(name, known)}"
+                     f" ({kind}: {', '.join(known)})")

@@ -3,7 +3,7 @@
 import pytest
 
 from genomz.cli.console import UsageError
-from genomz.cli.values import extract_field, find_service, inputs_from_args, parse_value, split_target
+from genomz.cli.values import extract_field, find_port, find_service, inputs_from_args, parse_value, split_target
 from tests.genomz.cli.test_render import OPTIONAL
 
 
@@ -23,6 +23,9 @@ def test_a_mistyped_input_or_service_is_told_the_closest_name():
     iface = {"name": "c", "services": [OPTIONAL]}
     with pytest.raises(UsageError, match=r"^c has no service 'mo'; did you mean Move\? \(services: Move\)$"):
         find_service(iface, "mo")
+    with pytest.raises(UsageError, match=r"^c has no port 'Mobil'; did you mean Mobile\? \(ports: Pose, Mobile\)$"):
+        find_port({"name": "c", "ports": [{"name": "Pose"}, {"name": "Mobile"}]}, "Mobil")
+    assert find_port({"name": "c", "ports": [{"name": "Pose"}]}, "Pose") == {"name": "Pose"}
 
 
 def test_fields_and_targets_are_read_or_refused_in_one_line():
