@@ -19,8 +19,8 @@ from typing import Any
 
 from genomz.cli import components, deploy, record, shell
 from genomz.cli.console import (
-    EXIT_NO_ANSWER, EXIT_OK, EXIT_STOPPED, EXIT_THREW, EXIT_USAGE, Console, UsageError, describe_remote_error,
-    dispatch, exit_code_for, parse_command,
+    EXIT_NO_ANSWER, EXIT_OK, EXIT_STOPPED, EXIT_THREW, EXIT_USAGE, NS_HELP, Console, UsageError,
+    describe_remote_error, dispatch, exit_code_for, parse_command,
 )
 from genomz.cli.rates import Rate, RateMeter, format_rate
 from genomz.cli.render import describe_schema, format_value, service_doc, service_usage
@@ -43,15 +43,14 @@ def _add_ns_everywhere(sub: Any) -> None:
     a verb module's own ``--ns`` is left as it is."""
     for verb_parser in sub.choices.values():
         try:
-            verb_parser.add_argument("--ns", default=argparse.SUPPRESS,
-                                     help="namespace (default $GENOMZ_NS or h2bis)")
+            verb_parser.add_argument("--ns", default=argparse.SUPPRESS, help=NS_HELP)
         except argparse.ArgumentError:
             pass
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="genomz", description="GenoM-style components over Zenoh.")
-    p.add_argument("--ns", default=default_ns(), help="namespace (default $GENOMZ_NS or h2bis)")
+    p.add_argument("--ns", default=default_ns(), help=NS_HELP)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
     for module in VERB_MODULES:
         module.add_verbs(sub)

@@ -17,11 +17,14 @@ from genomz.client import Client, NoAnswer, RemoteError, connect
 
 __all__ = [
     "Console", "UsageError", "parse_command", "dispatch", "exit_code_for", "describe_remote_error",
-    "report_remote_error", "EXIT_OK", "EXIT_THREW", "EXIT_USAGE", "EXIT_NO_ANSWER", "EXIT_STOPPED",
+    "report_remote_error", "NS_HELP", "EXIT_OK", "EXIT_THREW", "EXIT_USAGE", "EXIT_NO_ANSWER", "EXIT_STOPPED",
 ]
 
 EXIT_OK, EXIT_THREW, EXIT_USAGE, EXIT_NO_ANSWER = 0, 1, 2, 3
 EXIT_STOPPED = 130
+NS_HELP = "namespace (default $GENOMZ_NS or h2bis)"
+"""The help of ``--ns``, before the verb and after it; after it, it overrides the one before (or
+its default), so a verb's ``--ns`` leaves the value alone unless given."""
 INPUT_ERRORS = frozenset({"genomz::bad_input", "genomz::unknown_service", "genomz::unknown_activity"})
 """Remote exceptions that mean the request itself was wrong: exit 2, not 1."""
 

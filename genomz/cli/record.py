@@ -12,14 +12,12 @@ import sys
 import threading
 from pathlib import Path
 
+from genomz.cli.console import NS_HELP
 from genomz.signals import forward_signals
 from genomz.transport import default_ns, excerpt
 
 __all__ = ["add_verbs"]
 
-NS_HELP = "namespace (default $GENOMZ_NS or h2bis)"
-"""Each verb's ``--ns`` leaves the value alone unless given, so that one given before the verb
-(``genomz --ns X record``) counts."""
 
 
 def add_verbs(subparsers: argparse._SubParsersAction) -> None:

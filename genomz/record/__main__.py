@@ -3,13 +3,14 @@
 import argparse
 import sys
 
+from genomz.cli.console import NS_HELP
 from genomz.cli.record import add_verbs
 from genomz.transport import default_ns
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m genomz.record")
-    parser.add_argument("--ns", default=default_ns(), help="namespace (default $GENOMZ_NS or h2bis)")
+    parser.add_argument("--ns", default=default_ns(), help=NS_HELP)
     add_verbs(parser.add_subparsers(dest="verb", required=True))
     args = parser.parse_args(argv)
     return args.func(args)
