@@ -12,7 +12,7 @@ from prompt_toolkit.document import Document
 
 from genomz.cli import UsageError, build_parser
 from genomz.cli.completion import InterfaceCache, LiveCompleter
-from genomz.cli.shell import history_path, to_argv, verb_options
+from genomz.cli.shell import Shell, history_path, to_argv, verb_options
 from tests.genomz.cli.pty_terminal import Terminal
 from tests.support import DEMO, ROOT, hosted, unique_ns
 
@@ -89,6 +89,19 @@ def test_lines_become_command_lines():
         to_argv("list &", VERBS)
     with pytest.raises(UsageError, match="cannot split"):
         to_argv("demo.X name='unclosed", VERBS)
+
+
+def test_a_shell_runs_its_lines_with_the_command_parser_it_is_given(capsys):
+    shell = Shell(build_parser(), unique_ns("test_shell_lines"))
+    try:
+        assert shell.run_line("help") == 0
+        assert shell.run_line("shell") == 2
+        assert shell.run_line("list &") == 2
+    finally:
+        shell.close()
+    out, err = capsys.readouterr()
+    assert out.startswith("verbs: abort, call, check, doc, echo, export, hz, info, launch, list, merge, plot, ")
+    assert err == "already in the shell\n'&' sends a call without waiting: COMP.SERVICE [ARGS] &\n"
 
 
 def test_completion_comes_from_the_live_interfaces(demo):
