@@ -10,7 +10,9 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any, Callable, Iterator
 
-from genomz.cli.console import EXIT_NO_ANSWER, EXIT_OK, EXIT_STOPPED, EXIT_USAGE, Console, UsageError, report_remote_error
+from genomz.cli.console import (
+    EXIT_NO_ANSWER, EXIT_OK, EXIT_STOPPED, EXIT_USAGE, Console, UsageError, report_remote_error,
+)
 from genomz.cli.rates import RateMeter, rate_line
 from genomz.cli.render import (
     component_doc, format_value, is_inline, list_lines, print_value, progress_text, service_doc, service_usage,
@@ -214,11 +216,7 @@ def _report_sent(console: Console, comp: str, rq: Request, as_json: bool) -> int
 
 def _wait(console: Console, label: str, rq: Request) -> Any:
     """Wait for an activity, with a live line on a terminal; on Ctrl-C say how to abort it."""
-    show: Callable[[dict], None] | None = None
-    if console.live:
-        def show(status: dict) -> None:
-            console.err.write(f"\r\x1b[K{progress_text(label, rq.id, status)}")
-            console.err.flush()
+    show = _live_line(console, label, rq.id) if console.live else None
     try:
         if show is not None:
             show(rq.last)
@@ -232,6 +230,14 @@ def _wait(console: Console, label: str, rq: Request) -> Any:
         if show is not None:
             console.err.write("\r\x1b[K")
             console.err.flush()
+
+
+def _live_line(console: Console, label: str, rq_id: int) -> Callable[[dict], None]:
+    """What shows an activity's status on stderr, in place."""
+    def show(status: dict) -> None:
+        console.err.write(f"\r\x1b[K{progress_text(label, rq_id, status)}")
+        console.err.flush()
+    return show
 
 
 def wait_for(rq: Request, show: Callable[[dict], None] | None = None) -> Any:
