@@ -1,4 +1,5 @@
-"""The recording verbs of the ``genomz`` command: record, merge, info, replay, export, plot."""
+"""The recording verbs: record, merge, info, replay, export, plot. Each body imports what it
+uses of :mod:`genomz.record` (and so the MCAP library) itself: the other verbs start without it."""
 
 from __future__ import annotations
 
@@ -11,15 +12,12 @@ import sys
 import threading
 from pathlib import Path
 
-from genomz.record.layout import META_DEPLOYMENT
+from genomz.cli.console import NS_HELP
 from genomz.signals import forward_signals
 from genomz.transport import default_ns, excerpt
 
 __all__ = ["add_verbs"]
 
-NS_HELP = "namespace (default $GENOMZ_NS or h2bis)"
-"""Each verb's ``--ns`` leaves the value alone unless given, so that one given before the verb
-(``genomz --ns X record``) counts."""
 
 
 def add_verbs(subparsers: argparse._SubParsersAction) -> None:
@@ -97,6 +95,7 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from genomz.record.layout import META_DEPLOYMENT
     from genomz.record.output import why_not_write
     from genomz.record.writer import Recorder
 
@@ -130,6 +129,7 @@ def _merge(args: argparse.Namespace) -> int:
     """What ``genomz launch`` does at shutdown, for taps it could not merge (it was killed)."""
     import tomllib
 
+    from genomz.record.layout import META_DEPLOYMENT
     from genomz.record.tap import TAP_SUFFIX, merge_taps
 
     run_dir = Path(args.run_dir)
