@@ -1,4 +1,4 @@
-"""Recording, inspecting, replaying, exporting and plotting live sessions (DESIGN §8, issue 7).
+"""Recording, inspecting, replaying, exporting and plotting live sessions.
 
 The recording under test comes from a live session: the demo component hosted in its own
 process, driven by the client, recorded by ``genomz record`` in another process. Files are
