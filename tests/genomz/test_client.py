@@ -1,0 +1,104 @@
+"""The Python client against real components in other processes: replies, request handles, and
+what it says when nothing answers."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+import genomz
+from genomz.client import BadInput, Interrupted, NoAnswer, RemoteError
+from tests.support import DEMO, ROOT, hosted, unique_ns
+
+TOKEN_ONLY = """
+import sys
+from genomz.transport import alive_key, open_session
+session = open_session()
+token = session.liveliness().declare_token(alive_key(sys.argv[1], "mute"))
+print("ready", flush=True)
+sys.stdin.read()
+token.undeclare()
+session.close()
+"""
+
+
+@pytest.fixture(scope="module")
+def demo():
+    with hosted(DEMO, "demo", unique_ns("client")) as (client, proxy, _):
+        yield client, proxy
+
+
+def test_a_missing_component_is_said_not_running_or_denied():
+    ns = unique_ns("client_none")
+    with genomz.connect(ns=ns) as client:
+        with pytest.raises(NoAnswer) as e:
+            client.component("ghost", timeout=0.5)
+    assert str(e.value) == f"no component 'ghost' in namespace {ns!r} (not running, or access denied)"
+
+
+def test_a_component_alive_but_silent_is_said_alive_and_maybe_denied():
+    ns = unique_ns("client_mute")
+    mute = subprocess.Popen([sys.executable, "-c", TOKEN_ONLY, ns], cwd=ROOT, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert mute.stdout.readline().strip() == "ready"
+        with genomz.connect(ns=ns) as client:
+            client.wait_alive("mute", timeout=15)
+            with pytest.raises(NoAnswer) as e:
+                client.interface("mute", timeout=0.5)
+        assert str(e.value) == (f"component 'mute' in namespace {ns!r} is alive but did not answer "
+                                f"its interface query (access denied?)")
+    finally:
+        mute.stdin.close()
+        mute.wait(10)
+        mute.stdout.close()
+
+
+def test_attributes_answer_their_outputs_and_exceptions_come_typed(demo):
+    _, proxy = demo
+    assert proxy.SetSpeed(speed=0.5) is None
+    assert proxy.GetSpeed() == {"speed": 0.5}
+    with pytest.raises(RemoteError) as thrown:
+        proxy.SetSpeed(speed=5.0)
+    assert (thrown.value.name, thrown.value.detail) == ("demo::bad_speed", {"speed": 5.0})
+    with pytest.raises(BadInput) as bad:
+        proxy.SetSpeed(speed="fast")
+    assert bad.value.detail["field"] == "speed"
+    with pytest.raises(AttributeError, match="demo has no service 'Fly'"):
+        proxy.Fly
+
+
+def test_an_activity_gives_a_request_whose_wait_returns_its_outputs(demo):
+    _, proxy = demo
+    proxy.SetSpeed(speed=1.0)
+    rq = proxy.GotoPosition(position=0.0)
+    assert rq.wait(timeout=30) == {"position": 0.0} and rq.status == "done"
+    rq = proxy.MoveDistance(distance=0.1, wait=False)
+    assert isinstance(rq.id, int)
+    assert rq.wait(timeout=30) == pytest.approx({"position": 0.1})
+    assert rq.poll()["status"] == "done"
+
+
+def test_another_client_waits_for_an_activity_by_id_and_sees_it_interrupted(demo):
+    client, proxy = demo
+    proxy.SetSpeed(speed=0.1)
+    first = proxy.MoveDistance(distance=5.0, wait=False)
+    with genomz.connect(ns=client.ns) as other:
+        handle = other.component("demo").request(first.id)
+        with pytest.raises(TimeoutError, match=f"demo activity {first.id} still"):
+            handle.wait(timeout=0.3)
+        proxy.Stop()
+        with pytest.raises(Interrupted) as e:
+            handle.wait(timeout=30)
+    assert e.value.detail == {"by": "Stop"}
+
+
+def test_an_aborted_activity_ends_interrupted(demo):
+    _, proxy = demo
+    proxy.SetSpeed(speed=0.1)
+    rq = proxy.MoveDistance(distance=5.0, wait=False)
+    rq.abort()
+    with pytest.raises(Interrupted):
+        rq.wait(timeout=30)
