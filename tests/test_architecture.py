@@ -206,18 +206,20 @@ def test_no_comment_points_outside_the_repository():
     assert_none(found)
 
 
+DEMO_SPEC = "components/demo.py"
 HOSTING_PROBE = """
 import json, sys
 import genomz.runtime.host
 from genomz.runtime.loader import load_component
-load_component("components/demo.py")
-print(json.dumps(sorted(m for m in sys.modules if m.split(".")[0] in {heavy!r})))
+load_component({spec!r})
+print(json.dumps(sorted(m for m in sys.modules if m.split(".")[0] in {heavy!r} and "." not in m)))
 """
 
 
 def test_hosting_the_demo_loads_no_heavy_library():
-    probe = HOSTING_PROBE.format(heavy=set(HEAVY_LIBRARIES))
+    probe = HOSTING_PROBE.format(heavy=set(HEAVY_LIBRARIES), spec=DEMO_SPEC)
     done = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     loaded = json.loads(done.stdout.strip().splitlines()[-1])
-    assert loaded == [], f"hosting the demo loaded {', '.join(loaded)}"
+    assert_none([f"hosting {DEMO_SPEC}: loaded {name} (hosting loads none of {', '.join(HEAVY_LIBRARIES)})"
+                 for name in loaded])
