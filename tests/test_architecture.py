@@ -223,3 +223,10 @@ def test_hosting_the_demo_loads_no_heavy_library():
     loaded = json.loads(done.stdout.strip().splitlines()[-1])
     assert_none([f"hosting {DEMO_SPEC}: loaded {name} (hosting loads none of {', '.join(HEAVY_LIBRARIES)})"
                  for name in loaded])
+
+
+def test_relative_imports_are_read_as_the_absolute_modules_they_name():
+    up = ast.parse("from ..record import tap").body[0]
+    here = ast.parse("from . import clock").body[0]
+    assert _absolute(up, "genomz.runtime.host") == "genomz.record"
+    assert _absolute(here, "genomz.runtime.host") == _absolute(here, "genomz.runtime") == "genomz.runtime"
