@@ -26,7 +26,7 @@ import numpy as np
 from codels.control.kinematics import frame_pose
 from codels.control.model import PEN_FRAME, MobileManipulator, configuration, load_h2bis
 from codels.control.vec3 import cross3
-from codels.hardware.faults import call_or_count
+from codels.drivers.faults import call_or_count
 from genomz.model import Throw
 
 PERIOD_S = 0.01

@@ -8,8 +8,8 @@ URDF's.
 
 from codels import arm as c
 from codels.control.model import load_h2bis
-from codels.hardware import bridge, twin_link
-from codels.hardware.arm import ArmDriver
+from codels.drivers import bridge, twin_link
+from codels.drivers.arm import ArmDriver
 from components.h2bis_ports import ARM_ENCODERS, JOINT_CMD, JOINT_SPEED_CMD, JOINT_STATE, VEC6
 from genomz.model import (Activity, Attribute, Codel, Component, Driver, ExceptionDecl, Field,
                           Function, Port, Task)

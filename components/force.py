@@ -6,8 +6,8 @@ Drivers: slot ``sensor``, kind ``twin`` (the twin component's ``ft_raw`` port; t
 """
 
 from codels import force as c
-from codels.hardware import bridge, twin_link
-from codels.hardware.force_sensor import ForceSensorDriver
+from codels.drivers import bridge, twin_link
+from codels.drivers.force_sensor import ForceSensorDriver
 from components.h2bis_ports import FT_RAW, JOINT_STATE, ODOMETRY, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, Driver, ExceptionDecl, Field, Port, Task
 from genomz.types import Bool, Float, Int

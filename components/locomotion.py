@@ -7,8 +7,8 @@ Drivers: slot ``platform``, kind ``twin`` (the twin component, through the ``whe
 
 from codels import locomotion as c
 from codels.control.model import load_h2bis
-from codels.hardware import bridge, twin_link
-from codels.hardware.platform import PlatformDriver
+from codels.drivers import bridge, twin_link
+from codels.drivers.platform import PlatformDriver
 from components.h2bis_ports import ODOMETRY, SPEED_CMD, WHEEL_CMD, WHEEL_ENCODERS
 from genomz.model import (Activity, Attribute, Codel, Component, Driver, ExceptionDecl, Field,
                           Function, Port, Task)

@@ -40,9 +40,9 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from codels.hardware.arm import JointAngles
-from codels.hardware.force_sensor import WrenchSample
-from codels.hardware.platform import WheelAngles
+from codels.drivers.arm import JointAngles
+from codels.drivers.force_sensor import WrenchSample
+from codels.drivers.platform import WheelAngles
 from sim.board import BoardParams, create_board
 from sim.bullet import BoundClient
 from sim.sensors import (ArmEncoderParams, ForceSensorParams, ForceTorqueSensor,

@@ -13,13 +13,13 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from codels.hardware.arm import ArmDriver
-from codels.hardware.bridge import (BoardRejected, BoardSilent, BridgeConfig, BridgeDriver,
+from codels.drivers.arm import ArmDriver
+from codels.drivers.bridge import (BoardRejected, BoardSilent, BridgeConfig, BridgeDriver,
                                     BridgeFault, FrameCorrupt, FrameDuplicated, FrameLate,
                                     FrameLost)
-from codels.hardware.bridge_protocol import MsgId, Status
-from codels.hardware.force_sensor import ForceSensorDriver
-from codels.hardware.platform import PlatformDriver
+from codels.drivers.bridge_protocol import MsgId, Status
+from codels.drivers.force_sensor import ForceSensorDriver
+from codels.drivers.platform import PlatformDriver
 from sim.board_emulator import BoardEmulator, BoardLimits, FaultConfig, KinematicBoardModel
 
 CALLS = 200

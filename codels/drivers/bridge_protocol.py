@@ -1,6 +1,6 @@
 """The wire format of the H2bis board link: fixed-size big-endian UDP frames with a CRC.
 
-This is the protocol that the bridge driver (:mod:`codels.hardware.bridge`) speaks and that the
+This is the protocol that the bridge driver (:mod:`codels.drivers.bridge`) speaks and that the
 board emulator (:mod:`sim.board_emulator`) answers, written the way a VxWorks-era robot
 controller board would speak it: one datagram = one frame, every frame the same size, every
 field big-endian (network order), a 16-bit CRC at the end. The full description, with how to

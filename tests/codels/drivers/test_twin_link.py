@@ -2,11 +2,11 @@
 
 import pytest
 
-from codels.hardware import bridge, twin_link
-from codels.hardware.arm import ArmDriver
-from codels.hardware.faults import DriverFault, NoMeasurement
-from codels.hardware.force_sensor import ForceSensorDriver
-from codels.hardware.platform import PlatformDriver, WheelAngles
+from codels.drivers import bridge, twin_link
+from codels.drivers.arm import ArmDriver
+from codels.drivers.faults import DriverFault, NoMeasurement
+from codels.drivers.force_sensor import ForceSensorDriver
+from codels.drivers.platform import PlatformDriver, WheelAngles
 from genomz.runtime.drivers import DriverContext
 from genomz.transport import Sample
 from sim.board_emulator import BoardEmulator
