@@ -34,7 +34,7 @@ from genomz.runtime.lockstep import ClockMaster  # noqa: E402
 from genomz.runtime.process import ComponentPlan, ProcessPlan  # noqa: E402
 
 TICK_HZ = 200.0
-COMPONENTS = {"twin": "sim/twin_component.py", "locomotion": "components/locomotion.py",
+COMPONENTS = {"twin": "components/twin.py", "locomotion": "components/locomotion.py",
               "arm": "components/arm.py", "force": "components/force.py"}
 
 

@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 
 from codels.control import NOMINAL_WRITING_Q_ARM, configuration, kinematics  # noqa: E402
 from sim.kinematic_world import KinematicWorld  # noqa: E402
-from codels.supervisor_schemes import (  # noqa: E402
+from codels.supervisor.schemes import (  # noqa: E402
     Board, Schemes, approach_step, lift_step, move_to_step, pen_facing_board, plan_approach,
     plan_lift, plan_move_to, plan_track, telemetry, track_step,
 )

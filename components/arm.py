@@ -6,8 +6,7 @@ Drivers: slot ``arm``, kind ``twin`` (the twin component, through the ``joint_cm
 URDF's.
 """
 
-from codels import arm as c
-from codels.control.model import load_h2bis
+from codels.arm import codels as c
 from codels.drivers import bridge, twin_link
 from codels.drivers.arm import ArmDriver
 from components.h2bis_ports import ARM_ENCODERS, JOINT_CMD, JOINT_SPEED_CMD, JOINT_STATE, VEC6
@@ -15,10 +14,11 @@ from genomz.model import (Activity, Attribute, Codel, Component, Driver, Excepti
                           Function, Port, Task)
 from genomz.types import Array, Bool, Float, Int
 
-_MODEL = load_h2bis().model
-_Q_MIN = [float(v) for v in _MODEL.lowerPositionLimit[4:]]
-_Q_MAX = [float(v) for v in _MODEL.upperPositionLimit[4:]]
-_DQ_MAX = [float(v) for v in _MODEL.velocityLimit[3:]]
+# The URDF's joint limits (sim/h2bis.urdf); tests/components/test_declarations.py checks them
+# against the model.
+Q_MIN_RAD = [-2.9, -2.0, -2.6, -2.9, -2.0, -2.9]
+Q_MAX_RAD = [2.9, 2.0, 2.6, 2.9, 2.0, 2.9]
+DQ_MAX_RADPS = [1.5, 1.5, 2.0, 3.0, 3.0, 3.0]
 _POSITIVE6 = Array(Float(minimum=1e-6), size=6)
 _MOVES = ("MoveJoints",)
 _LIMITS = ["q_min_rad", "q_max_rad"]
@@ -28,9 +28,9 @@ component = Component(
     doc="H2bis's 6R arm: joint velocity loops at 5 ms with position correction, joint state, "
         "joint speed command with a watchdog, joint-space motions.",
     ids={
-        "q_min_rad": Field(VEC6, _Q_MIN, "lower joint limits j1..j6, rad"),
-        "q_max_rad": Field(VEC6, _Q_MAX, "upper joint limits j1..j6, rad"),
-        "dq_max_radps": Field(_POSITIVE6, _DQ_MAX, "joint speed limits j1..j6, rad/s"),
+        "q_min_rad": Field(VEC6, Q_MIN_RAD, "lower joint limits j1..j6, rad"),
+        "q_max_rad": Field(VEC6, Q_MAX_RAD, "upper joint limits j1..j6, rad"),
+        "dq_max_radps": Field(_POSITIVE6, DQ_MAX_RADPS, "joint speed limits j1..j6, rad/s"),
         "kp_per_s": Field(Float(minimum=0.0), 20.0, "position-correction gain, 1/s"),
         "max_lag_rad": Field(Float(minimum=0.0), 0.05, "how far q_ref may lead q, rad"),
         "watchdog_s": Field(Float(minimum=1e-6), 0.05,

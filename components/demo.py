@@ -1,6 +1,6 @@
 """The demo component: GenoM's tutorial, a point moving on a line."""
 
-from codels import demo as c
+from codels.demo import codels as c
 from genomz.model import Activity, Attribute, Codel, Component, ExceptionDecl, Field, Function, Port, Task
 
 MOTIONS = ("GotoPosition", "MoveDistance")

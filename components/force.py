@@ -5,14 +5,18 @@ Drivers: slot ``sensor``, kind ``twin`` (the twin component's ``ft_raw`` port; t
 ``silence_timeout_s``). Tool mass and centre of mass default to the URDF's.
 """
 
-from codels import force as c
+from codels.force import codels as c
 from codels.drivers import bridge, twin_link
 from codels.drivers.force_sensor import ForceSensorDriver
 from components.h2bis_ports import FT_RAW, JOINT_STATE, ODOMETRY, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, Driver, ExceptionDecl, Field, Port, Task
 from genomz.types import Bool, Float, Int
 
-_TOOL_MASS_KG, _TOOL_COM_M = c.tool_inertia(c.robot())
+# From the URDF (sim/h2bis.urdf: the links past the sensor); tests/components/test_declarations.py
+# checks them against the model.
+TOOL_MASS_KG = 0.4
+TOOL_COM_M = [0.0, 0.0, 0.033749999999999995]
+PEN_OFFSET_M = [0.0, 0.0, 0.15]
 _BIAS = ["bias_force_n", "bias_torque_nm"]
 _TOOL = ["tool_mass_kg", "tool_com_m"]
 
@@ -24,9 +28,9 @@ component = Component(
         "cutoff_hz": Field(Float(minimum=0.1, maximum=50.0), 15.0, "low-pass cut-off, Hz (≤ Nyquist)"),
         "bias_force_n": Field(VEC3, [0.0] * 3, "sensor force bias, sensor frame, N"),
         "bias_torque_nm": Field(VEC3, [0.0] * 3, "sensor torque bias, sensor frame, N·m"),
-        "tool_mass_kg": Field(Float(minimum=0.0), _TOOL_MASS_KG, "mass past the sensor, kg"),
-        "tool_com_m": Field(VEC3, _TOOL_COM_M, "its centre of mass, sensor frame, m"),
-        "pen_offset_m": Field(VEC3, c.pen_offset_m(c.robot()), "pen tip in the sensor frame, m"),
+        "tool_mass_kg": Field(Float(minimum=0.0), TOOL_MASS_KG, "mass past the sensor, kg"),
+        "tool_com_m": Field(VEC3, TOOL_COM_M, "its centre of mass, sensor frame, m"),
+        "pen_offset_m": Field(VEC3, PEN_OFFSET_M, "pen tip in the sensor frame, m"),
         "ft_stamp_s": Field(float, -1.0, "stamp of the last raw sample used (< 0: none yet), s"),
         "unbiased": Field(VEC6, [0.0] * 6, "last sample minus the tool weight, sensor frame"),
         "filtered": Field(VEC6, [0.0] * 6, "filtered contact wrench, sensor frame"),

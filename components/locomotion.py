@@ -5,8 +5,7 @@ Drivers: slot ``platform``, kind ``twin`` (the twin component, through the ``whe
 ``port``, ``reply_timeout_s``, ``silence_timeout_s``).
 """
 
-from codels import locomotion as c
-from codels.control.model import load_h2bis
+from codels.locomotion import codels as c
 from codels.drivers import bridge, twin_link
 from codels.drivers.platform import PlatformDriver
 from components.h2bis_ports import ODOMETRY, SPEED_CMD, WHEEL_CMD, WHEEL_ENCODERS
@@ -14,7 +13,8 @@ from genomz.model import (Activity, Attribute, Codel, Component, Driver, Excepti
                           Function, Port, Task)
 from genomz.types import Bool, Float, Int
 
-_MODEL = load_h2bis()
+WHEEL_RADIUS_M = 0.1  # sim/h2bis.urdf's; tests/components/test_declarations.py checks it against the model
+HALF_AXLE_M = 0.28  # sim/h2bis.urdf's; tests/components/test_declarations.py checks it against the model
 _POSITIVE = Float(minimum=1e-6)
 _DRIVE = ("Drive",)
 _LIMITS = ["max_v_mps", "max_omega_radps", "max_wheel_rad_s", "max_accel_mps2", "max_alpha_radps2"]
@@ -24,8 +24,8 @@ component = Component(
     doc="H2bis's platform: wheel velocity loops at 5 ms, odometry, speed command with a watchdog.",
     ids={
         # geometry and limits
-        "wheel_radius_m": Field(_POSITIVE, _MODEL.wheel_radius, "wheel radius used by odometry, m"),
-        "half_axle_m": Field(_POSITIVE, _MODEL.half_axle, "half the wheel track, m"),
+        "wheel_radius_m": Field(_POSITIVE, WHEEL_RADIUS_M, "wheel radius used by odometry, m"),
+        "half_axle_m": Field(_POSITIVE, HALF_AXLE_M, "half the wheel track, m"),
         "max_v_mps": Field(_POSITIVE, 1.0, "forward speed limit, m/s"),
         "max_omega_radps": Field(_POSITIVE, 2.0, "turn rate limit, rad/s"),
         "max_wheel_rad_s": Field(_POSITIVE, 15.0, "wheel speed limit, rad/s"),

@@ -1,7 +1,7 @@
 """The supervisor: H2bis's operational control (10 ms), one control scheme at a time.
 
 Reads the platform odometry, the arm joint state and the pen wrench; runs the active scheme
-(codels/supervisor_schemes.py, Table I of the paper) and writes the platform speed command
+(codels/supervisor/schemes.py, Table I of the paper) and writes the platform speed command
 ``(v, omega)`` and the arm joint speed command every period while a scheme is active, zeros
 when it ends, however it ends. ``GoAndWrite`` runs a whole mission, a hybrid automaton read
 from a file (deploy/missions/blackboard.toml), switching between the same schemes. The control
@@ -9,14 +9,15 @@ task runs 5 ms after the force component's (phase), so that each period uses the
 period. Ports: docs/h2bis-ports.md.
 """
 
-from codels import supervisor as c
-from codels import supervisor_mission as mission
+from codels.supervisor import codels as c
+from codels.supervisor import go_and_write as mission
 from codels.freshness import NEVER_S, NEVER_SEQ
-from codels.supervisor_schemes import SCHEMES
 from components.h2bis_ports import JOINT_SPEED_CMD, JOINT_STATE, ODOMETRY, SPEED_CMD, STAMP, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, ExceptionDecl, Field, Function, Port, Task
 from genomz.types import Array, Enum, Float, Opaque, Optional, Str, Struct
 
+SCHEMES = ("idle", "move_to", "approach", "track", "lift", "hold")
+"""The control schemes; ``hold`` (zero speed) is the mission's, for its waits."""
 SENSORS = ["port.odometry", "port.joint_state", "port.wrench"]
 COMMANDS = ["port.speed_cmd", "port.joint_speed_cmd"]
 SCHEME_SERVICES = ("MoveTo", "Approach", "Track", "Lift", "GoAndWrite")
@@ -56,7 +57,7 @@ def _scheme(name, doc, start, inputs, outputs, throws, start_ids=(), main=c.run_
                     codels=codels, throws=[*SENSOR_FAULTS, *throws], interrupts=SCHEME_SERVICES)
 
 
-LOCALS = {"plan": Field(Opaque("scheme plan"), None, "the scheme's plan (codels.supervisor_schemes), runtime-only"),
+LOCALS = {"plan": Field(Opaque("scheme plan"), None, "the scheme's plan (codels.supervisor.schemes), runtime-only"),
           "t0_s": Field(float, 0.0, "start time, s")}
 
 MOVE_TO_INPUTS = {
@@ -162,7 +163,7 @@ GO_AND_WRITE_OUTPUTS = {
 
 
 def _go_and_write():
-    """GoAndWrite: the mission automaton, one step per control period (codels/supervisor_mission.py)."""
+    """GoAndWrite: the mission automaton, one step per control period (codels/supervisor/go_and_write.py)."""
     codels = [
         Codel(mission.go_and_write_start, yields=["main"],
               reads=[*SENSING_IDS, *SENSORS, *(f"input.{n}" for n in GO_AND_WRITE_INPUTS)],
@@ -176,7 +177,7 @@ def _go_and_write():
     ]
     return Activity(
         "GoAndWrite", task="control", codels=codels, inputs=GO_AND_WRITE_INPUTS, outputs=GO_AND_WRITE_OUTPUTS,
-        locals={"run": Field(Opaque("mission run"), None, "the automaton's state (codels.mission.execution), runtime-only")},
+        locals={"run": Field(Opaque("mission run"), None, "the automaton's state (codels.supervisor.mission.execution), runtime-only")},
         doc="Go to the blackboard and write: run a mission file (modes, events, switching pattern) from the "
             "believed board pose; the plan is updated at every transition (the board re-estimated at each "
             "contact); any anomaly stops the robot (every velocity zero) and throws premature_stop.",

@@ -26,9 +26,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
+
+if TYPE_CHECKING:
+    from pybullet_utils.bullet_client import BulletClient
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class BoardParams:
 
 def create_board(client: BulletClient, board: BoardParams) -> int:
     """Add the board to the world as a static compliant box; returns its body id."""
+    import pybullet  # here: BoardParams alone (the twin's declaration uses it) needs no physics
     half_extents = [board.thickness_m / 2, board.width_m / 2, board.height_m / 2]
     shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half_extents)
     body = client.createMultiBody(

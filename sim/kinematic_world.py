@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from codels.control import integrate, kinematics
-from codels.supervisor_schemes import Board, SchemeFault, Schemes, Sense, Step, ZERO_U
+from codels.supervisor.schemes import Board, SchemeFault, Schemes, Sense, Step, ZERO_U
 
 PERIOD_S = 0.01
 

@@ -19,7 +19,7 @@ from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.process import ComponentPlan, ProcessPlan
 from tests.support import ROOT, unique_ns, wait_for  # noqa: F401 (wait_for: for the H2bis tests)
 
-TWIN = "sim/twin_component.py"
+TWIN = "components/twin.py"
 LOCOMOTION = "components/locomotion.py"
 ARM = "components/arm.py"
 FORCE = "components/force.py"

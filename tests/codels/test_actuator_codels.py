@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from codels import arm, force, locomotion
+from codels.arm import codels as arm
+from codels.force import codels as force
+from codels.locomotion import codels as locomotion
 from codels.freshness import NEVER_S, NEVER_SEQ, is_fresh, observe
 from codels.control.model import NOMINAL_WRITING_Q_ARM
 from genomz.transport import Sample

@@ -12,8 +12,8 @@ import pytest
 
 import genomz
 from codels.control.model import NOMINAL_WRITING_Q_ARM
-from codels.supervisor_schemes import Board, pen_facing_board
-from codels.supervisor_trajectories import distance_to_polyline
+from codels.supervisor.schemes import Board, pen_facing_board
+from codels.supervisor.trajectories import distance_to_polyline
 from genomz.runtime.process import ComponentPlan
 from tests.h2bis_support import ARM, FORCE, LOCOMOTION, TICK_S, TWIN, PortLog, deployment, wait_for
 
@@ -95,7 +95,7 @@ def session(tmp_path_factory):
 
 
 def _quaternion(pose) -> list[float]:
-    from codels.supervisor_schemes import pose_vector
+    from codels.supervisor.schemes import pose_vector
 
     return pose_vector(pose)[3:]
 

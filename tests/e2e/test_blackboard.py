@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codels.mission.session import read_session
+from codels.supervisor.mission.session import read_session
 from tests.support import ROOT, unique_ns
 
 DEPLOYMENT = ROOT / "deploy" / "blackboard.toml"

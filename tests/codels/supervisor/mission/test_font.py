@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from codels.mission.font import message_strokes, stroke_length_m
+from codels.supervisor.mission.font import message_strokes, stroke_length_m
 
 
 def test_capitals_have_the_letter_height_and_start_at_the_origin():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from codels.control import NOMINAL_WRITING_Q_ARM, configuration, kinematics
-from codels.supervisor_schemes import (
+from codels.supervisor.schemes import (
     Board,
     SchemeFault,
     Schemes,
@@ -25,7 +25,7 @@ from codels.supervisor_schemes import (
     telemetry,
     track_step,
 )
-from codels.supervisor_trajectories import (
+from codels.supervisor.trajectories import (
     PathTrajectory,
     PoseTrajectory,
     distance_to_polyline,

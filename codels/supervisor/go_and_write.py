@@ -1,8 +1,8 @@
 """Codels of the supervisor's GoAndWrite activity: the mission file run as a hybrid automaton.
 
-``start`` reads the mission file (:mod:`codels.mission.automaton`), places the message on the
-believed board and makes the run (:func:`codels.mission.execution.start`); ``main`` runs one
-period of the automaton (:func:`codels.mission.execution.step`), writes the commands, the
+``start`` reads the mission file (:mod:`codels.supervisor.mission.automaton`), places the message on the
+believed board and makes the run (:func:`codels.supervisor.mission.execution.start`); ``main`` runs one
+period of the automaton (:func:`codels.supervisor.mission.execution.step`), writes the commands, the
 telemetry and, whenever the mode changes, the ``mission_state``; the activity ends with the
 normal stop, or, in the premature stop, keeps commanding zero for :data:`SAFE_HOLD_S` (the robot
 comes to rest under the supervisor's eyes, its actuator loops braking) and then throws
@@ -12,22 +12,26 @@ comes to rest under the supervisor's eyes, its actuator loops braking) and then 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from codels.mission import execution
-from codels.mission.automaton import MissionError, load
-from codels.mission.board_estimate import BoardEstimate
-from codels.mission.execution import MissionRun
-from codels.mission.font import message_strokes
-from codels.mission.planner import place_message
-from codels.supervisor import read_sense, schemes_for, write_commands, write_zero_commands
-from codels.supervisor_schemes import Board, SchemeFault, telemetry
+from codels.supervisor.mission.automaton import MissionError, load
+from codels.supervisor.mission.font import message_strokes
+from codels.supervisor.codels import read_sense, schemes_for, write_commands, write_zero_commands
 from genomz.model import Throw
+
+if TYPE_CHECKING:
+    from codels.supervisor.mission.board_estimate import BoardEstimate
+    from codels.supervisor.mission.execution import MissionRun
+    from codels.supervisor.schemes import Board
+
+# The mission's execution and the schemes (Pinocchio) are imported in the codels that use them: components/supervisor.py
+# imports this module, and a declaration loads no heavy library.
 
 __all__ = ["go_and_write_start", "go_and_write_main", "go_and_write_stop", "mission_state", "mission_path"]
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SAFE_HOLD_S = 1.0
 """How long the premature stop keeps commanding zero before the activity throws, s."""
 INPUT_PARAMETERS = ("force_n", "writing_speed_mps", "contact_speed_mps", "board_uncertainty_m",
@@ -52,6 +56,8 @@ def _mission(input):
 
 def _estimate(input, mission, pen_distance_m: float) -> BoardEstimate:
     """The believed board and its bounds: the pose's, plus odometry's error over the drive."""
+    from codels.supervisor.mission.board_estimate import BoardEstimate
+    from codels.supervisor.schemes import Board
     x, y, yaw = input.board
     q = mission.parameters
     offset = q["board_uncertainty_m"] + q["odometry_error"] * max(pen_distance_m, 0.0)
@@ -61,6 +67,9 @@ def _estimate(input, mission, pen_distance_m: float) -> BoardEstimate:
 
 def go_and_write_start(ids, input, port, local, clock) -> str:
     """Read the mission, place the message, start in the mission's initial mode (zero commands)."""
+    from codels.supervisor.mission import execution
+    from codels.supervisor.mission.planner import place_message
+    from codels.supervisor.schemes import SchemeFault
     mission = _mission(input)
     strokes = place_message(message_strokes(input.message, input.letter_height_m), input.letter_height_m)
     if not strokes:
@@ -82,6 +91,8 @@ def go_and_write_start(ids, input, port, local, clock) -> str:
 
 def go_and_write_main(ids, port, local, output, clock) -> str:
     """One period of the mission: sense, automaton step, commands, telemetry, state."""
+    from codels.supervisor.mission import execution
+    from codels.supervisor.schemes import SchemeFault, telemetry
     run: MissionRun = local.run
     now = clock.now_s()
     schemes = schemes_for(ids.force_gain_per_s, ids.stiffness_estimate_n_per_m)
@@ -129,6 +140,7 @@ def _after(ids, port, local, output, run: MissionRun, changed: bool, now: float)
 
 def go_and_write_stop(ids, port, local, clock) -> str:
     """Interrupted: zero commands; the mission state says so."""
+    from codels.supervisor.mission import execution
     now = clock.now_s()
     write_zero_commands(port, now)
     ids.scheme = "idle"

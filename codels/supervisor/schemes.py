@@ -57,7 +57,7 @@ from codels.control import (
     situation_error,
 )
 from codels.control.model import WHEEL_JOINTS, default_urdf_path
-from codels.supervisor_trajectories import (
+from codels.supervisor.trajectories import (
     PathTrajectory,
     PoseTrajectory,
     RampedLine,
@@ -66,8 +66,6 @@ from codels.supervisor_trajectories import (
 )
 from genomz.model import Throw
 
-SCHEMES = ("idle", "move_to", "approach", "track", "lift", "hold")
-"""The control schemes; ``hold`` (zero speed) is the mission's, for its waits."""
 ZERO_U = np.zeros(8)
 """The safe state: every wheel and joint rate zero."""
 

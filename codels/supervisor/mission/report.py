@@ -1,7 +1,7 @@
 """After a blackboard deployment: ``summary.json``, ``mission.png`` and ``written.png`` in the
 run folder, from its ``session.mcap``, and a summary table on the console.
 
-The deployment's ``[report] module = "codels.mission.report"`` runs :func:`report` once every
+The deployment's ``[report] module = "codels.supervisor.mission.report"`` runs :func:`report` once every
 process stopped (docs/deployment.md). The true board is the twin's (``board_pose`` parameter,
 else its driver settings); ``f*`` and the mission file are the mission's arguments (or their
 defaults).
@@ -14,12 +14,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from codels.mission.automaton import load
-from codels.mission.figures import summarize
-from codels.mission.plots import plot_mission, plot_written
-from codels.mission.session import read_session
-from codels.supervisor_mission import mission_path
-from codels.supervisor_schemes import Board
+from codels.supervisor.mission.automaton import load
+from codels.supervisor.mission.figures import summarize
+from codels.supervisor.mission.plots import plot_mission, plot_written
+from codels.supervisor.mission.session import read_session
+from codels.supervisor.go_and_write import mission_path
+from codels.supervisor.schemes import Board
 
 __all__ = ["report", "true_board", "mission_arguments"]
 

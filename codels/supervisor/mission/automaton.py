@@ -21,8 +21,8 @@ A mission file (``deploy/missions/blackboard.toml``) declares, and :func:`load` 
 
 A quantity is a number or the name of a parameter, a threshold, or what the planner computes
 (:data:`PLANNED`: per mode instance, such as its duration and time window). Nothing here knows
-H2bis: the planner (:mod:`codels.mission.planner`) gives quantities their values, the execution
-(:mod:`codels.mission.execution`) measures the signals.
+H2bis: the planner (:mod:`codels.supervisor.mission.planner`) gives quantities their values, the execution
+(:mod:`codels.supervisor.mission.execution`) measures the signals.
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ PLANNED: dict[str, str] = {
                   "at the target point plus the clearance, m",
     "next_standoff_m": "the standoff of the next stroke's start, m",
 }
-"""Quantities the planner computes for each mode instance (codels/mission/planner.py)."""
+"""Quantities the planner computes for each mode instance (codels/supervisor/mission/planner.py)."""
 
 OUTCOMES = ("normal_stop", "premature_stop")
 MODE_KEYS = ("doc", "task", "scheme", "redundancy", "final", "target", "standoff", "speed", "force",

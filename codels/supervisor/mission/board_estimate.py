@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codels.supervisor_schemes import Board
+from codels.supervisor.schemes import Board
 
 __all__ = ["BoardEstimate"]
 

@@ -19,7 +19,7 @@ from components.h2bis_ports import (ARM_ENCODERS, FT_RAW, JOINT_CMD, TRUTH, WHEE
                                     WHEEL_ENCODERS)
 from genomz.model import Codel, Component, Driver, ExceptionDecl, Field, Function, Port, Task
 from genomz.types import Array, Bool, Float, Int, Optional
-from sim import twin_codels as c
+from codels.twin import codels as c
 
 _BOARD = c.board_defaults()
 _WORLD = ["driver.world"]

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from codels.control import NOMINAL_WRITING_Q_ARM, configuration
-from codels.mission import execution
-from codels.mission.automaton import load
-from codels.mission.board_estimate import BoardEstimate
-from codels.mission.font import message_strokes
-from codels.mission.planner import place_message
-from codels.supervisor_schemes import Board, Schemes
+from codels.supervisor.mission import execution
+from codels.supervisor.mission.automaton import load
+from codels.supervisor.mission.board_estimate import BoardEstimate
+from codels.supervisor.mission.font import message_strokes
+from codels.supervisor.mission.planner import place_message
+from codels.supervisor.schemes import Board, Schemes
 from sim.kinematic_world import KinematicWorld
 
-FILE = Path(__file__).resolve().parents[3] / "deploy" / "missions" / "blackboard.toml"
+FILE = Path(__file__).resolve().parents[4] / "deploy" / "missions" / "blackboard.toml"
 BELIEVED = Board.from_pose(2.0, 0.0, 0.0)
 F_STAR = 5.0
 

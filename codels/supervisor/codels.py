@@ -1,40 +1,30 @@
 """Codels of the supervisor: the operational control task (10 ms) running one control scheme.
 
 Every activity has the same shape: a ``start`` codel reads the sensors, checks the request and
-builds the scheme's plan (:mod:`codels.supervisor_schemes`) into ``local.plan``; the ``main``
+builds the scheme's plan (:mod:`codels.supervisor.schemes`) into ``local.plan``; the ``main``
 codel runs one step per period, writes the platform and arm speed commands and the telemetry,
 and ends the activity when the step says its goal is reached; ``stop`` (interrupted) writes zero
 commands. Whatever ends a scheme (goal, exception, interruption, a codel error) writes zero
 commands first: every scheme ends into the safe state.
 
-The robot model and controllers (:class:`~codels.supervisor_schemes.Schemes`) are built once per
+The robot model and controllers (:class:`~codels.supervisor.schemes.Schemes`) are built once per
 force-gain setting, from the URDF: constant data, not state.
 """
 
 from __future__ import annotations
 
 import functools
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from codels.control import Gains, load_h2bis
 from codels.freshness import NEVER_S, NEVER_SEQ, is_fresh, observe
-from codels.supervisor_schemes import (
-    STEPS,
-    ZERO_U,
-    Board,
-    SchemeFault,
-    SchemeGains,
-    Schemes,
-    Sense,
-    plan_approach,
-    plan_lift,
-    plan_move_to,
-    plan_track,
-    pose_from_vector,
-    telemetry,
-)
+
+if TYPE_CHECKING:
+    from codels.supervisor.schemes import Board, Schemes, Sense
+
+# The schemes (Pinocchio) are imported in the codels that use them: components/supervisor.py
+# imports this module, and a declaration loads no heavy library.
 
 PERIOD_S = 0.01
 """The control task's period (DESIGN §6: operational level at 10 ms)."""
@@ -44,12 +34,15 @@ PHASE_S = 0.005
 
 @functools.cache
 def _robot():
+    from codels.control import load_h2bis
     return load_h2bis()
 
 
 @functools.lru_cache(maxsize=8)
 def schemes_for(force_gain_per_s: float, stiffness_estimate_n_per_m: float) -> Schemes:
     """The schemes with the writing law's ``kpf`` and ``ke_est`` (one model for all)."""
+    from codels.control import Gains
+    from codels.supervisor.schemes import SchemeGains, Schemes
     defaults = SchemeGains()
     writing = Gains(W_regs=defaults.writing.W_regs, kpf=np.full(6, force_gain_per_s),
                     ke_est=np.full(6, stiffness_estimate_n_per_m), ascent=defaults.writing.ascent,
@@ -67,6 +60,7 @@ def _schemes(ids) -> Schemes:
 
 
 def board_of(ids) -> Board:
+    from codels.supervisor.schemes import Board
     return Board(np.array(ids.board_point_m), np.array(ids.board_normal))
 
 
@@ -79,6 +73,7 @@ def observe_sensors(ids, port, clock) -> None:
     """The control task's cycle, every period before the scheme: note which in port samples are
     new (freshness by arrival on our clock), and while no scheme runs publish the telemetry of
     where the pen is (nothing is commanded then, so other clients may drive the actuators)."""
+    from codels.supervisor.schemes import SchemeFault, telemetry
     now = clock.now_s()
     for name in SENSOR_PORTS:
         seq, seen_s = observe(getattr(port, name).read(), getattr(ids, f"{name}_seq"),
@@ -98,6 +93,7 @@ def _fresh(ids, port, name: str, now_s: float) -> dict:
     """The latest value of in port ``name``; ``no_data`` when none ever came, ``writer_lost``
     when the component writing it is gone (known at once, from its liveliness), ``stale_data``
     when no new sample came for ``sensor_timeout_s`` (age -1: only one sample ever seen)."""
+    from codels.supervisor.schemes import SchemeFault
     if getattr(ids, f"{name}_seq") == NEVER_SEQ:
         raise SchemeFault("no_data", port=name)
     if not getattr(port, name).writer_alive():
@@ -111,6 +107,7 @@ def _fresh(ids, port, name: str, now_s: float) -> dict:
 def read_sense(ids, port, clock, need_wrench: bool) -> Sense:
     """A :class:`Sense` from the odometry, joint state and wrench ports. Without
     ``need_wrench`` a missing or stale wrench is left out (moves in free space do without)."""
+    from codels.supervisor.schemes import SchemeFault
     now = clock.now_s()
     odometry = _fresh(ids, port, "odometry", now)
     joints = _fresh(ids, port, "joint_state", now)
@@ -143,6 +140,7 @@ def write_zero_commands(port, now_s: float) -> None:
 def run_scheme(ids, port, local, output, clock) -> str:
     """One period of the active scheme: sense, step, command, telemetry; ends at the goal with
     zero commands and the scheme's outputs. Any exception also leaves zero commands."""
+    from codels.supervisor.schemes import STEPS, telemetry
     schemes = _schemes(ids)
     plan = local.plan
     try:
@@ -204,6 +202,7 @@ def _started(ids, port, clock, make_plan) -> Any:
 # -- the start codels ---------------------------------------------------------------------------
 def move_to_start(ids, input, port, local, clock) -> str:
     """MoveTo: plan a minimum-jerk move from the pen's pose to the goal."""
+    from codels.supervisor.schemes import SchemeFault, plan_move_to, pose_from_vector
     def make_plan():
         sense = read_sense(ids, port, clock, need_wrench=False)
         if input.orientation_xyzw is None:
@@ -223,6 +222,7 @@ def move_to_start(ids, input, port, local, clock) -> str:
 
 def approach_start(ids, input, port, local, clock) -> str:
     """Approach: a guarded move along the board normal."""
+    from codels.supervisor.schemes import plan_approach
     def make_plan():
         sense = read_sense(ids, port, clock, need_wrench=True)
         return plan_approach(sense, board_of(ids), speed_mps=input.speed_mps,
@@ -234,6 +234,7 @@ def approach_start(ids, input, port, local, clock) -> str:
 
 def track_start(ids, input, port, local, clock) -> str:
     """Track: hybrid writing of a path given in board coordinates."""
+    from codels.supervisor.schemes import plan_track
     def make_plan():
         sense = read_sense(ids, port, clock, need_wrench=True)
         return plan_track(sense, board_of(ids), np.array(input.path_m, float).reshape(-1, 2),
@@ -244,6 +245,7 @@ def track_start(ids, input, port, local, clock) -> str:
 
 def lift_start(ids, input, port, local, clock) -> str:
     """Lift: away from the board along its normal."""
+    from codels.supervisor.schemes import plan_lift
     def make_plan():
         sense = read_sense(ids, port, clock, need_wrench=False)
         return plan_lift(sense, board_of(ids), distance_m=input.distance_m, speed_mps=input.speed_mps,
@@ -286,6 +288,7 @@ OUTPUTS = {"move_to": _move_outputs, "lift": _lift_outputs, "approach": _approac
 # -- attributes ---------------------------------------------------------------------------------
 def check_board(input) -> None:
     """SetBoard: the normal must be non-zero and not vertical."""
+    from codels.supervisor.schemes import Board, SchemeFault
     try:
         Board(np.array(input.board_point_m), np.array(input.board_normal))
     except ValueError as e:
@@ -293,13 +296,15 @@ def check_board(input) -> None:
 
 
 def check_force_gains(input) -> None:
+    from codels.supervisor.schemes import SchemeFault
     if input.force_gain_per_s <= 0.0 or input.stiffness_estimate_n_per_m <= 0.0:
         raise SchemeFault("bad_gain", reason="kpf and ke_est must be positive")
 
 
 def check_limits(input) -> None:
+    from codels.supervisor.schemes import SchemeFault
     if input.max_pen_speed_mps <= 0.0 or input.max_pen_rate_radps <= 0.0:
         raise SchemeFault("bad_gain", reason="speed limits must be positive")
 
 
-__all__ = ["PERIOD_S", "ZERO_U", "schemes_for", "read_sense", "write_commands", "write_zero_commands"]
+__all__ = ["PERIOD_S", "schemes_for", "read_sense", "write_commands", "write_zero_commands"]

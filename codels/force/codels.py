@@ -21,13 +21,18 @@ from __future__ import annotations
 import functools
 import math
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from codels.control.kinematics import frame_pose
-from codels.control.model import PEN_FRAME, MobileManipulator, configuration, load_h2bis
-from codels.control.vec3 import cross3
 from codels.drivers.faults import call_or_count
 from genomz.model import Throw
+
+if TYPE_CHECKING:
+    from codels.control.model import MobileManipulator
+
+# codels.control (Pinocchio) is imported where it is used: components/force.py imports this
+# module, and a declaration loads no heavy library.
 
 PERIOD_S = 0.01
 GRAVITY_M_S2 = 9.81
@@ -41,6 +46,7 @@ MOVING_BASE_RADPS = 0.02
 
 @functools.cache
 def robot() -> MobileManipulator:
+    from codels.control.model import load_h2bis
     return load_h2bis()
 
 
@@ -59,6 +65,7 @@ def tool_inertia(model: MobileManipulator) -> tuple[float, list[float]]:
 
 def pen_offset_m(model: MobileManipulator) -> list[float]:
     """The pen tip's position in the sensor frame, m."""
+    from codels.control.model import PEN_FRAME
     frames = model.model.frames
     sensor, pen = frames[model.sensor_frame].placement, frames[model.model.getFrameId(PEN_FRAME)].placement
     return (sensor.actInv(pen).translation).tolist()
@@ -66,12 +73,15 @@ def pen_offset_m(model: MobileManipulator) -> list[float]:
 
 def sensor_rotation(q_arm: list[float], theta_rad: float) -> np.ndarray:
     """The sensor frame's orientation in the world (3x3)."""
+    from codels.control.kinematics import frame_pose
+    from codels.control.model import configuration
     model = robot()
     return frame_pose(model, configuration(0.0, 0.0, theta_rad, np.array(q_arm)), model.sensor_frame)[:3, :3]
 
 
 def weight_wrench(rotation: np.ndarray, mass_kg: float, com_m: list[float]) -> np.ndarray:
     """The tool's weight as the sensor feels it: [f; moment about the sensor origin], sensor frame."""
+    from codels.control.vec3 import cross3
     force = rotation.T @ np.array([0.0, 0.0, -GRAVITY_M_S2 * mass_kg])
     return np.concatenate((force, cross3(com_m, force)))
 
@@ -85,6 +95,7 @@ def lowpass(previous: np.ndarray, sample: np.ndarray, cutoff_hz: float, dt_s: fl
 def pen_wrench_world(rotation: np.ndarray, contact: np.ndarray, pen_m: list[float]) -> tuple[np.ndarray, np.ndarray]:
     """The wrench the pen exerts on the world, at the pen tip, world frame, from the contact
     load the sensor feels (sensor frame, moment about the sensor origin)."""
+    from codels.control.vec3 import cross3
     force, torque = contact[:3], contact[3:]
     torque_at_tip = torque - cross3(pen_m, force)
     return -(rotation @ force), -(rotation @ torque_at_tip)

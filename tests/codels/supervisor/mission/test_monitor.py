@@ -4,10 +4,10 @@ from pathlib import Path
 
 import pytest
 
-from codels.mission.automaton import load
-from codels.mission.monitor import component_lost_reason, early_transition, rule_fired, transition_reason
+from codels.supervisor.mission.automaton import load
+from codels.supervisor.mission.monitor import component_lost_reason, early_transition, rule_fired, transition_reason
 
-FILE = Path(__file__).resolve().parents[3] / "deploy" / "missions" / "blackboard.toml"
+FILE = Path(__file__).resolve().parents[4] / "deploy" / "missions" / "blackboard.toml"
 
 
 @pytest.fixture(scope="module")

@@ -14,10 +14,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from codels.mission.automaton import Mission  # noqa: E402
-from codels.mission.figures import Interval, intervals, written_trace  # noqa: E402
-from codels.mission.session import Session  # noqa: E402
-from codels.supervisor_schemes import Board  # noqa: E402
+from codels.supervisor.mission.automaton import Mission  # noqa: E402
+from codels.supervisor.mission.figures import Interval, intervals, written_trace  # noqa: E402
+from codels.supervisor.mission.session import Session  # noqa: E402
+from codels.supervisor.schemes import Board  # noqa: E402
 
 __all__ = ["plot_mission", "plot_written"]
 

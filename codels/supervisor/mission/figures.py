@@ -1,4 +1,4 @@
-"""The figures of a mission run, from its recording (:class:`~codels.mission.session.Session`):
+"""The figures of a mission run, from its recording (:class:`~codels.supervisor.mission.session.Session`):
 what ``summary.json`` holds and the issue's goals are checked against (pure numpy).
 
 Measured on the twin's ground truth unless said otherwise:
@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codels.mission.automaton import Mission
-from codels.mission.session import Session
-from codels.supervisor_schemes import Board
+from codels.supervisor.mission.automaton import Mission
+from codels.supervisor.mission.session import Session
+from codels.supervisor.schemes import Board
 
 __all__ = ["Interval", "intervals", "summarize", "written_trace", "GOALS", "check_goals"]
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from codels.mission.automaton import Mission, MonitorRule, Transition, resolve
+from codels.supervisor.mission.automaton import Mission, MonitorRule, Transition, resolve
 
 __all__ = ["rule_fired", "early_transition", "transition_reason", "scheme_fault_reason",
            "component_lost_reason", "PORT_SOURCES"]

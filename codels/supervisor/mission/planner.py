@@ -3,7 +3,7 @@ mission should go through, each with its set-points, its nominal duration and th
 its exit (pure numpy; no sensing).
 
 :func:`plan` walks the automaton from a mode along its planned exits
-(:func:`codels.mission.automaton.planned_exit`) until a final mode, predicting the pen's pose at
+(:func:`codels.supervisor.mission.automaton.planned_exit`) until a final mode, predicting the pen's pose at
 each step, and gives every mode instance its planned quantities (:data:`automaton.PLANNED`):
 
 ==========  =======================================================================================
@@ -39,10 +39,10 @@ from typing import Mapping
 
 import numpy as np
 
-from codels.mission.automaton import Mission, Mode, Transition, planned_exit
-from codels.mission.board_estimate import BoardEstimate
-from codels.supervisor_schemes import Board, pen_facing_board
-from codels.supervisor_trajectories import pose_trajectory, trapezoid_duration_s
+from codels.supervisor.mission.automaton import Mission, Mode, Transition, planned_exit
+from codels.supervisor.mission.board_estimate import BoardEstimate
+from codels.supervisor.schemes import Board, pen_facing_board
+from codels.supervisor.trajectories import pose_trajectory, trapezoid_duration_s
 
 __all__ = ["Instance", "MissionPlan", "plan", "place_message", "planned_contacts", "decimated", "setpoint", "APPROACH_RAMP_S", "MAX_RATE_RADPS",
            "MIN_MOVE_S", "MIN_LIFT_S"]

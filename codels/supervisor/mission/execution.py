@@ -2,16 +2,16 @@
 commands and the next state out; no I/O, no clock).
 
 :func:`start` makes a :class:`MissionRun` in the file's initial mode; :func:`step` runs one
-period from a :class:`~codels.supervisor_schemes.Sense`, :func:`sensing_failed` one where the
+period from a :class:`~codels.supervisor.schemes.Sense`, :func:`sensing_failed` one where the
 sensors could not be read. A period:
 
 1. removes the force offset measured in the modes that ``measure_force_offset``;
-2. steps the mode's control scheme (:data:`codels.supervisor_schemes.STEPS`, or a hold);
-3. measures the signals (:data:`codels.mission.automaton.SIGNALS`) against the plan;
+2. steps the mode's control scheme (:data:`codels.supervisor.schemes.STEPS`, or a hold);
+3. measures the signals (:data:`codels.supervisor.mission.automaton.SIGNALS`) against the plan;
 4. checks the monitor's rules, then the mode's transitions in the file's order; a windowed one
    firing before its window is an anomaly;
 5. on a transition: re-estimates the board from the contacts when the transition says
-   ``update_board``, replans the rest of the mission from here (:func:`codels.mission.planner.plan`)
+   ``update_board``, replans the rest of the mission from here (:func:`codels.supervisor.mission.planner.plan`)
    and starts the next mode's scheme in the same period, so the commands do not pause.
 
 Anything wrong, a scheme's exception included, ends in the premature-stop mode: zero commands
@@ -27,17 +27,17 @@ from typing import Any
 
 import numpy as np
 
-from codels.mission import monitor
-from codels.mission.automaton import Mission, Mode, Transition, first_enabled
-from codels.mission.board_estimate import BoardEstimate
-from codels.mission.planner import (
+from codels.supervisor.mission import monitor
+from codels.supervisor.mission.automaton import Mission, Mode, Transition, first_enabled
+from codels.supervisor.mission.board_estimate import BoardEstimate
+from codels.supervisor.mission.planner import (
     APPROACH_RAMP_S, MAX_RATE_RADPS, TRACE_POINTS_PER_STROKE, Instance, MissionPlan, decimated, plan,
     setpoint,
 )
-from codels.supervisor_schemes import (
+from codels.supervisor.schemes import (
     STEPS, ZERO_U, Board, SchemeFault, Schemes, Sense, Step, plan_approach, plan_lift, plan_move_to, plan_track,
 )
-from codels.supervisor_trajectories import RampedLine
+from codels.supervisor.trajectories import RampedLine
 
 __all__ = ["MissionRun", "Output", "Record", "start", "step", "sensing_failed", "interrupted", "unbiased",
            "SPEED_WINDOW_S"]
@@ -48,7 +48,7 @@ TRACE_PERIOD_S = 0.1
 """While writing, a surface point is kept this often (for the board estimate)."""
 MAX_LEAD_IN_M = 0.02
 CONTROLLERS = {"free": "free", "still": "near"}
-"""A mode's platform use -> the controller of :class:`~codels.supervisor_schemes.Schemes`."""
+"""A mode's platform use -> the controller of :class:`~codels.supervisor.schemes.Schemes`."""
 POSITION_TOLERANCE_M = 1e-3
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from codels.control import NOMINAL_WRITING_Q_ARM
-from codels.supervisor_schemes import (
+from codels.supervisor.schemes import (
     ZERO_U,
     Board,
     SchemeFault,

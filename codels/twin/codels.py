@@ -15,12 +15,17 @@ from __future__ import annotations
 import dataclasses
 import threading
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from codels.freshness import is_fresh, observe
 from genomz.model import Throw
 from sim.board import BoardParams
-from sim.twin import Twin, TwinParams
+
+if TYPE_CHECKING:
+    from sim.twin import Twin, TwinParams
+
+# sim.twin (PyBullet) is imported where the world is built: components/twin.py imports this
+# module, and a declaration loads no heavy library.
 
 PHYSICS_PERIOD_S = 0.005
 """The physics task's period: one twin tick (``tick_substeps`` / ``physics_rate_hz``)."""
@@ -43,6 +48,7 @@ class World:
 
 def world(ctx) -> World:
     """Driver kind ``pybullet``: a twin built from the driver settings (:func:`twin_params`)."""
+    from sim.twin import Twin
     params = twin_params(ctx.settings)
     tick_s = params.tick_substeps / params.physics_rate_hz
     if abs(tick_s - PHYSICS_PERIOD_S) > 1e-12:
@@ -57,6 +63,7 @@ def twin_params(settings: Mapping[str, Any]) -> TwinParams:
     """TwinParams from driver settings: keys are TwinParams fields; a nested-parameter field
     (``board``, ``force_sensor``, ``wheel_encoders``, ``odometry_errors``, ``arm_encoders``)
     takes a table of its own fields; lists become tuples. Unknown keys are refused by name."""
+    from sim.twin import TwinParams
     return _replaced(TwinParams(), settings, "twin")
 
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from codels.mission.automaton import MissionError, first_enabled, load, loads, planned_exit
+from codels.supervisor.mission.automaton import MissionError, first_enabled, load, loads, planned_exit
 
-FILE = Path(__file__).resolve().parents[3] / "deploy" / "missions" / "blackboard.toml"
+FILE = Path(__file__).resolve().parents[4] / "deploy" / "missions" / "blackboard.toml"
 TEXT = FILE.read_text()
 
 

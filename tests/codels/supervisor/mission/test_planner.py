@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from codels.control import NOMINAL_WRITING_Q_ARM, configuration, kinematics, load_h2bis
-from codels.mission.automaton import load
-from codels.mission.board_estimate import BoardEstimate
-from codels.mission.font import message_strokes
-from codels.mission.planner import APPROACH_RAMP_S, place_message, plan
-from codels.supervisor_schemes import Board
+from codels.supervisor.mission.automaton import load
+from codels.supervisor.mission.board_estimate import BoardEstimate
+from codels.supervisor.mission.font import message_strokes
+from codels.supervisor.mission.planner import APPROACH_RAMP_S, place_message, plan
+from codels.supervisor.schemes import Board
 
-FILE = Path(__file__).resolve().parents[3] / "deploy" / "missions" / "blackboard.toml"
+FILE = Path(__file__).resolve().parents[4] / "deploy" / "missions" / "blackboard.toml"
 BOARD = Board.from_pose(2.0, 0.0, 0.0)
 OFFSET_BOUND_M, YAW_BOUND_RAD, POINT_ERROR_M = 0.06, 0.0873, 0.001
 
