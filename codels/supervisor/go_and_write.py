@@ -26,8 +26,8 @@ if TYPE_CHECKING:
     from codels.supervisor.mission.execution import MissionRun
     from codels.supervisor.schemes import Board
 
-# The mission's execution and the schemes (Pinocchio) are imported in the codels that use them: components/supervisor.py
-# imports this module, and a declaration loads no heavy library.
+# The mission's execution and the schemes (Pinocchio) are imported in the codels that use them:
+# components/supervisor.py imports this module, and a declaration loads no heavy library.
 
 __all__ = ["go_and_write_start", "go_and_write_main", "go_and_write_stop", "mission_state", "mission_path"]
 
