@@ -24,7 +24,7 @@ from pathlib import Path
 
 import zenoh
 
-from genomz.deploy.model import Deployment
+from genomz.deploy.specs import Deployment
 from genomz.transport import ZenohSettings, open_session
 
 __all__ = ["free_port", "router_settings", "member_settings", "acl_config", "open_router", "write_owner_only",

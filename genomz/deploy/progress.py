@@ -17,7 +17,7 @@ import time
 from typing import Any, Callable
 
 from genomz.client import Client, PortReader
-from genomz.deploy.model import ProgressSpec
+from genomz.deploy.specs import ProgressSpec
 
 __all__ = ["ProgressPrinter"]
 

@@ -7,8 +7,9 @@ import json
 
 import pytest
 
-from genomz.deploy import model
+from genomz.deploy import model, sections
 from genomz.deploy.model import Deployment, DeploymentError
+from genomz.deploy.reader import NAME, Reader
 from tests.support import ROOT
 
 pytest.importorskip("hypothesis")
@@ -71,7 +72,7 @@ def with_value(raw: dict, path: tuple, value) -> None:
 
 def validate(raw: dict, tmp_file) -> Deployment:
     text = "# fuzzed\n"
-    return model._validate(raw, model._Reader(tmp_file, text), tmp_file, text, 30.0)
+    return model._validate(raw, Reader(tmp_file, text), tmp_file, text, 30.0)
 
 
 def test_the_base_deployment_is_valid(tmp_path):
@@ -81,7 +82,7 @@ def test_the_base_deployment_is_valid(tmp_path):
 @settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(changes=st.lists(st.tuples(st.sampled_from(PATHS), values), min_size=1, max_size=3))
 def test_any_value_at_any_key_is_a_deployment_or_one_located_error(changes, tmp_path, monkeypatch):
-    monkeypatch.setattr(model, "probe_components", lambda specs, base, timeout_s: {})
+    monkeypatch.setattr(sections, "probe_components", lambda specs, base, timeout_s: {})
     raw = copy.deepcopy(BASE)
     for path, value in changes:
         with_value(raw, path, value)
@@ -96,7 +97,7 @@ def test_any_value_at_any_key_is_a_deployment_or_one_located_error(changes, tmp_
         json.dumps([c.params, c.connections, c.drivers, c.max_payload_bytes])
         assert isinstance(c.max_payload_bytes, int) and c.max_payload_bytes > 0
     for p in d.processes:
-        assert model.NAME.fullmatch(p.name) and all(isinstance(a, str) for a in p.after)
+        assert NAME.fullmatch(p.name) and all(isinstance(a, str) for a in p.after)
     assert d.record is None or "/" not in d.record.path
     assert d.mission is None or d.mission.timeout_s is None or 0 < d.mission.timeout_s < float("inf")
     assert not any(isinstance(v, (datetime.date, datetime.time)) for v in d.zenoh.users.values())
