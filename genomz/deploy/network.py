@@ -25,10 +25,11 @@ from pathlib import Path
 import zenoh
 
 from genomz.deploy.specs import Deployment
+from genomz.runtime.process import PASSWORD_ENV
 from genomz.transport import ZenohSettings, open_session
 
 __all__ = ["free_port", "router_settings", "member_settings", "acl_config", "open_router", "write_owner_only",
-           "USERS_FILE"]
+           "router_endpoint", "client_env", "process_env", "USERS_FILE"]
 
 USERS_FILE = "zenoh-users.txt"
 """The router's user file, in the run folder while the router opens (zenoh reads it then)."""
@@ -134,3 +135,32 @@ def member_settings(d: Deployment, router_port: int | None, host: str, user: str
         extra["transport/link/tls/root_ca_certificate"] = json.dumps(str(d.base / d.zenoh.tls["root_ca_certificate"]))
     return ZenohSettings(mode="client", listen=[], multicast=False, extra=extra,
                          connect=[f"{scheme}/127.0.0.1:{router_port}#bind={host}:0"])
+
+
+def router_endpoint(d: Deployment, router_port: int) -> str:
+    """Where the launcher's router listens, as a client names it."""
+    return f"{'tls' if d.zenoh.tls else 'tcp'}/127.0.0.1:{router_port}"
+
+
+def client_env(d: Deployment, router_port: int | None) -> dict[str, str]:
+    """The environment that lets a genomz client process join this deployment's network."""
+    env = dict(os.environ)
+    z = d.zenoh
+    if router_port is not None:
+        env["GENOMZ_ZENOH_CONNECT"] = router_endpoint(d, router_port)
+        if z.component_user:
+            env["GENOMZ_ZENOH_USER"] = z.component_user
+            env["GENOMZ_ZENOH_PASSWORD"] = z.users.get(z.component_user, "")
+        if "root_ca_certificate" in z.tls:
+            env["GENOMZ_ZENOH_TLS_ROOT_CA"] = str(d.base / z.tls["root_ca_certificate"])
+    return env
+
+
+def process_env(d: Deployment) -> dict[str, str]:
+    """A process's environment: the launcher's, with the components' password when the
+    router demands one (read by genomz.runtime.process, never written in the run folder)."""
+    env = {k: v for k, v in os.environ.items() if k != PASSWORD_ENV}
+    z = d.zenoh
+    if z.users and z.component_user:
+        env[PASSWORD_ENV] = z.users[z.component_user]
+    return env

@@ -112,7 +112,7 @@ def test_mission_progress_prints_a_line_each_time_a_chosen_field_changes(tmp_pat
 
 
 def test_cpu_time_counts_what_a_process_burnt_and_nothing_once_it_is_gone():
-    from genomz.deploy.launch import cpu_time_s
+    from genomz.deploy.cpu import cpu_time_s
 
     busy = subprocess.Popen([sys.executable, "-c", "import time\nend = time.process_time() + 0.5\n"
                              "while time.process_time() < end: pass\ntime.sleep(30)"])

@@ -7,7 +7,7 @@ import sys
 
 from mcap.reader import make_reader
 
-from genomz.deploy.launch import make_private_dir
+from genomz.deploy.run_folder import make_private_dir
 from genomz.deploy.model import REDACTED, redact
 from tests.genomz.deploy.test_launch import TWO_PROCESSES, write
 from tests.support import ROOT, unique_ns
