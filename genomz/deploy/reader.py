@@ -113,8 +113,7 @@ class Reader:
     def known(self, table: Mapping[str, Any], path: list[Any], allowed: tuple[str, ...]) -> None:
         for key in table:
             if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(allowed)})"
+                hint = did_you_mean(key, list(allowed)) or f" (known: {', '.join(allowed)})"
                 raise self.fail(path + [key], f"unknown key{hint}")
 
     def get(self, table: Mapping[str, Any], path: list[Any], key: str, kind: type | tuple[type, ...],

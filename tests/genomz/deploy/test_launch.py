@@ -16,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 import genomz
+from genomz.procs import stop_processes
 from genomz.runtime.scheduling import CPU_LATENCY_DEVICE
 from tests.support import ROOT, cpu_latency_now_us, has_exited, wait_for
 from tests.tmpfs_support import CAN_MOUNT, fill, tmpfs
@@ -40,13 +41,7 @@ def start_launch(path: Path, run_dir: Path, *extra: str) -> subprocess.Popen:
 
 
 def stop_launch(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_processes([proc], [(signal.SIGINT, 30.0), (signal.SIGKILL, 0.0)])
     return proc.stdout.read()
 
 
