@@ -16,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 import genomz
+from genomz.procs import stop_processes
 from genomz.runtime.scheduling import CPU_LATENCY_DEVICE
 from tests.support import ROOT, cpu_latency_now_us, has_exited, wait_for
 from tests.tmpfs_support import CAN_MOUNT, fill, tmpfs
@@ -40,13 +41,7 @@ def start_launch(path: Path, run_dir: Path, *extra: str) -> subprocess.Popen:
 
 
 def stop_launch(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_processes([proc], [(signal.SIGINT, 30.0), (signal.SIGKILL, 0.0)])
     return proc.stdout.read()
 
 
@@ -112,7 +107,7 @@ def test_mission_progress_prints_a_line_each_time_a_chosen_field_changes(tmp_pat
 
 
 def test_cpu_time_counts_what_a_process_burnt_and_nothing_once_it_is_gone():
-    from genomz.deploy.launch import cpu_time_s
+    from genomz.deploy.cpu import cpu_time_s
 
     busy = subprocess.Popen([sys.executable, "-c", "import time\nend = time.process_time() + 0.5\n"
                              "while time.process_time() < end: pass\ntime.sleep(30)"])
