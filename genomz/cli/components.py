@@ -18,22 +18,19 @@ from genomz.cli.render import (
     component_doc, format_value, is_inline, list_lines, print_value, progress_text, service_doc, service_usage,
 )
 from genomz.cli.values import extract_field, find_port, find_service, inputs_from_args, positive_int, split_target
-from genomz.client import Client, ComponentProxy, PortReader, RemoteError, Request, Sample, remote_error
+from genomz.client import Client, ComponentProxy, PortReader, RemoteError, Request, Sample, is_alive, remote_error
 from genomz.signals import forward_signals
-from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, alive_key
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 
 if TYPE_CHECKING:
-    import zenoh
-
     from genomz.runtime.host import ComponentHost
 
 __all__ = ["add_verbs", "wait_for", "samples_until"]
 
 DEFAULT_TIMEOUT_S = 2.0
 """How long a verb waits for a component to show up before it says nothing answered."""
-RUN_ALIVE_CHECK_S = 2.0
-"""The longest ``run`` waits for its question to the peers: is a component of that name alive
-in the namespace already? (They answer in milliseconds; the bound is for a peer that hangs.)"""
+RUN_ALIVE_CHECK_S = 0.5
+"""How long ``run`` looks for a component of the same name already alive in its namespace."""
 REPORT_EVERY_S = 1.0
 """How often ``hz`` prints its statistics."""
 WAIT_SLICE_S = 0.25
@@ -109,8 +106,6 @@ def _component(args: argparse.Namespace, name: str) -> ComponentProxy:
 
 def _run(args: argparse.Namespace) -> int:
     from genomz.model import DeclarationError
-    import zenoh
-
     from genomz.runtime.host import ComponentHost
     from genomz.runtime.loader import load_component
     from genomz.transport import open_session
@@ -128,21 +123,13 @@ def _run(args: argparse.Namespace) -> int:
         except ValueError as e:
             print(f"genomz run: --priority: {e}", file=sys.stderr)
             return 2
-        if _already_alive(session, host.ns, comp.name):
+        if is_alive(session, host.ns, comp.name, RUN_ALIVE_CHECK_S):
             print(f"genomz run: a component {comp.name!r} is already alive in namespace {host.ns!r}; "
                   f"stop it, or run this one in another namespace (--ns OTHER)", file=sys.stderr)
             return 1
         return _host_until_stopped(host)
     finally:
         session.close()
-
-
-def _already_alive(session: "zenoh.Session", ns: str, name: str) -> bool:
-    """Whether a liveliness token of ``name`` is alive in ``ns``: a liveliness query, answered
-    by every peer the session knows (a session opened in peer mode has connected to those its
-    scouting found), ends as soon as they all replied instead of waiting for a token to come."""
-    return any(r.ok is not None
-               for r in session.liveliness().get(alive_key(ns, name), timeout=RUN_ALIVE_CHECK_S))
 
 
 def _host_until_stopped(host: ComponentHost) -> int:
