@@ -9,7 +9,6 @@ The text is hostile until checked: at most :data:`MAX_FILE_BYTES`, UTF-8, nested
 from __future__ import annotations
 
 import datetime
-import difflib
 import math
 import re
 import stat
@@ -17,6 +16,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
+from genomz.suggest import closest
 from genomz.transport import excerpt
 
 __all__ = ["DeploymentError", "Reader", "read_toml", "check_values", "redact", "did_you_mean",
@@ -174,9 +174,10 @@ class Reader:
 
 
 def did_you_mean(name: str, choices: list[str]) -> str:
-    """' (did you mean 'x'?)' for the closest of ``choices``, or nothing."""
-    close = difflib.get_close_matches(name, choices, n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    """' (did you mean 'x'?)' for the closest of ``choices`` (:func:`genomz.suggest.closest`),
+    or nothing."""
+    close = closest(name, choices)
+    return f" (did you mean {close!r}?)" if close else ""
 
 
 def _toml_kind(python_names: str) -> str:

@@ -28,11 +28,12 @@ H2bis: the planner (:mod:`codels.supervisor.mission.planner`) gives quantities t
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
+
+from genomz.suggest import closest
 
 __all__ = ["Mission", "Mode", "Event", "Transition", "MonitorRule", "MissionError", "load", "loads",
            "SCHEMES", "SIGNALS", "PLAN_SIGNALS", "PLANNED", "OUTCOMES", "events_true", "first_enabled",
@@ -254,6 +255,12 @@ def loads(text: str, file: str = "<mission>") -> Mission:
     return _Validator(file).mission(raw)
 
 
+def _hint(name: str, allowed: tuple[str, ...] | list[str]) -> str:
+    """' (did you mean 'x'?)', or the list of what is allowed when nothing is close."""
+    close = closest(name, list(allowed))
+    return f" (did you mean {close!r}?)" if close else f" (known: {', '.join(allowed)})"
+
+
 class _Validator:
     def __init__(self, file: str):
         self.file = file
@@ -264,15 +271,11 @@ class _Validator:
     def known(self, table: Mapping[str, Any], where: str, allowed: tuple[str, ...]) -> None:
         for key in table:
             if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(allowed)})"
-                raise self.fail(f"{where}{key}", f"unknown key{hint}")
+                raise self.fail(f"{where}{key}", f"unknown key{_hint(key, allowed)}")
 
     def one_of(self, value: Any, key: str, allowed: tuple[str, ...] | list[str], what: str) -> str:
         if value not in allowed:
-            close = difflib.get_close_matches(str(value), list(allowed), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(allowed)})"
-            raise self.fail(key, f"unknown {what} {value!r}{hint}")
+            raise self.fail(key, f"unknown {what} {value!r}{_hint(str(value), allowed)}")
         return value
 
     def table(self, raw: Mapping[str, Any], key: str, required: bool = False) -> dict:
