@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import genomz  # noqa: E402
-from genomz.runtime.process import ComponentPlan, ProcessPlan  # noqa: E402
+from genomz.process import ComponentPlan, ProcessPlan  # noqa: E402
 
 COMPONENTS = 4
 PERIOD_S = 0.005
@@ -40,7 +40,7 @@ def start(ns: str, folder: Path, priority: int | None) -> subprocess.Popen:
                        components=[ComponentPlan(spec=str(ROOT / "benchmarks/components/ticker.py"))])
     path = folder / f"{ns}.json"
     path.write_text(plan.to_json())
-    return subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)], cwd=ROOT,
+    return subprocess.Popen([sys.executable, "-m", "genomz.process", str(path)], cwd=ROOT,
                             stderr=subprocess.DEVNULL)
 
 

@@ -31,7 +31,7 @@ import genomz  # noqa: E402
 from codels.control.model import NOMINAL_WRITING_Q_ARM  # noqa: E402
 from genomz.runtime.clock_link import new_link_address  # noqa: E402
 from genomz.runtime.lockstep import ClockMaster  # noqa: E402
-from genomz.runtime.process import ComponentPlan, ProcessPlan  # noqa: E402
+from genomz.process import ComponentPlan, ProcessPlan  # noqa: E402
 
 TICK_HZ = 200.0
 COMPONENTS = {"twin": "sim/twin_component.py", "locomotion": "components/locomotion.py",
@@ -59,7 +59,7 @@ def start(folder: Path, ns: str, groups: dict[str, list[str]],
                            components=[ComponentPlan(specs[m], base=str(ROOT)) for m in members])
         path = folder / f"{name}.json"
         path.write_text(plan.to_json())
-        procs.append(subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)],
+        procs.append(subprocess.Popen([sys.executable, "-m", "genomz.process", str(path)],
                                       cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     return procs
 

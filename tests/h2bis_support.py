@@ -16,7 +16,7 @@ from typing import Any, Callable, Iterator
 
 import genomz
 from genomz.runtime.lockstep import ClockMaster
-from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.process import ComponentPlan, ProcessPlan
 from tests.support import ROOT, unique_ns, wait_for  # noqa: F401 (wait_for: for the H2bis tests)
 
 TWIN = "sim/twin_component.py"
@@ -79,7 +79,7 @@ def deployment(tmp_path: Path, prefix: str, hosted: dict[str, ComponentPlan], cl
     for name, component in hosted.items():
         with open(logs / f"{name}.log", "w") as out:
             procs[name] = subprocess.Popen(
-                [sys.executable, "-m", "genomz.runtime.process", str(plan_file(logs, ns, clock, name, component))],
+                [sys.executable, "-m", "genomz.process", str(plan_file(logs, ns, clock, name, component))],
                 cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
     client = genomz.connect(ns=ns)
     master = None

@@ -37,7 +37,7 @@ from genomz.record.stop_notice import RecordingStopped, StopNoticeListener, disk
 from genomz.record.tap import TAP_SUFFIX, Tap, merge_taps
 from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
-from genomz.runtime.process import PASSWORD_ENV, ComponentPlan, ProcessPlan
+from genomz.process import PASSWORD_ENV, ComponentPlan, ProcessPlan
 from genomz.runtime.scheduling import CpuLatencyRequest
 from genomz.signals import forward_signals, ignore
 from genomz.transport import ZenohSettings
@@ -357,7 +357,7 @@ class Launcher:
     def _spawn(self, r: Running) -> None:
         r.started.append(time.time())
         r.log = open(r.log_file, "a", buffering=1)
-        r.proc = subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(r.plan_file)],
+        r.proc = subprocess.Popen([sys.executable, "-m", "genomz.process", str(r.plan_file)],
                                   stdout=r.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                   env=self._process_env(), preexec_fn=self.cpus.preexec(r.spec.name))
         r.pids.append(r.proc.pid)

@@ -23,7 +23,6 @@ import zenoh
 from genomz.model import (
     STATE_PORT, Activity, Attribute, Codel, Component, Function, Service, Throw,
 )
-from genomz.record.tap import Tap
 from genomz.runtime.activity import ActivityInstance, done_reply, exception_reply
 from genomz.runtime.clock import Clock, RealtimeClock
 from genomz.runtime.codels import CodelCaller, IdsStore
@@ -31,6 +30,7 @@ from genomz.runtime.drivers import build_drivers, close_drivers, driver_choices
 from genomz.runtime.lockstep import LockstepClock
 from genomz.runtime.ports import InPort, OutPort
 from genomz.runtime.scheduling import check_priority
+from genomz.runtime.sink import Sink
 from genomz.runtime.task import ExecTask
 from genomz.transport import (
     DEFAULT_MAX_PAYLOAD_BYTES, RELIABLE, ZenohSettings, alive_key, default_ns, excerpt, interface_key, open_session,
@@ -80,7 +80,7 @@ class ComponentHost:
                  session: zenoh.Session | None = None,
                  log: Callable[[str], None] | None = None,
                  drivers: Mapping[str, Any] | None = None, realtime_priority: int | None = None,
-                 clock_link: str | None = None, tap: Tap | None = None,
+                 clock_link: str | None = None, sink: Sink | None = None,
                  task_cpus: list[int] | None = None,
                  max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES):
         self.component = component.check()
@@ -95,7 +95,7 @@ class ComponentHost:
         self.ns = ns or default_ns()
         self._clock_choice = clock
         self._clock_link = clock_link
-        self._tap = tap
+        self._sink = sink
         self._settings = settings
         self._given_session = session
         self._params = dict(params or {})
@@ -126,13 +126,13 @@ class ComponentHost:
         self.session = self._given_session or open_session(self._settings)
         self.clock = self._make_clock()
         lockstep = isinstance(self.clock, LockstepClock)
-        if self._tap is not None:  # first: the schemas of the samples to come
-            self._tap.interface(interface_key(self.ns, c.name), self.interface)
+        if self._sink is not None:  # first: the schemas of the samples to come
+            self._sink.interface(interface_key(self.ns, c.name), self.interface)
         self.ids = IdsStore(c, self._params)
         self.ports: dict[str, OutPort | InPort] = {}
         for p in c.ports:
             self.ports[p.name] = (
-                OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=not lockstep, tap=self._tap)
+                OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=not lockstep, sink=self._sink)
                 if p.direction == "out"
                 else InPort(p, self.session, self.ns, self.clock.port_changed if lockstep else None,
                             max_payload_bytes=self.max_payload_bytes))
@@ -301,14 +301,14 @@ class ComponentHost:
 
     def _wants_trace(self, service: str) -> bool:
         """Someone subscribes to the service's trace, or this process taps what it publishes."""
-        return service in self._traced or self._tap is not None
+        return service in self._traced or self._sink is not None
 
     def _publish_trace(self, service: str, data: bytes) -> None:
         """To the subscribers if any, into the tap if any."""
         if service in self._traced:
             self._tracers[service].put(data)
-        if self._tap is not None:
-            self._tap.sample(trace_key(self.ns, self.component.name, service), data)
+        if self._sink is not None:
+            self._sink.sample(trace_key(self.ns, self.component.name, service), data)
 
     def _reply(self, query: zenoh.Query, reply: dict) -> None:
         try:

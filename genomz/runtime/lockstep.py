@@ -63,9 +63,9 @@ from typing import Callable, Mapping
 
 import zenoh
 
-from genomz.record.tap import Tap
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, relayed, tick_datagrams
 from genomz.runtime.ports import is_seq
+from genomz.runtime.sink import Sink
 from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample
 from genomz.types import decode, encode
 
@@ -408,7 +408,7 @@ class ClockMaster:
     bounds the speed: None runs as fast as the CPUs allow, 1.0 at real time. ``link``: an
     address (:func:`genomz.runtime.clock_link.new_link_address`) where participants of this
     machine given it exchange ticks and reports over Unix datagrams; the others use Zenoh.
-    ``tap``: where the ticks are recorded (:mod:`genomz.record.tap`). ``stuck_after_s``: how long
+    ``tap``: where the ticks are recorded (a :class:`~genomz.runtime.sink.Sink`). ``stuck_after_s``: how long
     a tick may wait without a single report before the master gives up (:attr:`stuck`).
     """
 
@@ -416,7 +416,7 @@ class ClockMaster:
 
     def __init__(self, session: zenoh.Session, ns: str, participants: list[str], rate_hz: float,
                  pace: float | None = None, log: Callable[[str], None] | None = None,
-                 link: str | None = None, tap: Tap | None = None, stuck_after_s: float = STUCK_AFTER_S):
+                 link: str | None = None, tap: Sink | None = None, stuck_after_s: float = STUCK_AFTER_S):
         if rate_hz <= 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         if not stuck_after_s > 0:

@@ -23,7 +23,7 @@ from typing import Any, Callable
 import zenoh
 
 from genomz.model import Port
-from genomz.record.tap import Tap
+from genomz.runtime.sink import Sink
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, LOSSY, RELIABLE, Sample, alive_key, pack_sample, port_key
 from genomz.types import Type, ValidationError, decode
 
@@ -65,10 +65,10 @@ def decode_sample(data: bytes, value_type: Type) -> Sample:
 
 class OutPort:
     def __init__(self, decl: Port, session: zenoh.Session, ns: str, comp: str,
-                 now_s: Callable[[], float], may_drop: bool = True, tap: Tap | None = None):
-        """``tap``: where this process records what it publishes (:mod:`genomz.record.tap`)."""
+                 now_s: Callable[[], float], may_drop: bool = True, sink: Sink | None = None):
+        """``sink``: where this process records what it publishes (:mod:`genomz.runtime.sink`)."""
         self.decl = decl
-        self._tap = tap
+        self._sink = sink
         self.key = port_key(ns, comp, decl.name)
         self._now_s = now_s
         self._lock = threading.Lock()
@@ -89,8 +89,8 @@ class OutPort:
             data = pack_sample(t, self._seq, value)
             self._last, self._last_sample = data, Sample(value, t, self._seq)
             self._publisher.put(data)
-            if self._tap is not None:
-                self._tap.sample(self.key, data)
+            if self._sink is not None:
+                self._sink.sample(self.key, data)
             return self._seq
 
     def read(self) -> Sample | None:

@@ -5,7 +5,7 @@ import pytest
 
 import genomz
 from codels.control.model import NOMINAL_WRITING_Q_ARM
-from genomz.runtime.process import ComponentPlan
+from genomz.process import ComponentPlan
 from tests.h2bis_support import ARM, TICK_S, TWIN, PortLog, deployment
 
 PILOT = "tests/fixtures/components/pilot.py"

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from genomz.runtime.process import ComponentPlan
+from genomz.process import ComponentPlan
 from sim.board_emulator import BoardEmulator
 from tests.h2bis_support import ARM, LOCOMOTION, deployment
 

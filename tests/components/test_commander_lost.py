@@ -7,7 +7,7 @@ import signal
 
 import numpy as np
 
-from genomz.runtime.process import ComponentPlan
+from genomz.process import ComponentPlan
 from tests.h2bis_support import ARM, LOCOMOTION, TICK_S, TWIN, PortLog, deployment, wait_for
 
 PILOT = "tests/fixtures/components/pilot.py"

@@ -6,7 +6,7 @@ import pytest
 
 import genomz
 from codels.control.model import NOMINAL_WRITING_Q_ARM
-from genomz.runtime.process import ComponentPlan
+from genomz.process import ComponentPlan
 from sim.sensors import ForceSensorParams
 from tests.h2bis_support import ARM, FORCE, LOCOMOTION, TWIN, deployment
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import genomz
-from genomz.runtime.process import ComponentPlan
+from genomz.process import ComponentPlan
 from tests.h2bis_support import LOCOMOTION, TICK_S, TWIN, PortLog, deployment
 
 PILOT = "tests/fixtures/components/pilot.py"

@@ -14,7 +14,7 @@ import genomz
 from codels.control.model import NOMINAL_WRITING_Q_ARM
 from codels.supervisor_schemes import Board, pen_facing_board
 from codels.supervisor_trajectories import distance_to_polyline
-from genomz.runtime.process import ComponentPlan
+from genomz.process import ComponentPlan
 from tests.h2bis_support import ARM, FORCE, LOCOMOTION, TICK_S, TWIN, PortLog, deployment, wait_for
 
 SUPERVISOR = "components/supervisor.py"

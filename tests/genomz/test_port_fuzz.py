@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import genomz
-from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.process import ComponentPlan, ProcessPlan
 from genomz.transport import pack_sample, port_key
 from genomz.types import ValidationError
 from tests.fixtures.components.port_echo import VALUE
@@ -95,7 +95,7 @@ def test_hostile_samples_on_an_in_port_s_key_never_reach_its_codel_and_are_all_c
     plan = ProcessPlan(name="p_echo", ns=ns, components=[ComponentPlan(
         spec=ECHO, connections={"In": "fuzzer/X"}, max_payload_bytes=MAX_PAYLOAD_BYTES)])
     (tmp_path / "plan.json").write_text(plan.to_json())
-    proc = subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(tmp_path / "plan.json")], cwd=ROOT)
+    proc = subprocess.Popen([sys.executable, "-m", "genomz.process", str(tmp_path / "plan.json")], cwd=ROOT)
     echoed: list[dict] = []
     lock = threading.Lock()
 

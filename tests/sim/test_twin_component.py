@@ -8,7 +8,7 @@ import pytest
 
 import genomz
 from genomz.transport import RELIABLE, pack_sample, port_key, unpack_sample
-from genomz.runtime.process import ComponentPlan
+from genomz.process import ComponentPlan
 from tests.h2bis_support import TICK_S, TWIN, PortLog, deployment
 
 COMMANDER = "tests/fixtures/components/twin_commander.py"

@@ -17,7 +17,7 @@ import pytest
 import genomz
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_address, tick_datagrams
 from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts, done_key
-from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.process import ComponentPlan, ProcessPlan
 from genomz.transport import alive_key, clock_key, open_session, pack_sample, unpack_sample
 from tests.support import ROOT, unique_ns, wait_for
 
@@ -42,7 +42,7 @@ def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None =
                        clock_link=link)
     path = tmp_path / f"{name}.json"
     path.write_text(plan.to_json())
-    return subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(path)], cwd=ROOT)
+    return subprocess.Popen([sys.executable, "-m", "genomz.process", str(path)], cwd=ROOT)
 
 
 def reap(procs: list[subprocess.Popen]) -> None:

@@ -1,10 +1,14 @@
 """One deployment process: host several components on one zenoh session.
 
-    python -m genomz.runtime.process PLAN.json
+    python -m genomz.process PLAN.json
 
 The launcher (:mod:`genomz.deploy`) writes the plan: the namespace, the clock, the zenoh
 settings and, per component, its spec, parameters, in-port connections and drivers. The
 process runs until SIGINT/SIGTERM or until every component it hosts was killed.
+
+This is where the runtime meets the rest of genomz: it composes the hosts with the recording
+(a :class:`~genomz.record.tap.Tap` handed to them as their sink), the signals and the
+scheduling of the exec tasks, none of which the runtime itself imports.
 """
 
 from __future__ import annotations
@@ -99,7 +103,7 @@ def run_plan(plan: ProcessPlan) -> int:
                                  realtime_priority=plan.realtime_priority,
                                  task_cpus=plan.task_cpus,
                                  clock_link=plan.clock_link,
-                                 tap=tap, max_payload_bytes=c.max_payload_bytes,
+                                 sink=tap, max_payload_bytes=c.max_payload_bytes,
                                  log=_log(plan.name, comp.name))
             hosts.append(host.start())
             print(f"[{plan.name}] {comp.name} up ({plan.clock})", file=sys.stderr, flush=True)
@@ -121,7 +125,7 @@ def run_plan(plan: ProcessPlan) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print("usage: python -m genomz.runtime.process PLAN.json", file=sys.stderr)
+        print("usage: python -m genomz.process PLAN.json", file=sys.stderr)
         return 2
     return run_plan(ProcessPlan.from_json(Path(args[0]).read_text()))
 
