@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from typing import Iterable
+from typing import Any, Iterable
 
+from genomz._vocabulary import ETHER, NAMESPACES, PAUSE, START, DeclarationError, codel_parameters
 from genomz.types import contains_opaque
-from genomz.model import (
-    ETHER, NAMESPACES, PAUSE, START, Activity, Attribute, Codel, Component, DeclarationError,
-    Function, codel_parameters,
-)
+
+Component = Attribute = Activity = Codel = Any
+"""The declarations of :mod:`genomz.model`, which imports this module: the checks tell a
+service's kind by its ``kind``, never by importing the classes."""
 
 
 def check_component(c: Component) -> None:
@@ -58,12 +59,12 @@ def check_component(c: Component) -> None:
             short = t.split("::", 1)[1] if t.startswith(c.name + "::") else t
             if "::" not in short and short not in exceptions:
                 raise DeclarationError(f"{c.name}: {where} throws undeclared exception {t!r}")
-        if isinstance(s, Attribute):
+        if s.kind == "attribute":
             _check_attribute(c, s)
-        elif isinstance(s, Function):
+        elif s.kind == "function":
             if s.codel:
                 _check_codel(c, s.codel, where, s.inputs, s.outputs, ())
-        elif isinstance(s, Activity):
+        elif s.kind == "activity":
             _check_activity(c, s)
         for kind, struct in (("input", c.inputs_of(s)), ("output", c.outputs_of(s))):
             opaque = [n for n, f in struct.fields.items() if contains_opaque(f.type)]

@@ -20,29 +20,18 @@ the culprit; the runtime calls it before hosting anything.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from genomz._checks import check_component
+from genomz._vocabulary import ETHER, NAMESPACES, PAUSE, START, STOP, DeclarationError, codel_parameters
 from genomz.types import Array, Field, Float, Int, Optional, Str, Struct, Type, as_type
 
 __all__ = [
     "Component", "Port", "Task", "Codel", "Attribute", "Function", "Activity", "ExceptionDecl",
     "Throw", "DeclarationError", "Field", "Driver", "ETHER", "START", "STOP", "NAMESPACES",
 ]
-
-ETHER = "ether"
-START = "start"
-STOP = "stop"
-PAUSE = "pause::"
-NAMESPACES = ("ids", "input", "output", "port", "local", "driver")
-"""The namespaces a codel parameter may name; ``clock`` needs no declaration."""
-
-
-class DeclarationError(ValueError):
-    """A declaration is refused at load time; the message names the culprit."""
-
 
 class Throw(Exception):
     """Raised by a codel to end its activity (or refuse a request) with a declared exception.
@@ -350,8 +339,6 @@ class Component:
     # -- checks and interface --------------------------------------------------------------
     def check(self) -> "Component":
         """Refuse a bad declaration; returns self so that ``component = Component(...).check()``."""
-        from genomz._checks import check_component
-
         check_component(self)
         return self
 
@@ -430,7 +417,3 @@ def _standard_services() -> tuple[Service, ...]:
 
 STANDARD_SERVICES = frozenset(s.name for s in _standard_services())
 
-
-def codel_parameters(fn: Callable[..., Any]) -> list[str]:
-    """The parameter names of a codel function."""
-    return list(inspect.signature(fn).parameters)
