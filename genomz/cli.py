@@ -418,6 +418,7 @@ def _run(args: argparse.Namespace) -> int:
     from genomz.model import DeclarationError
     from genomz.runtime.host import ComponentHost
     from genomz.runtime.loader import load_component
+    from genomz.runtime.scheduling import TaskScheduling
     from genomz.transport import open_session
 
     try:
@@ -428,7 +429,7 @@ def _run(args: argparse.Namespace) -> int:
     session = open_session()
     try:
         try:
-            host = ComponentHost(comp, ns=args.ns, realtime_priority=args.priority,
+            host = ComponentHost(comp, ns=args.ns, scheduling=TaskScheduling(priority=args.priority),
                                  max_payload_bytes=args.max_payload_bytes, session=session)
         except ValueError as e:
             print(f"genomz run: --priority: {e}", file=sys.stderr)

@@ -25,6 +25,7 @@ from typing import Any
 from genomz.record.tap import Tap
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
+from genomz.runtime.scheduling import TaskScheduling
 from genomz.signals import forward_signals
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, ZenohSettings, open_session
 
@@ -89,7 +90,17 @@ def _zenoh_settings(plan: ProcessPlan) -> ZenohSettings | None:
     return settings
 
 
+def task_scheduling(plan: ProcessPlan) -> TaskScheduling:
+    """How the plan's exec tasks run; ValueError for a bad priority, or one with the lockstep
+    clock (its ticks wait for every task: there are no deadlines to keep)."""
+    scheduling = TaskScheduling(plan.realtime_priority, plan.task_cpus)
+    if scheduling.priority is not None and plan.clock not in (None, "realtime"):
+        raise ValueError("realtime_priority is for the realtime clock (lockstep needs no deadlines kept)")
+    return scheduling
+
+
 def run_plan(plan: ProcessPlan) -> int:
+    scheduling = task_scheduling(plan)
     session = open_session(_zenoh_settings(plan))
     hosts: list[ComponentHost] = []
     tap = Tap(plan.tap["path"], plan.tap.get("key_exprs", [])) if plan.tap else None
@@ -100,8 +111,7 @@ def run_plan(plan: ProcessPlan) -> int:
             comp = load_component(c.spec, Path(c.base))
             host = ComponentHost(comp, ns=plan.ns, params=c.params, connections=c.connections,
                                  drivers=c.drivers, clock=plan.clock, session=session,
-                                 realtime_priority=plan.realtime_priority,
-                                 task_cpus=plan.task_cpus,
+                                 scheduling=scheduling,
                                  clock_link=plan.clock_link,
                                  sink=tap, max_payload_bytes=c.max_payload_bytes,
                                  log=_log(plan.name, comp.name))

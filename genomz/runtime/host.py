@@ -2,16 +2,14 @@
 
 The control context answers requests on ``<ns>/<comp>/rq/<service>`` (DESIGN §2): it checks
 the request's size, decodes and validates the input, runs attributes and functions at once, and
-hands activities to their task with a fresh id ("sent"). Final replies are kept by id for
-:data:`RESULT_RETENTION_S`, at most :data:`MAX_RESULTS` of them, so that any client, including
-one that was not there when the request was made, can fetch them.
+hands activities to their task with a fresh id ("sent"); their final replies are kept by id
+(:mod:`genomz.runtime.results`).
 """
 
 from __future__ import annotations
 
 import ctypes
 import json
-import re
 import sys
 import threading
 import time
@@ -27,32 +25,20 @@ from genomz.runtime.activity import ActivityInstance, done_reply, exception_repl
 from genomz.runtime.clock import Clock, RealtimeClock
 from genomz.runtime.codels import CodelCaller, IdsStore
 from genomz.runtime.drivers import build_drivers, close_drivers, driver_choices
-from genomz.runtime.lockstep import LockstepClock
+from genomz.runtime.lockstep_clock import LockstepClock
 from genomz.runtime.ports import InPort, OutPort
-from genomz.runtime.scheduling import check_priority
+from genomz.runtime.results import ResultStore, send_reply
+from genomz.runtime.scheduling import NORMAL_SCHEDULING, TaskScheduling
 from genomz.runtime.sink import Sink
 from genomz.runtime.task import ExecTask
 from genomz.transport import (
     DEFAULT_MAX_PAYLOAD_BYTES, RELIABLE, ZenohSettings, alive_key, default_ns, excerpt, interface_key, open_session,
     pack_sample, request_key, result_key, trace_key,
 )
-from genomz.types import Struct, ValidationError, decode, encode
+from genomz.types import Struct, ValidationError, decode
 
 __all__ = ["ComponentHost"]
 
-RESULT_RETENTION_S = 600.0
-"""How long a finished activity's reply stays retrievable by id."""
-MAX_RESULTS = 10_000
-"""At most this many finished activities' replies are kept, the oldest finished evicted first:
-a bound on memory (about 5 MB for the demo's one-float outputs) that ten minutes of normal use
-never reaches."""
-MAX_RESULT_WAIT_S = 60.0
-"""The longest a result query may ask to be held (``wait=S``); clients ask for a few seconds."""
-MAX_HELD_RESULT_QUERIES = 1000
-"""At most this many result queries are held at once; beyond, they are answered at once."""
-_ID_TEXT = re.compile(r"-?[0-9]{1,19}")
-"""An integer as a result key's last chunk may hold one; ids themselves are positive."""
-_ID_END = 2**63
 REQUEST_SHAPE = "a request is a map {input: {...}}"
 INTERRUPT_WAIT_S = 5.0
 """How long a function or abort waits for the activities it interrupted to end."""
@@ -66,9 +52,8 @@ class ComponentHost:
     (default: the port's declared ``source``). ``clock`` is ``"realtime"`` (the default),
     ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`, through its
     ``clock_link`` when given: :mod:`genomz.runtime.clock_link`), or a clock.
-    ``realtime_priority`` (1-99, realtime clock only) puts the periodic exec tasks on SCHED_FIFO
-    (:mod:`genomz.runtime.scheduling`); ``task_cpus`` runs every exec task's thread on those
-    cores, the session's and the host's other threads staying on the process's.
+    ``scheduling`` says how the exec tasks' threads run (:class:`~genomz.runtime.scheduling.TaskScheduling`:
+    SCHED_FIFO, cores), the session's and the host's other threads staying as the process runs them.
     ``max_payload_bytes`` bounds what the component decodes from the network (requests and
     in-port samples), before decoding.
     """
@@ -79,19 +64,16 @@ class ComponentHost:
                  settings: ZenohSettings | None = None, clock: Clock | str | None = None,
                  session: zenoh.Session | None = None,
                  log: Callable[[str], None] | None = None,
-                 drivers: Mapping[str, Any] | None = None, realtime_priority: int | None = None,
+                 drivers: Mapping[str, Any] | None = None,
                  clock_link: str | None = None, sink: Sink | None = None,
-                 task_cpus: list[int] | None = None,
+                 scheduling: TaskScheduling = NORMAL_SCHEDULING,
                  max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES):
         self.component = component.check()
         if not isinstance(max_payload_bytes, int) or max_payload_bytes <= 0:
             raise ValueError(f"max_payload_bytes must be a positive integer, got {max_payload_bytes!r}")
         self.max_payload_bytes = max_payload_bytes
         """The largest request or in-port sample decoded; larger ones are refused by size."""
-        self._task_cpus = task_cpus
-        self._priority = check_priority(realtime_priority)
-        if self._priority is not None and clock not in (None, "realtime"):
-            raise ValueError("realtime_priority is for the realtime clock (lockstep needs no deadlines kept)")
+        self._scheduling = scheduling
         self.ns = ns or default_ns()
         self._clock_choice = clock
         self._clock_link = clock_link
@@ -105,15 +87,6 @@ class ComponentHost:
         self._log = log or (lambda msg: print(f"[{component.name}] {msg}", file=sys.stderr, flush=True))
         self.interface = component.interface()
         self.stopped = threading.Event()
-        self._last_id = 0
-        """The last activity id given; ids count up from 1."""
-        self._lock = threading.RLock()
-        self._instances: dict[int, ActivityInstance] = {}
-        """Activities not yet finished (and, for a moment, those just finished)."""
-        self._results: dict[int, tuple[float, dict]] = {}
-        """Finished activities' final replies by id, with their monotonic finishing time, in
-        finishing order."""
-        self._waiters: dict[int, list[tuple[zenoh.Query, float]]] = {}
         self._refused_large = threading.Event()
         """A request was refused by its size since the last housekeeping: zenoh reassembled it
         in buffers since freed, which the allocator keeps unless told to give them back."""
@@ -125,16 +98,17 @@ class ComponentHost:
         c = self.component
         self.session = self._given_session or open_session(self._settings)
         self.clock = self._make_clock()
-        lockstep = isinstance(self.clock, LockstepClock)
+        self.results = ResultStore(self.clock.now_s)
         if self._sink is not None:  # first: the schemas of the samples to come
             self._sink.interface(interface_key(self.ns, c.name), self.interface)
         self.ids = IdsStore(c, self._params)
         self.ports: dict[str, OutPort | InPort] = {}
         for p in c.ports:
             self.ports[p.name] = (
-                OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=not lockstep, sink=self._sink)
+                OutPort(p, self.session, self.ns, c.name, self.clock.now_s, may_drop=self.clock.may_drop_samples,
+                        sink=self._sink)
                 if p.direction == "out"
-                else InPort(p, self.session, self.ns, self.clock.port_changed if lockstep else None,
+                else InPort(p, self.session, self.ns, self.clock.port_listener(),
                             max_payload_bytes=self.max_payload_bytes))
         for p in c.ports:
             source = self._connections.get(p.name, p.source)
@@ -144,17 +118,13 @@ class ComponentHost:
         self.tasks = {t.name: ExecTask(t, self.clock, self._caller(t.start, f"task {t.name} start"),
                                        self._caller(t.stop, f"task {t.name} stop"),
                                        self._on_finished, self._log,
-                                       self._caller(t.cycle, f"task {t.name} cycle"),
-                                       self._priority if t.period_s is not None else None,
-                                       self._task_cpus)
+                                       self._caller(t.cycle, f"task {t.name} cycle"), self._scheduling)
                       for t in c.tasks}
         self._plans = {s.name: _plan(c, s, self._caller) for s in c.services}
         self._standard = {"kill": self._kill, "abort_activity": self._abort,
                           "connect_port": self._connect_port}
         """The standard functions the runtime carries out itself (when no codel replaces them)."""
-        if lockstep:
-            self.clock.attach([t.name for t in c.tasks if t.period_s is not None], self.ports,
-                              self._out_samples)
+        self.clock.attach([t.name for t in c.tasks if t.period_s is not None], self.ports, self._out_samples)
         self._rq_prefix = request_key(self.ns, c.name, "")
         # one queryable per service: zenoh routes exact keys faster than a wildcard, and the
         # callback needs no key parsing (a client learns unknown services from the interface)
@@ -226,7 +196,7 @@ class ComponentHost:
                 listener.undeclare()
             for pub in self._tracers.values():
                 pub.undeclare()
-            self._release_all_waiters()
+            self.results.release_all()
             for p in self.ports.values():
                 p.close()
             if self._given_session is None:
@@ -263,7 +233,7 @@ class ComponentHost:
             except Exception as e:  # never let a request kill the control context
                 reply = exception_reply("genomz::internal", what=excerpt(f"{type(e).__name__}: {e}"))
                 self._log(f"request {name}: {type(e).__name__}: {excerpt(e)}")
-            self._reply(query, reply)
+            send_reply(query, reply)
         return on_request
 
     def _on_result_query(self, query: zenoh.Query) -> None:
@@ -275,10 +245,10 @@ class ComponentHost:
             query.drop()
             return
         try:
-            self._answer_result(query, rq_id_text)  # replies now, or holds the query until the end
+            self.results.answer(query, rq_id_text)  # replies now, or holds the query until the end
         except Exception as e:
             self._log(f"result query {excerpt(rq_id_text)}: {type(e).__name__}: {excerpt(e)}")
-            self._reply(query, exception_reply("genomz::internal", what=excerpt(f"{type(e).__name__}: {e}")))
+            send_reply(query, exception_reply("genomz::internal", what=excerpt(f"{type(e).__name__}: {e}")))
 
     def _trace(self, service: str, shown: dict, reply: dict) -> None:
         """Tell recorders, if any listen or tap, what was asked and answered."""
@@ -309,12 +279,6 @@ class ComponentHost:
             self._tracers[service].put(data)
         if self._sink is not None:
             self._sink.sample(trace_key(self.ns, self.component.name, service), data)
-
-    def _reply(self, query: zenoh.Query, reply: dict) -> None:
-        try:
-            query.reply(query.key_expr, encode(reply), express=True)  # reliable by default; unbatched
-        finally:
-            query.drop()
 
     def _receive(self, payload: zenoh.ZBytes | None) -> "_Received":
         """A request's input map, or why it is refused: by size first (``len`` of the ZBytes,
@@ -388,14 +352,14 @@ class ComponentHost:
     def _start_activity(self, plan: "_Plan", inputs: dict) -> dict:
         s = plan.service
         assert isinstance(s, Activity)
-        with self._lock:
-            self._last_id = rq_id = self._last_id + 1
+        def make(rq_id: int) -> ActivityInstance:
             inst = ActivityInstance(rq_id, s, inputs, plan.states,
                                     lambda t: self._qualify(s, t), self.clock.now_s(), plan.outputs)
             inst.waiting_for = set(self._interrupt(s, wait=False))
-            self._instances[rq_id] = inst
+            return inst
+        inst = self.results.start(make)
         self.tasks[s.task].submit(inst)
-        return {"status": "sent", "id": rq_id}
+        return {"status": "sent", "id": inst.id}
 
     def _interrupt(self, s: Service, wait: bool) -> list[ActivityInstance]:
         """Tell the activities ``s`` interrupts to stop; optionally wait until they ended."""
@@ -434,11 +398,9 @@ class ComponentHost:
         self.shutdown()
 
     def _abort(self, id: int) -> dict:
-        with self._lock:
-            inst = self._instances.get(id)
-            kept = id in self._results
+        inst, kept = self.results.get(id)
         if inst is None:
-            return done_reply({}) if kept else self._unknown_activity(id)
+            return done_reply({}) if kept else self.results.unknown(id)
         inst.interrupt(by="abort_activity")
         inst.finished.wait(INTERRUPT_WAIT_S)
         return done_reply({})
@@ -452,79 +414,16 @@ class ComponentHost:
         port.connect(remote)
         return done_reply({})
 
-    # -- results ---------------------------------------------------------------------------
-    def _answer_result(self, query: zenoh.Query, rq_id_text: str) -> bool:
-        """Reply with an activity's status; True when the query is held for later."""
-        rq_id = _activity_id(rq_id_text)
-        if rq_id is None:
-            self._reply(query, exception_reply("genomz::bad_input", field="id",
-                                               reason=f"expected an integer of 64 bits, got {excerpt(rq_id_text)!r}"))
-            return False
-        wait_s = _held_for_s(query.parameters.get("wait"))
-        if wait_s is None:
-            self._reply(query, exception_reply("genomz::bad_input", field="wait",
-                                               reason=f"expected seconds in [0, {MAX_RESULT_WAIT_S:g}]"))
-            return False
-        with self._lock:
-            inst = self._instances.get(rq_id)
-            if inst is not None and not inst.finished.is_set() and wait_s > 0 and self._may_hold():
-                self._waiters.setdefault(rq_id, []).append((query, time.monotonic() + wait_s))
-                return True
-        self._reply(query, self._status(rq_id))
-        return False
-
-    def _may_hold(self) -> bool:
-        """Whether one more result query may be held (the caller holds the lock)."""
-        return sum(map(len, self._waiters.values())) < MAX_HELD_RESULT_QUERIES
-
-    def _status(self, rq_id: int) -> dict:
-        with self._lock:
-            inst = self._instances.get(rq_id)
-            kept = self._results.get(rq_id)
-        if inst is not None:
-            return inst.status_reply(self.clock.now_s())
-        return kept[1] if kept is not None else self._unknown_activity(rq_id)
-
-    def _unknown_activity(self, rq_id: int) -> dict:
-        """``unknown_activity``, saying whether the id was given and its result since evicted, or
-        never given: ids count up from 1, and only finished activities' results are evicted."""
-        with self._lock:
-            last_id = self._last_id
-        evicted = 0 < rq_id <= last_id
-        reason = (f"evicted (results are kept {RESULT_RETENTION_S:g} s, at most {MAX_RESULTS})" if evicted
-                  else f"never given (ids go from 1 to {last_id} so far)")
-        return exception_reply("genomz::unknown_activity", id=rq_id, evicted=evicted, reason=reason)
-
     def _on_finished(self, inst: ActivityInstance) -> None:
-        """Keep the final reply alone (not the instance) by id, in finishing order."""
-        reply = inst.status_reply(self.clock.now_s())
-        with self._lock:
-            self._results[inst.id] = (time.monotonic(), reply)
-            self._instances.pop(inst.id, None)
-            if len(self._results) > MAX_RESULTS:
-                self._evict_oldest_result()
-            waiters = self._waiters.pop(inst.id, [])
+        reply, held = self.results.finish(inst)
         self._trace_reply(inst.name, inst.id, reply)
-        for query, _ in waiters:
-            self._reply(query, reply)
-
-    def _evict_oldest_result(self) -> None:
-        """Forget the reply that finished first (the caller holds the lock)."""
-        del self._results[next(iter(self._results))]
-
-    def _release_all_waiters(self) -> None:
-        with self._lock:
-            waiters, self._waiters = self._waiters, {}
-        for rq_id, queries in waiters.items():
-            reply = self._status(rq_id)
-            for query, _ in queries:
-                self._reply(query, reply)
+        for query in held:
+            send_reply(query, reply)
 
     def _housekeeping(self) -> None:
         while not self.stopped.wait(HOUSEKEEPING_PERIOD_S):
             try:
-                self._expire_waiters()
-                self._prune_results()
+                self.results.expire()
                 if self._refused_large.is_set():
                     self._refused_large.clear()
                     _release_freed_memory()
@@ -533,30 +432,8 @@ class ComponentHost:
                 if not self.stopped.is_set():
                     self._log(f"housekeeping: {type(e).__name__}: {e}")
 
-    def _expire_waiters(self) -> None:
-        now = time.monotonic()
-        expired = []
-        with self._lock:
-            for rq_id, queries in list(self._waiters.items()):
-                keep = [(q, t) for q, t in queries if t > now]
-                expired += [(rq_id, q) for q, t in queries if t <= now]
-                if keep:
-                    self._waiters[rq_id] = keep
-                else:
-                    del self._waiters[rq_id]
-        for rq_id, q in expired:
-            self._reply(q, self._status(rq_id))
-
-    def _prune_results(self) -> None:
-        """Forget the replies kept longer than RESULT_RETENTION_S (the oldest come first)."""
-        oldest_kept_s = time.monotonic() - RESULT_RETENTION_S
-        with self._lock:
-            while self._results and next(iter(self._results.values()))[0] < oldest_kept_s:
-                self._evict_oldest_result()
-
     def _publish_state(self) -> None:
-        with self._lock:
-            active = [a for a in self._instances.values() if not a.finished.is_set()]
+        active = self.results.active()
         state = {
             "digest": self.interface["digest"],
             "tasks": [t.stats() for t in self.tasks.values()],
@@ -591,26 +468,6 @@ def _release_freed_memory() -> None:
 
 
 _LIBC = ctypes.CDLL(None)
-
-
-def _activity_id(text: str) -> int | None:
-    """The id of a result key (a signed integer of 64 bits at most), or None."""
-    if not _ID_TEXT.fullmatch(text):
-        return None
-    rq_id = int(text)
-    return rq_id if -_ID_END <= rq_id < _ID_END else None
-
-
-def _held_for_s(text: str | None) -> float | None:
-    """A result query's ``wait=S`` as seconds in [0, MAX_RESULT_WAIT_S] (0 when absent), or
-    None when it is not such a number (NaN and infinities included)."""
-    if not text:
-        return 0.0
-    try:
-        wait_s = float(text)
-    except ValueError:
-        return None
-    return wait_s if 0.0 <= wait_s <= MAX_RESULT_WAIT_S else None
 
 
 @dataclass(frozen=True)

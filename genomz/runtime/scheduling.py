@@ -15,15 +15,20 @@ wake-ups. ``CpuLatencyRequest`` is Linux's CPU latency QoS (``/dev/cpu_dma_laten
 cyclictest uses it): while held, no CPU enters an idle state slower to leave than the bound,
 and 0 keeps them polling. The kernel drops the request when the file is closed, the holder's
 death included. Opening it needs root; refused, nothing changes and the request says why.
+
+The host does not know how its tasks are scheduled: whoever hosts it (the process entry point
+:mod:`genomz.process`, ``genomz run``) hands it a :class:`TaskScheduling`, which each exec task
+applies to its own thread as it starts.
 """
 
 from __future__ import annotations
 
 import os
 import struct
+from dataclasses import dataclass
 
 __all__ = ["MIN_PRIORITY", "MAX_PRIORITY", "NORMAL", "CPU_LATENCY_DEVICE", "CpuLatencyRequest",
-           "check_priority", "pin_thread", "use_fifo"]
+           "NORMAL_SCHEDULING", "TaskScheduling", "check_priority", "pin_thread", "use_fifo"]
 
 MIN_PRIORITY, MAX_PRIORITY = 1, 99
 NORMAL = "other"
@@ -62,6 +67,33 @@ def pin_thread(cores: list[int] | None) -> str | None:
     except (OSError, ValueError) as e:
         return f"cores {','.join(map(str, cores))} refused: {getattr(e, 'strerror', None) or e}"
     return None
+
+
+@dataclass(frozen=True)
+class TaskScheduling:
+    """How exec-task threads run: the periodic ones on SCHED_FIFO at ``priority`` (None: the
+    normal scheduler), every one on the cores ``cpus`` (None: the process's)."""
+
+    priority: int | None = None
+    cpus: list[int] | None = None
+
+    def __post_init__(self) -> None:
+        check_priority(self.priority)
+
+    def apply(self, periodic: bool) -> tuple[str, list[str]]:
+        """Schedule the calling thread, a periodic task's or not. Returns what it runs on (as
+        :func:`use_fifo` says it) and what the kernel refused, in words."""
+        refused = pin_thread(self.cpus)
+        priority = self.priority if periodic else None
+        scheduling = use_fifo(priority)
+        complaints = [refused] if refused else []
+        if priority is not None and scheduling.startswith(NORMAL):  # asked for, refused
+            complaints.append(scheduling)
+        return scheduling, complaints
+
+
+NORMAL_SCHEDULING = TaskScheduling()
+"""Every task on the normal scheduler, on the process's cores."""
 
 
 class CpuLatencyRequest:

@@ -22,7 +22,7 @@ from genomz.model import Task
 from genomz.runtime.activity import ActivityInstance, exception_reply
 from genomz.runtime.clock import Clock
 from genomz.runtime.codels import CodelCaller
-from genomz.runtime.scheduling import NORMAL, pin_thread, use_fifo
+from genomz.runtime.scheduling import NORMAL, NORMAL_SCHEDULING, TaskScheduling
 
 __all__ = ["ExecTask", "LatenessHistogram"]
 
@@ -74,9 +74,8 @@ class ExecTask:
     def __init__(self, decl: Task, clock: Clock, start: CodelCaller | None,
                  stop: CodelCaller | None, on_finished: Callable[[ActivityInstance], None],
                  on_error: Callable[[str], None], cycle: CodelCaller | None = None,
-                 priority: int | None = None, cpus: list[int] | None = None):
-        """``priority``: SCHED_FIFO priority of the thread (None: the normal scheduler);
-        ``cpus``: the cores it runs on (None: the process's)."""
+                 scheduling: TaskScheduling = NORMAL_SCHEDULING):
+        """``scheduling``: how the task's thread is scheduled, applied by the thread itself."""
         self.decl = decl
         self.name = decl.name
         self.clock = clock
@@ -91,8 +90,7 @@ class ExecTask:
         self._pending: list[ActivityInstance] = []
         self.running: list[ActivityInstance] = []
         self._stopping = threading.Event()
-        self._priority = priority
-        self._cpus = cpus
+        self._scheduling = scheduling
         self.scheduling = NORMAL
         """The scheduler the task's thread runs on (see :mod:`genomz.runtime.scheduling`)."""
         self._scheduled = threading.Event()
@@ -129,13 +127,10 @@ class ExecTask:
 
     # -- the task thread -------------------------------------------------------------------
     def _run(self) -> None:
-        refused = pin_thread(self._cpus)
-        self.scheduling = use_fifo(self._priority)
+        self.scheduling, complaints = self._scheduling.apply(periodic=self.decl.period_s is not None)
         self._scheduled.set()
-        if refused:
-            self._on_error(f"task {self.name}: {refused}")
-        if self._priority is not None and self.scheduling.startswith(NORMAL):  # asked for, refused
-            self._on_error(f"task {self.name}: {self.scheduling}")
+        for complaint in complaints:
+            self._on_error(f"task {self.name}: {complaint}")
         if self._start_codel and not self._call_permanent(self._start_codel):
             return
         if self.decl.period_s is None:

@@ -16,7 +16,8 @@ import pytest
 
 import genomz
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_address, tick_datagrams
-from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, LockstepClock, PinnedPorts, done_key
+from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, done_key
+from genomz.runtime.lockstep_clock import LockstepClock, PinnedPorts
 from genomz.process import ComponentPlan, ProcessPlan
 from genomz.transport import alive_key, clock_key, open_session, pack_sample, unpack_sample
 from tests.support import ROOT, unique_ns, wait_for

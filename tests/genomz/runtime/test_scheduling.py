@@ -9,9 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from genomz.runtime.host import ComponentHost
-from genomz.runtime.loader import load_component
-from genomz.runtime.scheduling import CPU_LATENCY_DEVICE, CpuLatencyRequest, check_priority, use_fifo
+from genomz.process import ComponentPlan, ProcessPlan, run_plan, task_scheduling
+from genomz.runtime.scheduling import CPU_LATENCY_DEVICE, CpuLatencyRequest, TaskScheduling, check_priority, use_fifo
 from tests.support import DEMO, ROOT, cpu_latency_now_us, hosted, unique_ns
 
 
@@ -76,8 +75,25 @@ def test_priorities_outside_1_to_99_are_refused(bad):
 
 
 def test_a_priority_is_refused_with_the_lockstep_clock():
-    with pytest.raises(ValueError, match="realtime clock"):
-        ComponentHost(load_component(DEMO, ROOT), ns=unique_ns("fifo_ls"), clock="lockstep", realtime_priority=10)
+    plan = ProcessPlan(name="p", ns=unique_ns("fifo_ls"), clock="lockstep", realtime_priority=10,
+                       components=[ComponentPlan(DEMO, base=str(ROOT))])
+    with pytest.raises(ValueError, match="realtime_priority is for the realtime clock"):
+        run_plan(plan)
+
+
+def test_a_bad_priority_is_refused_before_the_clock_is_looked_at():
+    with pytest.raises(ValueError, match=r"SCHED_FIFO priority in \[1, 99\], got 0"):
+        task_scheduling(ProcessPlan(name="p", ns="n", clock="lockstep", realtime_priority=0))
+
+
+def test_a_task_scheduling_puts_only_periodic_threads_on_fifo_and_says_what_the_kernel_refused(monkeypatch):
+    asked = []
+    monkeypatch.setattr(os, "sched_setscheduler", lambda *a: asked.append(a[1]))
+    monkeypatch.setattr(os, "sched_setaffinity", lambda *a: (_ for _ in ()).throw(OSError(22, "Invalid argument")))
+    scheduling = TaskScheduling(priority=7, cpus=[5])
+    assert scheduling.apply(periodic=True) == ("fifo:7", ["cores 5 refused: Invalid argument"])
+    assert scheduling.apply(periodic=False) == ("other", ["cores 5 refused: Invalid argument"])
+    assert asked == [os.SCHED_FIFO]
 
 
 def test_genomz_run_refuses_a_bad_priority_before_hosting():
