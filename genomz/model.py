@@ -30,7 +30,8 @@ from genomz.types import Array, Field, Float, Int, Optional, Str, Struct, Type, 
 
 __all__ = [
     "Component", "Port", "Task", "Codel", "Attribute", "Function", "Activity", "ExceptionDecl",
-    "Throw", "DeclarationError", "Field", "Driver", "ETHER", "START", "STOP", "NAMESPACES",
+    "Throw", "DeclarationError", "Field", "Driver", "ETHER", "START", "STOP", "PAUSE", "NAMESPACES",
+    "codel_parameters",
 ]
 
 class Throw(Exception):

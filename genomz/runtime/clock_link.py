@@ -33,7 +33,8 @@ import uuid
 from typing import Callable, Sequence
 
 from genomz.transport import pack_sample
-from genomz.types import Type, decode, encode, max_packed_bytes
+from genomz.packing import max_packed_bytes
+from genomz.types import Type, decode, encode
 
 __all__ = ["ParticipantLink", "MasterLink", "new_link_address", "relayed", "tick_datagrams"]
 

@@ -1,5 +1,8 @@
 """Load-time checks: each bad declaration is refused with a message naming the culprit."""
 
+import ast
+from pathlib import Path
+
 import pytest
 
 from genomz.model import (
@@ -140,3 +143,12 @@ def test_task_phase_must_lie_within_its_period():
     assert "phase_s must be in [0, period_s)" in refused(comp(tasks=[Task("t", period_s=0.01, phase_s=0.01)]))
     assert "phase_s must be in [0, period_s)" in refused(comp(tasks=[Task("t", phase_s=0.005)]))
     comp(tasks=[Task("t", period_s=0.01, phase_s=0.005)]).check()
+
+
+def test_the_checks_of_a_declaration_do_not_import_the_model_that_imports_them():
+    import genomz._checks
+
+    tree = ast.parse(Path(genomz._checks.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert "genomz.model" not in imported

@@ -7,8 +7,9 @@ import pytest
 
 from genomz.types import (
     REQUIRED, Array, Bool, Enum, Field, Float, Int, Opaque, Optional, Str, Struct, ValidationError,
-    as_type, decode, encode, max_packed_bytes,
+    as_type, decode, encode,
 )
+from genomz.packing import max_packed_bytes
 
 
 def refused(t, value) -> ValidationError:

@@ -12,7 +12,7 @@ import pytest
 import zenoh
 
 import genomz
-from genomz.runtime import host as host_module
+from genomz.runtime import results as results_module
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
 from genomz.transport import ZenohSettings, request_key, result_key, trace_key
@@ -209,8 +209,8 @@ def local_demo():
 
 
 def test_results_are_evicted_oldest_first_by_count_and_age_and_say_so(local_demo, monkeypatch):
-    monkeypatch.setattr(host_module, "MAX_RESULTS", 3)
-    monkeypatch.setattr(host_module, "RESULT_RETENTION_S", 3.0)
+    monkeypatch.setattr(results_module, "MAX_RESULTS", 3)
+    monkeypatch.setattr(results_module, "RESULT_RETENTION_S", 3.0)
     _, d = local_demo
     finished = [d.MoveDistance(distance=0.0).id for _ in range(5)]
     for rq_id in finished[:2]:
@@ -223,7 +223,7 @@ def test_results_are_evicted_oldest_first_by_count_and_age_and_say_so(local_demo
 
 
 def test_held_result_queries_are_bounded_those_beyond_are_answered_at_once(local_demo, monkeypatch):
-    monkeypatch.setattr(host_module, "MAX_HELD_RESULT_QUERIES", 3)
+    monkeypatch.setattr(results_module, "MAX_HELD_RESULT_QUERIES", 3)
     client, d = local_demo
     d.SetSpeed(speed=0.1)
     rq = d.MoveDistance(distance=5.0, wait=False)

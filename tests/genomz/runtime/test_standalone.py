@@ -1,6 +1,7 @@
 """The runtime stands alone: hosting a component loads no recording, deployment or CLI code, and
 none of the heavy libraries of the application."""
 
+import ast
 import json
 import subprocess
 import sys
@@ -30,3 +31,31 @@ def test_hosting_a_component_loads_neither_recording_deployment_cli_nor_heavy_li
     assert "genomz.runtime.host" in loaded
     assert [m for m in loaded if m.split(".")[0] in NOT_LOADED_BY_HOSTING
             or any(m == p or m.startswith(p + ".") for p in NOT_LOADED_BY_HOSTING)] == []
+
+
+RUNTIME = ROOT / "genomz" / "runtime"
+OUTSIDE_THE_RUNTIME = ("genomz.record", "genomz.deploy", "genomz.cli", "genomz.shell", "genomz.process")
+
+
+def imported_modules(path) -> set[str]:
+    """Every module ``path`` imports, at the top or inside a function, by absolute name."""
+    tree = ast.parse(path.read_text(), str(path))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+def test_no_runtime_module_imports_recording_deployment_the_cli_or_the_process_entry_point():
+    reaching_out = {path.name: sorted(m for m in imported_modules(path)
+                                      if any(m == o or m.startswith(o + ".") for o in OUTSIDE_THE_RUNTIME))
+                    for path in RUNTIME.glob("*.py")}
+    assert {name: mods for name, mods in reaching_out.items() if mods} == {}
+
+
+def test_no_runtime_module_is_over_600_lines():
+    sizes = {path.name: len(path.read_text().splitlines()) for path in RUNTIME.glob("*.py")}
+    assert {name: n for name, n in sizes.items() if n > 600} == {}

@@ -48,7 +48,7 @@ def test_the_cycle_codel_runs_every_period_before_the_activities_and_outlives_an
         inst = host._start_activity(host._plans["Watch"], {})
         assert inst["status"] == "sent"
         time.sleep(0.05)
-        reply = host._status(inst["id"])
+        reply = host.results.status(inst["id"])
         cycles = host.ids.values["cycles"]
     finally:
         host.shutdown()
