@@ -59,3 +59,10 @@ def test_no_runtime_module_imports_recording_deployment_the_cli_or_the_process_e
 def test_no_runtime_module_is_over_600_lines():
     sizes = {path.name: len(path.read_text().splitlines()) for path in RUNTIME.glob("*.py")}
     assert {name: n for name, n in sizes.items() if n > 600} == {}
+
+
+def test_the_client_loads_no_runtime_module():
+    r = subprocess.run([sys.executable, "-c", "import json, sys, genomz.client; print(json.dumps(sorted(sys.modules)))"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert [m for m in json.loads(r.stdout) if m.startswith("genomz.runtime")] == []
