@@ -25,7 +25,7 @@ from pathlib import Path
 import zenoh
 
 from genomz.deploy.specs import Deployment
-from genomz.runtime.process import PASSWORD_ENV
+from genomz.process import PASSWORD_ENV
 from genomz.transport import ZenohSettings, open_session
 
 __all__ = ["free_port", "router_settings", "member_settings", "acl_config", "open_router", "write_owner_only",
@@ -158,7 +158,7 @@ def client_env(d: Deployment, router_port: int | None) -> dict[str, str]:
 
 def process_env(d: Deployment) -> dict[str, str]:
     """A process's environment: the launcher's, with the components' password when the
-    router demands one (read by genomz.runtime.process, never written in the run folder)."""
+    router demands one (read by genomz.process, never written in the run folder)."""
     env = {k: v for k, v in os.environ.items() if k != PASSWORD_ENV}
     z = d.zenoh
     if z.users and z.component_user:

@@ -24,7 +24,7 @@ from genomz.deploy.cpu import CpuPlacement
 from genomz.deploy.network import member_settings, process_env, write_owner_only
 from genomz.deploy.specs import Deployment, ProcessSpec
 from genomz.procs import die_with_parent, stop_processes
-from genomz.runtime.process import ComponentPlan, ProcessPlan
+from genomz.process import ComponentPlan, ProcessPlan
 
 __all__ = ["LaunchError", "Running", "Processes", "Supervisor", "child_set_up", "refuse_a_namespace_in_use"]
 
@@ -132,7 +132,7 @@ class Processes:
     def spawn(self, r: Running) -> None:
         r.started.append(time.time())
         r.log = open(r.log_file, "a", buffering=1)
-        r.proc = subprocess.Popen([sys.executable, "-m", "genomz.runtime.process", str(r.plan_file)],
+        r.proc = subprocess.Popen([sys.executable, "-m", "genomz.process", str(r.plan_file)],
                                   stdout=r.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                   env=process_env(self.d), preexec_fn=child_set_up(self.cpus.of(r.spec.name)))
         r.pids.append(r.proc.pid)

@@ -1,10 +1,14 @@
 """One deployment process: host several components on one zenoh session.
 
-    python -m genomz.runtime.process PLAN.json
+    python -m genomz.process PLAN.json
 
 The launcher (:mod:`genomz.deploy`) writes the plan: the namespace, the clock, the zenoh
 settings and, per component, its spec, parameters, in-port connections and drivers. The
 process runs until SIGINT/SIGTERM or until every component it hosts was killed.
+
+This is where the runtime meets the rest of genomz: it composes the hosts with the recording
+(a :class:`~genomz.record.tap.Tap` handed to them as their sink), the signals and the
+scheduling of the exec tasks, none of which the runtime itself imports.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import Any
 from genomz.record.tap import Tap
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
+from genomz.runtime.scheduling import TaskScheduling
 from genomz.signals import forward_signals
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, ZenohSettings, open_session
 
@@ -85,7 +90,17 @@ def _zenoh_settings(plan: ProcessPlan) -> ZenohSettings | None:
     return settings
 
 
+def task_scheduling(plan: ProcessPlan) -> TaskScheduling:
+    """How the plan's exec tasks run; ValueError for a bad priority, or one with the lockstep
+    clock (its ticks wait for every task: there are no deadlines to keep)."""
+    scheduling = TaskScheduling(plan.realtime_priority, plan.task_cpus)
+    if scheduling.priority is not None and plan.clock not in (None, "realtime"):
+        raise ValueError("realtime_priority is for the realtime clock (lockstep needs no deadlines kept)")
+    return scheduling
+
+
 def run_plan(plan: ProcessPlan) -> int:
+    scheduling = task_scheduling(plan)
     session = open_session(_zenoh_settings(plan))
     hosts: list[ComponentHost] = []
     tap = Tap(plan.tap["path"], plan.tap.get("key_exprs", [])) if plan.tap else None
@@ -96,10 +111,9 @@ def run_plan(plan: ProcessPlan) -> int:
             comp = load_component(c.spec, Path(c.base))
             host = ComponentHost(comp, ns=plan.ns, params=c.params, connections=c.connections,
                                  drivers=c.drivers, clock=plan.clock, session=session,
-                                 realtime_priority=plan.realtime_priority,
-                                 task_cpus=plan.task_cpus,
+                                 scheduling=scheduling,
                                  clock_link=plan.clock_link,
-                                 tap=tap, max_payload_bytes=c.max_payload_bytes,
+                                 sink=tap, max_payload_bytes=c.max_payload_bytes,
                                  log=_log(plan.name, comp.name))
             hosts.append(host.start())
             print(f"[{plan.name}] {comp.name} up ({plan.clock})", file=sys.stderr, flush=True)
@@ -121,7 +135,7 @@ def run_plan(plan: ProcessPlan) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print("usage: python -m genomz.runtime.process PLAN.json", file=sys.stderr)
+        print("usage: python -m genomz.process PLAN.json", file=sys.stderr)
         return 2
     return run_plan(ProcessPlan.from_json(Path(args[0]).read_text()))
 
