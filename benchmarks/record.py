@@ -4,7 +4,7 @@ replay timing errors. One run, several processes.
     .venv/bin/python benchmarks/record.py [--quick]
 
 1. Throughput: a far process publishes port samples (reliable, like a genomz out port) at a
-   target rate; an in-process :class:`~genomz.record.Recorder` records them. Nothing lost means
+   target rate; an in-process :class:`~genomz.record.writer.Recorder` records them. Nothing lost means
    every published sample is in the file, with no sequence gap.
 2. Latency: the far process publishes at 1 kHz; this process measures one-way latency
    (CLOCK_MONOTONIC stamps, shared by the processes of a machine) with no recorder, then with
@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import genomz  # noqa: E402
-from genomz.record import Recorder  # noqa: E402
+from genomz.record.writer import Recorder  # noqa: E402
 from genomz.record.reader import RecordingReader  # noqa: E402
 from genomz.transport import RELIABLE, open_session, pack_sample, unpack_sample  # noqa: E402
 

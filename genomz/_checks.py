@@ -1,4 +1,4 @@
-"""Load-time checks of a component declaration (DESIGN §2).
+"""Load-time checks of a component declaration (docs/architecture.md, "The component model").
 
 Each check raises :class:`genomz.model.DeclarationError` with a message that starts with the
 component and names the culprit, so that a refused component says what to fix.

@@ -1,4 +1,4 @@
-"""Zenoh: key layout, session configuration, message framing (DESIGN §3).
+"""Zenoh: key layout, session configuration, message framing.
 
 Keys, with ``ns`` the deployment namespace:
 
@@ -34,7 +34,6 @@ from __future__ import annotations
 import atexit
 import json
 import os
-import reprlib
 import threading
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,7 +45,7 @@ from genomz.types import decode, encode
 __all__ = [
     "ZenohSettings", "open_session", "port_key", "request_key", "result_key", "interface_key",
     "alive_key", "alive_prefix", "clock_key", "trace_key", "pack_sample", "unpack_sample",
-    "RELIABLE", "default_ns", "Sample", "DEFAULT_MAX_PAYLOAD_BYTES", "excerpt",
+    "RELIABLE", "default_ns", "Sample", "DEFAULT_MAX_PAYLOAD_BYTES",
 ]
 
 RELIABLE = zenoh.CongestionControl.BLOCK
@@ -55,27 +54,6 @@ LOSSY = zenoh.CongestionControl.DROP
 DEFAULT_MAX_PAYLOAD_BYTES = 1 << 20
 """The largest request or port sample a component decodes (1 MiB); larger ones are refused by
 their size alone. A deployment and a component may set another bound (``max_payload_bytes``)."""
-EXCERPT_CHARS = 80
-"""How much of a refused value an error message quotes."""
-
-
-def excerpt(value: Any, limit_chars: int = EXCERPT_CHARS) -> str:
-    """A short, printable rendering of ``value`` for an error message: at most ``limit_chars``
-    characters, and bounded work however large the value (a refused 50 MB request must not come
-    back whole in its error, nor cost a full ``repr`` to describe)."""
-    if isinstance(value, (bytes, bytearray, memoryview)):
-        head = bytes(value[: limit_chars // 2])
-        return head.hex() + ("…" if len(value) > len(head) else "")
-    text = value[: limit_chars + 1] if isinstance(value, str) else _SHORT_REPR.repr(value)
-    text = "".join(ch if ch.isprintable() else "?" for ch in text[: limit_chars + 1])
-    return text if len(text) <= limit_chars else text[: limit_chars - 1] + "…"
-
-
-_SHORT_REPR = reprlib.Repr()  # Python 3.11's takes no keyword arguments
-_SHORT_REPR.maxlevel, _SHORT_REPR.maxdict, _SHORT_REPR.maxlist, _SHORT_REPR.maxtuple = 3, 6, 8, 8
-_SHORT_REPR.maxstring = _SHORT_REPR.maxother = _SHORT_REPR.maxlong = EXCERPT_CHARS
-
-
 def default_ns() -> str:
     """The namespace used when none is given: ``$GENOMZ_NS``, else ``h2bis``."""
     return os.environ.get("GENOMZ_NS") or "h2bis"

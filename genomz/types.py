@@ -22,6 +22,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import msgpack
 
+from genomz.excerpt import excerpt
+
 __all__ = [
     "Type", "Float", "Int", "Bool", "Str", "Enum", "Array", "Struct", "Field", "Optional", "Opaque",
     "contains_opaque",
@@ -367,7 +369,7 @@ class Struct(Type):
                 raise ValidationError("", f"expected a struct {{{names}}}, got {_kind(value)}")
             if not known.issuperset(value):
                 extra = next(k for k in value if k not in known)
-                raise _FieldError(_excerpt(str(extra)), f"unknown field (known: {names or 'none'})")
+                raise _FieldError(excerpt(str(extra)), f"unknown field (known: {names or 'none'})")
             out = {}
             for name, check_member, fresh_default, described in members:
                 if name in value:
@@ -539,17 +541,10 @@ def _as_sequence(value: Any) -> Sequence:
     return value
 
 
-def _excerpt(value: Any) -> str:
-    """:func:`genomz.transport.excerpt`, imported here because the transport imports this module."""
-    from genomz.transport import excerpt
-
-    return excerpt(value)
-
-
 def _shown(value: Any) -> str:
     """A refused value in a reason: a string quoted, anything else as it prints; an excerpt
     either way, so that a reason never repeats a large value."""
-    return repr(_excerpt(value)) if isinstance(value, str) else _excerpt(value)
+    return repr(excerpt(value)) if isinstance(value, str) else excerpt(value)
 
 
 def _kind(v: Any) -> str:

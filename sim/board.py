@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class BoardParams:
-    """Where the board is and what its surface is like (defaults: DESIGN §5)."""
+    """Where the board is and what its surface is like (defaults: the twin's board)."""
 
     surface_center_m: tuple[float, float, float] = (2.0, 0.0, 1.2)
     yaw_rad: float = 0.0

@@ -11,7 +11,7 @@ Physics rate: 1 kHz by default. The contact with the board is a spring-damper (s
 3e3–1e4 N/m); with the arm's effective mass at the pen (about 1–3 kg) its period is
 60–200 ms, so 1 ms steps resolve it with 60+ steps per period and keep the steady force within
 about 1 % of ``k * depth`` (2 ms: 3 %; fewer solver iterations: up to 20 %); it is also the
-common multiple of the rates of DESIGN §5 (actuator loops 5 ms = 5 steps, F/T 100 Hz = 10
+common multiple of the rates of the components (actuator loops 5 ms = 5 steps, F/T 100 Hz = 10
 steps). At 1 kHz PyBullet steps the robot pressing the board about 10x faster than real time
 here (``benchmarks/twin.py``).
 

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 # imports this module, and a declaration loads no heavy library.
 
 PERIOD_S = 0.01
-"""The control task's period (DESIGN §6: operational level at 10 ms)."""
+"""The control task's period (the paper's operational level runs at 10 ms)."""
 PHASE_S = 0.005
 """It runs 5 ms after the force component's 10 ms task: each period sees that period's wrench."""
 

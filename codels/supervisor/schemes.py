@@ -8,7 +8,7 @@ monitor something over time carry that memory). A step that cannot go on raises
 :class:`SchemeFault`, a :class:`genomz.model.Throw` with the exception's name and detail, so a
 codel may let it end its activity; whoever calls a step must then command zero (:data:`ZERO_U`).
 Nothing here does I/O or reads a clock: the supervisor's codels and the mission automaton
-(issue 9) call the same functions.
+call the same functions.
 
 Schemes (Table I of the paper):
 

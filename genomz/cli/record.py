@@ -14,7 +14,8 @@ from pathlib import Path
 
 from genomz.cli.console import NS_HELP
 from genomz.signals import forward_signals
-from genomz.transport import default_ns, excerpt
+from genomz.excerpt import excerpt
+from genomz.transport import default_ns
 
 __all__ = ["add_verbs"]
 
@@ -130,7 +131,8 @@ def _merge(args: argparse.Namespace) -> int:
     import tomllib
 
     from genomz.record.layout import META_DEPLOYMENT
-    from genomz.record.tap import TAP_SUFFIX, merge_taps
+    from genomz.record.merge import merge_taps
+    from genomz.record.tap import TAP_SUFFIX
 
     run_dir = Path(args.run_dir)
     taps = sorted(run_dir.glob(f"*{TAP_SUFFIX}"))

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from genomz.suggest import closest
-from genomz.transport import excerpt
+from genomz.excerpt import excerpt
 
 __all__ = ["DeploymentError", "Reader", "read_toml", "check_values", "redact", "did_you_mean",
            "REDACTED", "MAX_FILE_BYTES", "MAX_NESTING", "NAME"]

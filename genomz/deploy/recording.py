@@ -18,7 +18,8 @@ from genomz.deploy.specs import Deployment
 from genomz.procs import stop_processes
 from genomz.record.layout import META_DEPLOYMENT
 from genomz.record.stop_notice import RecordingStopped, StopNoticeListener, disk_error_text
-from genomz.record.tap import TAP_SUFFIX, Tap, merge_taps
+from genomz.record.merge import merge_taps
+from genomz.record.tap import TAP_SUFFIX, Tap
 
 __all__ = ["Recording", "RECORDER_DRAIN_S"]
 

@@ -16,7 +16,7 @@ from genomz.runtime.drivers import driver_choices
 from genomz.runtime.loader import describe_load_error, load_component, probe_components
 from genomz.runtime.lockstep import STUCK_AFTER_S
 from genomz.runtime.scheduling import check_priority
-from genomz.transport import excerpt
+from genomz.excerpt import excerpt
 from genomz.types import ValidationError, fields_of
 
 __all__ = ["read_clock", "read_components", "read_processes", "read_zenoh", "read_mission", "read_report",

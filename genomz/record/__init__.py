@@ -1,11 +1,9 @@
-"""Recording sessions as MCAP: record, info, replay, export, plot (DESIGN §8).
+"""Recording sessions as MCAP: record, taps and their merge, info, replay, export, plot.
 
-:class:`Recorder` is what a deployment embeds; the ``genomz`` command's recording verbs are in
-:mod:`genomz.cli.record`. The file layout is described in :mod:`genomz.record.layout`.
+Each concern is a module of its own, imported by what needs it (a process that records through
+a tap loads neither the MCAP writer nor the readers): :mod:`~genomz.record.writer` (the
+subscribing :class:`~genomz.record.writer.Recorder` and the session writer),
+:mod:`~genomz.record.tap` and :mod:`~genomz.record.merge`, :mod:`~genomz.record.reader`, and
+the file layout in :mod:`~genomz.record.layout`. The ``genomz`` command's recording verbs are
+in :mod:`genomz.cli.record`.
 """
-
-from genomz.record.layout import META_DEPLOYMENT, META_GAPS, META_INTERFACE, META_RECORDING
-from genomz.record.writer import Recorder, RecordingStats, default_key_exprs
-
-__all__ = ["Recorder", "RecordingStats", "default_key_exprs", "META_DEPLOYMENT",
-           "META_GAPS", "META_INTERFACE", "META_RECORDING"]

@@ -22,7 +22,7 @@ import genomz
 from genomz.record.layout import JSON_ENCODING, SCHEMA_ENCODING, json_message_of, json_schema_of
 from genomz.record.output import written_at_the_end
 from genomz.record.reader import RecordingDamaged, RecordingReader
-from genomz.transport import excerpt
+from genomz.excerpt import excerpt
 from genomz.types import decode
 
 __all__ = ["ExportStats", "export_json", "META_EXPORT"]

@@ -1,4 +1,4 @@
-"""The MCAP layout of a genomz recording (DESIGN §8).
+"""The MCAP layout of a genomz recording (docs/deployment.md, "Recording").
 
 One channel per zenoh key, its topic the key itself; messages are the bytes as they travelled
 (message encoding ``msgpack``), each with a ``jsonschema`` schema from the declared types:
@@ -40,7 +40,12 @@ __all__ = [
     "MESSAGE_ENCODING", "SCHEMA_ENCODING", "META_RECORDING", "META_INTERFACE", "META_GAPS",
     "META_DEPLOYMENT", "KeyKind", "KeyInfo", "classify_key", "remap_ns", "schema_for",
     "sample_stamp", "GapCounter", "JSON_ENCODING", "json_schema_of", "json_message_of",
+    "FLUSH_PERIOD_S",
 ]
+
+FLUSH_PERIOD_S = 0.5
+"""The longest a message waits unwritten (an open chunk, a tap's pending bytes): what a killed
+recorder or process loses, at most."""
 
 MESSAGE_ENCODING = "msgpack"
 JSON_ENCODING = "json"

@@ -32,7 +32,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 
 from genomz.record.layout import META_RECORDING, KeyInfo, classify_key
-from genomz.transport import excerpt
+from genomz.excerpt import excerpt
 
 __all__ = ["RecordingReader", "RecordedMessage", "RecordingDamaged", "recorded_ns", "time_range_ns",
            "MAX_CHUNK_BYTES"]

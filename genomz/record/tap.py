@@ -6,7 +6,7 @@ and every publication goes out on one more link. A launched deployment records i
 taps: every process appends the samples its out ports and traces publish, and the clock master
 its ticks, to a tap file of the run folder (``<process>.tap``), with the wall time of
 publication; when the deployment has stopped, the launcher merges the taps, in time order, into
-the MCAP file of DESIGN §8 (the same channels, schemas and metadata as the recorder writes).
+the MCAP file of a recording (the same channels, schemas and metadata as the recorder writes).
 
 A tap is a MessagePack stream of records: ``["interface", key, interface_json]`` once per
 hosted component (for the schemas), then ``["sample", key, log_time_ns, data]``. It is flushed
@@ -17,7 +17,6 @@ tap cut short is read up to its last whole record.
 from __future__ import annotations
 
 import dataclasses
-import heapq
 import json
 import os
 import threading
@@ -28,11 +27,10 @@ from typing import Iterable, Mapping, Sequence
 import msgpack
 import zenoh
 
-from genomz.record.output import written_at_the_end
 from genomz.record.stop_notice import RecordingStopped, disk_error_text, say_once, send_stop_notice
-from genomz.record.writer import FLUSH_PERIOD_S, RecordingStats, SessionWriter, default_key_exprs
+from genomz.record.layout import FLUSH_PERIOD_S
 
-__all__ = ["Tap", "read_tap", "read_tap_checked", "merge_taps", "TAP_SUFFIX"]
+__all__ = ["Tap", "read_tap", "read_tap_checked", "TAP_SUFFIX"]
 
 TAP_SUFFIX = ".tap"
 _INTERFACE, _SAMPLE = "interface", "sample"
@@ -208,24 +206,3 @@ def _take_record(record: object, interfaces: dict[str, dict], samples: list[tupl
             interfaces[record[1]] = interface
             return True
     return False
-
-
-def merge_taps(taps: Iterable[str | os.PathLike[str]], path: str | os.PathLike[str], ns: str,
-               key_exprs: Sequence[str] = (), metadata: Mapping[str, Mapping[str, str]] | None = None,
-               command: str = "") -> RecordingStats:
-    """Write the taps' samples, in time order, into the MCAP file ``path``; ``key_exprs`` are
-    what the taps kept (default: everything of ``ns``), stored as the recording's. ``path``
-    appears once complete (never replacing a file); of a damaged tap, what comes before the
-    damage is merged, and ``stats.damage`` says what."""
-    read = [read_tap_checked(t) for t in taps]
-    with written_at_the_end(path) as f:
-        writer = SessionWriter(path, ns, list(key_exprs) or default_key_exprs(ns), metadata=metadata,
-                               command=command, stream=f)
-        for interfaces, _, _ in read:
-            for key, interface in interfaces.items():
-                writer.add_interface(key, interface)
-        for log_ns, key, data in heapq.merge(*(samples for _, samples, _ in read)):
-            writer.write(key, data, log_ns)
-        stats = writer.finish()
-    stats.damage = [damage for _, _, damage in read if damage]
-    return stats

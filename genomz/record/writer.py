@@ -32,16 +32,14 @@ import zenoh
 
 import genomz
 from genomz.record.layout import (
-    MESSAGE_ENCODING, META_GAPS, META_INTERFACE, META_RECORDING, SCHEMA_ENCODING, GapCounter,
+    FLUSH_PERIOD_S, MESSAGE_ENCODING, META_GAPS, META_INTERFACE, META_RECORDING, SCHEMA_ENCODING, GapCounter,
     KeyInfo, KeyKind, classify_key, interface_metadata, sample_stamp, schema_for,
 )
 from genomz.record.stop_notice import RecordingStopped, disk_error_text, say_once, send_stop_notice
 from genomz.transport import ZenohSettings, clock_key, default_ns, interface_key, open_session
 
-__all__ = ["Recorder", "SessionWriter", "RecordingStats", "default_key_exprs", "FLUSH_PERIOD_S"]
+__all__ = ["Recorder", "SessionWriter", "RecordingStats", "default_key_exprs"]
 
-FLUSH_PERIOD_S = 0.5
-"""The longest a message waits in an open chunk: what a killed recorder loses, at most."""
 BATCH_S = 0.01
 """The writer sleeps this long after each batch: messages then queue up without waking it one
 by one (a wake-up per message cost more CPU than writing it)."""
@@ -84,7 +82,7 @@ class _Channel:
 
 
 class SessionWriter:
-    """The MCAP file of a recording: channels, schemas and metadata (DESIGN §8), messages as
+    """The MCAP file of a recording: channels, schemas and metadata (:mod:`genomz.record.layout`), messages as
     they are given. The recorder feeds it from zenoh; :mod:`genomz.record.tap` from taps.
 
     ``find_interfaces(selector)`` is asked, once per component, for the declaration of a

@@ -1,4 +1,4 @@
-"""Clocks: the only source of time for exec tasks and codels (DESIGN §4).
+"""Clocks: the only source of time for exec tasks and codels (docs/architecture.md, "Time and the clock protocol").
 
 An exec task never sleeps or reads the time by itself: it asks the clock the runtime handed
 it. The realtime clock below waits on the wall clock with absolute deadlines, so periods do not

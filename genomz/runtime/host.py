@@ -1,6 +1,6 @@
 """Hosting one component: the control context, its exec tasks, ports and standard services.
 
-The control context answers requests on ``<ns>/<comp>/rq/<service>`` (DESIGN §2): it checks
+The control context answers requests on ``<ns>/<comp>/rq/<service>``: it checks
 the request's size, decodes and validates the input, runs attributes and functions at once, and
 hands activities to their task with a fresh id ("sent"); their final replies are kept by id
 (:mod:`genomz.runtime.results`).
@@ -31,8 +31,9 @@ from genomz.runtime.results import ResultStore, send_reply
 from genomz.runtime.scheduling import NORMAL_SCHEDULING, TaskScheduling
 from genomz.runtime.sink import Sink
 from genomz.runtime.task import ExecTask
+from genomz.excerpt import excerpt
 from genomz.transport import (
-    DEFAULT_MAX_PAYLOAD_BYTES, RELIABLE, ZenohSettings, alive_key, default_ns, excerpt, interface_key, open_session,
+    DEFAULT_MAX_PAYLOAD_BYTES, RELIABLE, ZenohSettings, alive_key, default_ns, interface_key, open_session,
     pack_sample, request_key, result_key, trace_key,
 )
 from genomz.types import Struct, ValidationError, decode

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from genomz.model import Component, DeclarationError
-from genomz.transport import excerpt
+from genomz.excerpt import excerpt
 
 __all__ = ["load_component", "probe_components", "describe_load_error", "LOAD_TIMEOUT_S"]
 

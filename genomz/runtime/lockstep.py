@@ -1,4 +1,4 @@
-"""Lockstep: a whole deployment stepped tick by tick, deterministic across processes (DESIGN §4).
+"""Lockstep: a whole deployment stepped tick by tick, deterministic across processes.
 
 The master publishes tick ``k`` on ``<ns>/@clock`` as a sample ``[t_s, k, {"tick": k, "t_s":
 t_s, "seqs": {"comp/port": seq}}]``, where ``seqs`` are the out-port sequence numbers every
@@ -19,8 +19,8 @@ tick, time does not advance: codels see ``now_s() == t_s``.
 Before tick 0 the master takes a census: it publishes tick -1, which every participant answers
 (as a resend of the report of the tick it is at) with the sequence numbers its out ports reached
 before ticking began. Tick 0 then pins every port fed by a participant at that census, like any
-other tick: without it, a reader at tick 0 saw whatever had arrived by then, and a writer's
-tick-0 sample, when it happened to be quick, made two runs differ.
+other tick, so that a reader at tick 0 sees the same samples in every run, however quick a
+writer's tick-0 sample is.
 
 The master re-sends the current tick when a participant stays silent for a while (a subscriber
 declared late may have missed it); participants ignore ticks they have already run. A

@@ -16,7 +16,7 @@ from typing import Callable
 import zenoh
 
 from genomz.runtime.activity import ActivityInstance, exception_reply
-from genomz.transport import excerpt
+from genomz.excerpt import excerpt
 from genomz.types import encode
 
 __all__ = ["ResultStore", "send_reply"]

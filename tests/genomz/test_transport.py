@@ -7,8 +7,9 @@ import time
 
 import pytest
 
+from genomz.excerpt import EXCERPT_CHARS, excerpt
 from genomz.transport import (
-    EXCERPT_CHARS, ZenohSettings, alive_key, alive_prefix, clock_key, default_ns, excerpt, interface_key,
+    ZenohSettings, alive_key, alive_prefix, clock_key, default_ns, interface_key,
     pack_sample, port_key, request_key, result_key, trace_key, unpack_sample,
 )
 
@@ -44,11 +45,7 @@ def test_a_sample_travels_as_timestamp_seq_value():
     assert unpack_sample(data) == (1.5, 7, {"position": 0.25})
 
 
-CUT_BYTES = pytest.param(b"\x00" * 10_000, marks=pytest.mark.xfail(
-    strict=True, reason="a cut bytes excerpt is 81 characters: 40 bytes in hex, then the ellipsis"))
-
-
-@pytest.mark.parametrize("value", ["x" * 10_000, CUT_BYTES, list(range(100_000)),
+@pytest.mark.parametrize("value", ["x" * 10_000, b"\x00" * 10_000, list(range(100_000)),
                                    {str(k): [k] * 50 for k in range(1000)}, "line\nbreak\x1b[2J" * 100])
 def test_an_excerpt_is_short_and_printable_whatever_the_value(value):
     text = excerpt(value)

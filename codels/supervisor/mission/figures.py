@@ -30,7 +30,7 @@ from codels.supervisor.schemes import Board
 __all__ = ["Interval", "intervals", "summarize", "written_trace", "GOALS", "check_goals"]
 
 GOALS = {"peak_force_over_fstar": 1.3, "force_rms_error_over_fstar": 0.1, "path_error_rms_mm": 2.0}
-"""Issue 9's goals for the nominal mission (upper bounds)."""
+"""The goals of the nominal mission (upper bounds)."""
 TOUCH_N = 0.05
 """A true normal force above this is a touch, N."""
 IMPACT_S = 0.05

@@ -286,7 +286,7 @@ def original_tap(tmp_path_factory) -> Corpus:
 @given(cut=st.integers(min_value=0, max_value=10**9),
        flips=st.lists(st.tuples(st.integers(min_value=0, max_value=10**9), st.integers(0, 7)), max_size=3))
 def test_a_damaged_tap_merges_what_comes_before_its_damage_and_never_raises(original_tap, work, cut, flips):
-    from genomz.record.tap import merge_taps
+    from genomz.record.merge import merge_taps
 
     data = original_tap[0]
     damaged = bytearray(data[:cut % (len(data) + 1)])

@@ -20,7 +20,7 @@ import pytest
 import genomz
 import genomz.record.tap as tap_module
 import genomz.record.writer as writer_module
-from genomz.record import Recorder
+from genomz.record.writer import Recorder
 from genomz.record.reader import RecordingReader
 from genomz.record.stop_notice import RecordingStopped, StopNoticeListener
 from genomz.record.tap import Tap, read_tap

@@ -21,7 +21,8 @@ import pytest
 from mcap.reader import make_reader
 
 import genomz
-from genomz.record import META_DEPLOYMENT, META_GAPS, META_INTERFACE, META_RECORDING, Recorder
+from genomz.record.layout import META_DEPLOYMENT, META_GAPS, META_INTERFACE, META_RECORDING
+from genomz.record.writer import Recorder
 from genomz.record.layout import GapCounter, KeyKind, classify_key, sample_stamp
 from genomz.transport import pack_sample
 from tests.support import DEMO, ROOT, hosted, unique_ns

@@ -6,8 +6,9 @@ import time
 import msgpack
 from mcap.reader import make_reader
 
-from genomz.record import META_DEPLOYMENT, META_INTERFACE
-from genomz.record.tap import Tap, merge_taps, read_tap
+from genomz.record.layout import META_DEPLOYMENT, META_INTERFACE
+from genomz.record.merge import merge_taps
+from genomz.record.tap import Tap, read_tap
 from genomz.transport import pack_sample
 
 INTERFACE = {"name": "demo", "digest": "d1", "ports": [

@@ -9,7 +9,7 @@ import pytest
 
 from genomz.model import Component, DeclarationError
 from genomz.runtime.loader import describe_load_error, load_component, probe_components
-from genomz.transport import EXCERPT_CHARS
+from genomz.excerpt import EXCERPT_CHARS
 
 ROOT = Path(__file__).resolve().parents[3]
 GOOD = """
