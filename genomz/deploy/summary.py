@@ -13,6 +13,7 @@ from genomz.deploy.spawn import Running
 from genomz.deploy.specs import Deployment
 from genomz.record.stop_notice import disk_error_text
 from genomz.runtime.scheduling import CpuLatencyRequest
+from genomz.table import table
 
 __all__ = ["print_table", "write_status", "write_summary", "run_report"]
 
@@ -24,11 +25,10 @@ def print_table(say: Callable[[str], None], d: Deployment, run_dir: Path, runnin
     for r in running.values():
         rows.append((r.spec.name, str(r.proc.pid if r.proc else "-"), r.spec.host,
                      ", ".join(r.spec.components), f"{r.spec.restart} (max {r.spec.max_restarts})"))
-    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     say(f"deployment {d.file.name}: namespace {d.namespace}, clock {d.clock_text()}, "
         f"{'router' if d.zenoh.router else 'peers on loopback'}; logs in {run_dir}")
-    for row in rows:
-        say("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)))
+    for line in table(rows):
+        say(line)
     placement = cpus.text()
     if placement:
         say("  " + placement)

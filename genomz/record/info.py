@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, field
 
 from genomz.record.layout import META_INTERFACE, GapCounter, sample_stamp
 from genomz.record.reader import RecordingDamaged, RecordingReader
+from genomz.table import table
 
 __all__ = ["ChannelSummary", "RecordingSummary", "summarize", "format_summary"]
 
@@ -111,11 +112,10 @@ def format_summary(s: RecordingSummary) -> str:
                  f"what its {s.chunks} complete chunks hold")
     lines = [f"file:      {s.path}", f"state:     {state}",
              f"duration:  {s.duration_s:.3f} s", f"messages:  {s.messages}", "channels:"]
-    width = max((len(c.topic) for c in s.channels), default=5)
-    lines.append(f"  {'topic':<{width}}  {'count':>8}  {'rate Hz':>8}  {'gaps':>6}  schema")
-    for c in s.channels:
-        lines.append(f"  {_printable(c.topic):<{width}}  {c.count:>8}  {c.rate_hz:>8.1f}  {c.gaps:>6}  "
-                     f"{_printable(c.schema)}")
+    rows = [("topic", "count", "rate Hz", "gaps", "schema")]
+    rows += [(_printable(c.topic), str(c.count), f"{c.rate_hz:.1f}", str(c.gaps), _printable(c.schema))
+             for c in s.channels]
+    lines += table(rows, right=(1, 2, 3))
     lines.append("metadata:")
     for name, data in s.metadata:
         if name == META_INTERFACE:
