@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,6 +33,7 @@ from codels.control.model import NOMINAL_WRITING_Q_ARM  # noqa: E402
 from genomz.runtime.clock_link import new_link_address  # noqa: E402
 from genomz.runtime.lockstep import ClockMaster  # noqa: E402
 from genomz.process import ComponentPlan, ProcessPlan  # noqa: E402
+from genomz.procs import stop_processes  # noqa: E402
 
 TICK_HZ = 200.0
 COMPONENTS = {"twin": "components/twin.py", "locomotion": "components/locomotion.py",
@@ -89,12 +91,7 @@ def measure(groups: dict[str, list[str]], specs: dict[str, str], seconds: float,
             for p in proxies.values():
                 p.kill()
         finally:
-            for p in procs:
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            stop_processes(procs, [(None, 10.0), (signal.SIGKILL, 5.0)])
     return {"processes": len(groups), "ticks": ticks, "wall_s": wall, "ticks_per_s": ticks / wall,
             "rtf": seconds / wall}
 

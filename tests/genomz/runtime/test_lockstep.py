@@ -4,6 +4,7 @@ ticks through Zenoh, through the clock link (Unix datagrams) or a mix of both.""
 import contextlib
 import math
 import queue
+import signal
 import subprocess
 import sys
 import threading
@@ -19,6 +20,7 @@ from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_addr
 from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, done_key
 from genomz.runtime.lockstep_clock import LockstepClock, PinnedPorts
 from genomz.process import ComponentPlan, ProcessPlan
+from genomz.procs import stop_processes
 from genomz.transport import alive_key, clock_key, open_session, pack_sample, unpack_sample
 from tests.support import ROOT, unique_ns, wait_for
 
@@ -48,12 +50,7 @@ def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None =
 
 def reap(procs: list[subprocess.Popen]) -> None:
     """Wait for each process to exit (asked to), kill it if it lingers."""
-    for p in procs:
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+    stop_processes(procs, [(None, 10.0), (signal.SIGKILL, 5.0)])
 
 
 def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
