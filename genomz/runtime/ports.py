@@ -235,12 +235,6 @@ class InPort:
         if subscriber is not None:
             subscriber.undeclare()
 
-    def seq_received(self) -> int:
-        """The seq of the latest sample of the writer's current epoch (0: none)."""
-        with self._lock:
-            self._drain()
-            return self._history[-1].seq if self._history else 0
-
     def progress(self) -> tuple[int, int, int]:
         """Where the writer is, as lockstep needs it: the epochs begun, the latest seq of the
         current epoch (0: none) and the last seq of the epoch before it (0: none)."""

@@ -15,6 +15,11 @@ MOBILE_FIELDS = {"position": Field(float), "speed": Field(float)}
 MOBILE = Port.in_("Mobile", MOBILE_FIELDS)
 
 
+
+def latest_seq(port: InPort) -> int:
+    """The seq of the latest sample the port received, whatever it is pinned to (0: none)."""
+    return port.progress()[1]
+
 def test_the_writer_s_death_is_known_from_its_liveliness_within_a_second():
     with hosted(DEMO, "demo", unique_ns("writer_alive")) as (client, demo, proc):
         port = InPort(MOBILE, client.session, client.ns)
@@ -62,7 +67,7 @@ def test_a_reader_that_does_not_read_keeps_the_latest_samples_and_never_holds_up
         for i in range(burst):
             out.write({"position": float(i), "speed": 0.0})
         print(f"{burst} samples written in {(time.monotonic() - started) * 1e3:.0f} ms, none read")
-        assert wait_for(lambda: port.seq_received() == burst, 5.0)
+        assert wait_for(lambda: latest_seq(port) == burst, 5.0)
         assert port.read().value["position"] == burst - 1
         port.pin(burst - InPort.HISTORY // 2)
         assert port.read().seq == burst - InPort.HISTORY // 2  # a pinned read finds what it kept
@@ -75,16 +80,16 @@ def test_a_relayed_sample_is_read_like_one_from_zenoh_and_ends_the_zenoh_subscri
     second delivery of each: the port stops taking them."""
     with writer_and_reader("relayed") as (out, port):
         out.write({"position": 1.0, "speed": 0.0})
-        assert wait_for(lambda: port.seq_received() == 1, 5.0)  # through zenoh
+        assert wait_for(lambda: latest_seq(port) == 1, 5.0)  # through zenoh
         port.take_relayed("w/Mobile", out.last()[1])  # the same sample, relayed: already here
         port.pin(1)
         assert port.read().seq == 1
         port.pin(None)
         port.take_relayed("elsewhere/Mobile", pack_sample(2.0, 2, {"position": 9.0, "speed": 0.0}))
-        assert port.seq_received() == 1  # a sample of a port we no longer read: not taken
+        assert latest_seq(port) == 1  # a sample of a port we no longer read: not taken
         port.take_relayed("w/Mobile", pack_sample(2.0, 2, {"position": 2.0, "speed": 0.5}))
         assert port.read() == Sample({"position": 2.0, "speed": 0.5}, 2.0, 2)
         assert wait_for(lambda: not out.has_subscribers(), 5.0)  # the subscription went
         out.write({"position": 3.0, "speed": 0.0})
         time.sleep(0.3)
-        assert port.seq_received() == 2  # zenoh's copy of sample 3 did not come
+        assert latest_seq(port) == 2  # zenoh's copy of sample 3 did not come
