@@ -15,10 +15,10 @@ MOBILE_FIELDS = {"position": Field(float), "speed": Field(float)}
 MOBILE = Port.in_("Mobile", MOBILE_FIELDS)
 
 
-
 def latest_seq(port: InPort) -> int:
     """The seq of the latest sample the port received, whatever it is pinned to (0: none)."""
     return port.progress()[1]
+
 
 def test_the_writer_s_death_is_known_from_its_liveliness_within_a_second():
     with hosted(DEMO, "demo", unique_ns("writer_alive")) as (client, demo, proc):
