@@ -14,7 +14,7 @@ bounds. Anything else than a file cut short is damage: :class:`RecordingDamaged`
 one line. A record that a closed file does not hold whole is damage too (a corrupted length).
 
 Messages are parsed one at a time as they are asked for (a chunk is decompressed when its first
-message is wanted, its records parsed lazily, message indexes skipped unparsed), so a caller
+message is wanted, its records parsed lazily, message indexes checked for shape only), so a caller
 with deadlines, such as replay, decides when the reading happens.
 """
 
@@ -190,6 +190,7 @@ class _Scan:
         self._summary_crc = 0
         self._in_summary = False
         self._chunked = False
+        self._previous = Opcode.HEADER
 
     def records(self) -> Iterator[tuple[int, int, bytes]]:
         """``(offset, opcode, body)`` up to the footer, or up to the first record that the end
@@ -213,6 +214,8 @@ class _Scan:
                     return
                 body = _read_exactly(f, length)
                 self._check_crcs(opcode, header, body, offset)
+                if not self._in_summary:
+                    self._check_data_record(opcode, body, offset)
                 yield offset, opcode, body
                 offset += _RECORD_HEADER.size + length
                 if opcode == Opcode.FOOTER:
@@ -243,6 +246,21 @@ class _Scan:
             where = "the summary" if self._in_summary else "the data section" + (" after a chunk" if self._chunked else "")
             raise _Damage(f"record of opcode 0x{opcode:02x} in {where}", offset)
 
+    def _check_data_record(self, opcode: int, body: bytes, offset: int) -> None:
+        """A record the readers skip must still be whole and where it may be: a chunk whose
+        opcode a flipped bit made a message index (or an attachment, metadata, a data end)
+        would otherwise vanish, and the next chunk's messages follow as if nothing were
+        missing; the data section's CRC would tell only at its end."""
+        if opcode == Opcode.MESSAGE_INDEX:
+            if self._previous not in (Opcode.CHUNK, Opcode.MESSAGE_INDEX):
+                raise _Damage(f"message index after a record of opcode 0x{self._previous:02x}, not a chunk", offset)
+            _check_message_index(body, offset)
+        elif opcode == Opcode.ATTACHMENT:
+            _check_attachment(_Fields(memoryview(body), offset, "attachment"))
+        elif opcode == Opcode.METADATA:
+            _parse_metadata(_Fields(memoryview(body), offset, "metadata"))
+        self._previous = opcode
+
     def _cut(self, offset: int, size: int, ends_closed: bool, what: str) -> None:
         """The file ends inside a record: a file cut short, or (for a file that ends as a closed
         one does) a corrupted length."""
@@ -262,8 +280,8 @@ class _Scan:
             self._data_crc = zlib.crc32(body, zlib.crc32(header, self._data_crc))
 
     def _check_data_end(self, body: bytes, offset: int) -> None:
-        if len(body) < 4:
-            raise _Damage(f"data end record of {len(body)} bytes (needs 4)", offset)
+        if len(body) != 4:
+            raise _Damage(f"data end record of {len(body)} bytes (it holds 4)", offset)
         if self._in_summary:
             raise _Damage("a second data end record", offset)
         (stored,) = struct.unpack_from("<I", body)
@@ -414,6 +432,19 @@ class _Fields:
     def done(self) -> bool:
         return self._pos >= len(self._body)
 
+    @property
+    def offset(self) -> int:
+        return self._offset
+
+    def consumed(self) -> memoryview:
+        """The bytes read so far."""
+        return self._body[:self._pos]
+
+    def end(self) -> None:
+        """The record holds nothing after its last field."""
+        if not self.done:
+            raise _Damage(f"{self._kind} record: {len(self._body) - self._pos} bytes after its last field", self._offset)
+
 
 def _parse_schema(fields: _Fields) -> Schema:
     schema_id, name, encoding = fields.u16(), fields.string(), fields.string()
@@ -429,7 +460,35 @@ def _parse_channel(fields: _Fields) -> Channel:
 
 def _parse_metadata(fields: _Fields) -> Metadata:
     name = fields.string()
-    return Metadata(name=name, metadata=fields.string_map())
+    metadata = Metadata(name=name, metadata=fields.string_map())
+    fields.end()
+    return metadata
+
+
+_MESSAGE_INDEX_HEAD = struct.Struct("<HI")
+_MESSAGE_INDEX_ENTRY_BYTES = 16
+"""A message's log time and its offset in the chunk, both u64."""
+
+
+def _check_message_index(body: bytes, offset: int) -> None:
+    """A channel id, then a byte length that is the rest of the record, of whole entries."""
+    if len(body) < _MESSAGE_INDEX_HEAD.size:
+        raise _Damage(f"message index record of {len(body)} bytes", offset)
+    _, entries_bytes = _MESSAGE_INDEX_HEAD.unpack_from(body)
+    if entries_bytes != len(body) - _MESSAGE_INDEX_HEAD.size or entries_bytes % _MESSAGE_INDEX_ENTRY_BYTES:
+        raise _Damage(f"message index record of {len(body)} bytes claims {entries_bytes} bytes of entries", offset)
+
+
+def _check_attachment(fields: _Fields) -> None:
+    """Its fields whole, and its CRC (when the writer stored one) that of what precedes it."""
+    fields.u64(), fields.u64()  # log and create times
+    fields.string(), fields.string()  # name, media type
+    fields.sized_bytes(fields.u64())
+    covered = fields.consumed()
+    stored = fields.u32()
+    fields.end()
+    if stored and zlib.crc32(covered) != stored:
+        raise _Damage("attachment CRC mismatch", fields.offset)
 
 
 # -- quick looks -------------------------------------------------------------------------------

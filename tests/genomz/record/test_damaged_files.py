@@ -327,3 +327,18 @@ def test_a_damaged_tap_merges_what_comes_before_its_damage_and_never_raises(orig
     got, reader, damage = read_everything(run / "session.mcap")
     assert damage is None and reader.closed and len(got) == stats.total
     assert sorted(p.name for p in run.iterdir()) == ["p.tap", "session.mcap"]  # no temporary file left
+
+
+@pytest.mark.parametrize("opcode", [0x07, 0x04, 0x0C, 0x0F])
+def test_a_chunk_whose_opcode_is_flipped_to_another_data_record_is_damage_not_skipped(original, work, opcode):
+    """A chunk read as a message index (one bit), an attachment, metadata or a data end would be
+    skipped, and the next chunk's messages given out as if it followed the one before."""
+    data, messages, _ = original
+    offset = chunk_offsets(data)[6]
+    damaged = bytearray(data)
+    damaged[offset] = opcode
+    path = work / "opcode.mcap"
+    path.write_bytes(bytes(damaged))
+    got, _, damage = read_everything(path)
+    assert damage is not None and damage.offset == offset
+    assert got == messages[:6 * FLUSH_EVERY]
