@@ -1,4 +1,4 @@
-"""The mission "Go to the blackboard and write" on the twin, measured (issue 9). Not a test.
+"""The mission "Go to the blackboard and write" on the twin, measured. Not a test.
 
     .venv/bin/python benchmarks/mission.py [--runs 50] [--message LAAS] [--parts nominal,mc,anomalies,ablation,cores]
                                            [--out DIR [--resume]]
@@ -15,7 +15,7 @@ under ``--out``; its ``summary.json`` gives the figures (codels/supervisor/missi
     its stiffness 3e3-1e4 N/m (the estimate stays 1e4), force noise sigma 0.2 N, the
     locomotion's wheel radius off by up to +-1 % (uniform draws, one seed per run).
 (c) anomalies: a board 30 cm farther than believed, an approach 5x too fast, a contact at 2x the
-    planned speed, the arm killed mid-mission; and, outside the issue's cases, a board 8 cm
+    planned speed, the arm killed mid-mission; and, beyond those, a board 8 cm
     closer than believed (beyond the +-5 cm the plan allows: hit while moving).
 (d) redundancy ablation: each potential off in the modes that climb it (a mission file
     variant), against all on, with its own metric: the manipulability (minimum after the first

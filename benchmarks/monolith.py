@@ -5,7 +5,7 @@
 The monolith runs ``deploy/blackboard.toml``'s components (twin, locomotion, arm, force,
 supervisor) in one process, one thread: their declarations, ids, drivers and codels as genomz
 calls them (:class:`~genomz.runtime.codels.CodelCaller`, :class:`~genomz.runtime.task.ExecTask`'s
-cycle, :class:`~genomz.runtime.activity.ActivityInstance`), with in-memory ports instead of
+cycle (:func:`run_cycle`), :class:`~genomz.runtime.activity.ActivityInstance`), with in-memory ports instead of
 Zenoh, and a loop instead of the lockstep clock master: no session, no host process, no
 serialization. It keeps lockstep's semantics (docs/architecture.md, "Time and the clock
 protocol"): tick ``k`` is at ``k / rate_hz``; each component runs its periodic tasks due at the
@@ -138,6 +138,17 @@ class MemoryInPort(InPort):
         pass
 
 
+def run_cycle(task: ExecTask, t_s: float) -> None:
+    """One cycle of ``task`` at ``t_s`` as its thread runs it (its cycle codel, then its
+    activities), the loop standing in for the thread and the clock: through the task's public
+    ``run_cycle`` where it has one."""
+    public = getattr(task, "run_cycle", None)
+    if public is not None:
+        public(t_s)
+    else:  # an ExecTask without the seam yet
+        task._cycle(t_s)
+
+
 @dataclass
 class Scheduled:
     """A periodic task and its next deadline on the tick grid."""
@@ -248,7 +259,7 @@ class Monolith:
             cpu0 = time.thread_time()
             for entry in schedule:
                 if entry.deadline_s <= t_s + EPS_S:
-                    entry.task._cycle(t_s)  # the task's own cycle: cycle codel, then its activities
+                    run_cycle(entry.task, t_s)
                     entry.deadline_s += entry.task.decl.period_s
             self.cpu_s[name] += time.thread_time() - cpu0
         for port in self._outs:
@@ -390,9 +401,16 @@ ZENOH_THREADS = ("acc-", "app-", "net-", "rx-", "tx-")
 THREAD_POLL_S = 0.25
 
 
+def mission_ended(launcher_output: str) -> bool:
+    """Whether the launcher said how its mission ended: a second ``mission: `` line (the first
+    names the call, the second its outcome) or a ``mission failed`` one."""
+    lines = [line for line in launcher_output.splitlines() if line.startswith(("mission: ", "mission failed"))]
+    return len(lines) >= 2 or any(line.startswith("mission failed") for line in lines)
+
+
 class ThreadCpu:
-    """The CPU of the deployed processes' threads over the mission (from the launcher's
-    ``mission:`` line to its ``mission done``), read in /proc every :data:`THREAD_POLL_S`:
+    """The CPU of the deployed processes' threads over the mission (from the launcher's first
+    ``mission:`` line to the one with its outcome), read in /proc every :data:`THREAD_POLL_S`:
     per process, the Zenoh runtime's threads, and the Python ones (the interpreter: codels,
     lockstep clock, decoding, taps; and native libraries' threads) in user space and in the
     kernel (system calls: datagrams, futexes, the scheduler)."""
@@ -410,7 +428,7 @@ class ThreadCpu:
             if "mission: " in text and self._status.exists():
                 reading = self._read(dict(json.loads(self._status.read_text()), launcher={"pid": proc.pid}))
                 start = start or reading
-                if "mission done" in text or "mission failed" in text:
+                if mission_ended(text):
                     break
                 last = reading
             time.sleep(THREAD_POLL_S)

@@ -11,7 +11,7 @@ from genomz.process import ComponentPlan
 from genomz.transport import pack_sample
 from tests.h2bis_support import PortLog, deployment, wait_for
 
-from benchmarks.monolith import DEPLOYMENT, Monolith
+from benchmarks.monolith import DEPLOYMENT, Monolith, mission_ended
 
 TICKS = 300
 """1.5 s of the mission: its start, the plan, the first move under way (platform and arm)."""
@@ -53,3 +53,17 @@ def test_monolith_matches_the_lockstep_deployment_sample_for_sample(tmp_path):
         assert len(got[port]) == len(expected[port]), f"{port}: {len(got[port])} samples deployed, {len(expected[port])} in the monolith"
         first = next((i for i, (a, b) in enumerate(zip(got[port], expected[port])) if a != b), None)
         assert first is None, f"{port}: sample {first} differs"
+
+
+LAUNCHER_OUTPUT = """deployment blackboard.toml: namespace h2bis, clock lockstep at 200 Hz, peers on loopback
+mission: supervisor.GoAndWrite(message='LAAS', board=[2.0, 0.0, 0.0], letter_height_m=0.05)
+      0.54 s simulated,   1.7 s wall: mode MOVE, stroke 0
+"""
+
+
+def test_the_thread_figures_end_with_the_line_that_gives_the_missions_outcome():
+    assert not mission_ended(LAUNCHER_OUTPUT), "the call alone: the mission runs"
+    assert mission_ended(LAUNCHER_OUTPUT + "mission: normal_stop after 73.6 s simulated (78.9 s wall), 8 strokes written\n")
+    assert mission_ended(LAUNCHER_OUTPUT + "mission: done in 3.2 s\n")
+    assert mission_ended(LAUNCHER_OUTPUT + "mission failed after 2.0 s: supervisor::no_data {port: odometry}\n")
+    assert mission_ended("mission failed: NoAnswer: supervisor is not running\n"), "failed before its call was said"
