@@ -1,8 +1,9 @@
 """The nominal mission with no middleware at all, against the same mission as deployed. Not a test.
 
-    .venv/bin/python benchmarks/monolith.py [--pairs 3] [--out DIR] [--profile]
+    .venv/bin/python benchmarks/monolith.py [--pairs 3] [--out DIR] [--profile] [--deployment FILE]
 
-The monolith runs ``deploy/blackboard.toml``'s components (twin, locomotion, arm, force,
+The monolith runs ``deploy/blackboard.toml``'s components (or ``--deployment``'s: the same
+components hosted otherwise, say several to a process) (twin, locomotion, arm, force,
 supervisor) in one process, one thread: their declarations, ids, drivers and codels as genomz
 calls them (:class:`~genomz.runtime.codels.CodelCaller`, :class:`~genomz.runtime.task.ExecTask`'s
 cycle (:func:`run_cycle`), :class:`~genomz.runtime.activity.ActivityInstance`), with in-memory ports instead of
@@ -24,8 +25,10 @@ the clock ran); the monolith's, from queuing GoAndWrite to its reply, wall and C
 process (a child of this one). ``--pairs`` runs that many deployed/monolith pairs, interleaved;
 one table, then one JSON line. Before it, where the time goes (medians over the pairs), per
 deployed process: its CPU, the CPU the monolith spent in that component's cycles (the same
-codels on the same data: the difference is what the deployment adds), the codels' time its
-``genom_state`` recorded (wall time), and its threads' CPU from /proc (Zenoh's; Python's in
+codels on the same data: the difference is what the deployment adds), of that the share of its
+port samples (:func:`sample_path_cpu_s`: packing, publishing, tapping and decoding them, done
+again here on the run's recorded samples), the codels' time its ``genom_state`` recorded (wall
+time), and its threads' CPU from /proc (Zenoh's; Python's in
 user space and in the kernel; threads that ended). ``--profile`` adds a cProfile of one more
 monolith run; benchmarks/deployed_profile.py samples the deployed processes with py-spy.
 """
@@ -301,11 +304,11 @@ class Monolith:
         return writer.finish().total
 
 
-def mission_in_process(out_dir: Path, profile: bool = False) -> dict:
+def mission_in_process(out_dir: Path, profile: bool = False, deployment: Path = DEPLOYMENT) -> dict:
     """The monolith, here: the mission phase timed (and profiled, with ``profile``), then the
     session written and the report run on it."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    d = load(DEPLOYMENT)
+    d = load(deployment)
     assert d.rate_hz and d.mission is not None
     with open(out_dir / "monolith.log", "w") as logs:
         monolith = Monolith(d, lambda text: print(text, file=logs, flush=True))
@@ -347,12 +350,13 @@ def profile_text(profiler: cProfile.Profile) -> str:
 
 
 # -- the two runs, each a child process -----------------------------------------------------------
-def run_monolith(out_dir: Path, profile: bool = False) -> dict:
+def run_monolith(out_dir: Path, profile: bool = False, deployment: Path = DEPLOYMENT) -> dict:
     """The monolith in a child process of its own (a fresh interpreter, as each deployed
     process is): ``{"wall_s", "cpu_s", "summary", ...}`` of its mission phase."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    command = [sys.executable, str(Path(__file__).resolve()), "--one", str(out_dir)] + (["--profile"] if profile else [])
+    command = ([sys.executable, str(Path(__file__).resolve()), "--one", str(out_dir), "--deployment", str(deployment)]
+               + (["--profile"] if profile else []))
     with open(out_dir / "monolith.out", "w") as out:
         code = subprocess.run(command, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, timeout=RUN_TIMEOUT_S).returncode
     if code != 0:
@@ -360,19 +364,19 @@ def run_monolith(out_dir: Path, profile: bool = False) -> dict:
     return json.loads((out_dir / "monolith.json").read_text())
 
 
-def deployed_command(run_dir: Path) -> list[str]:
+def deployed_command(run_dir: Path, deployment: Path = DEPLOYMENT) -> list[str]:
     """``genomz launch`` of the nominal deployment into ``run_dir``, in a namespace of its own."""
-    return [sys.executable, "-m", "genomz.cli", "launch", str(DEPLOYMENT), "--run-dir", str(run_dir),
+    return [sys.executable, "-m", "genomz.cli", "launch", str(deployment), "--run-dir", str(run_dir),
             "--set", f"namespace=monolith_{os.getpid()}_{time.monotonic_ns()}"]
 
 
-def run_deployed(out_dir: Path) -> dict:
+def run_deployed(out_dir: Path, deployment: Path = DEPLOYMENT) -> dict:
     """``genomz launch deploy/blackboard.toml --run-dir out_dir`` (its own namespace):
     ``{"wall_s", "cpu_s", "summary", ...}`` of its mission phase, from launch.json (``wall_s``:
     the mission call to its reply; ``cpu_s``: every process's CPU while the clock ran)."""
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    command = deployed_command(out_dir)
+    command = deployed_command(out_dir, deployment)
     started = time.monotonic()
     log = out_dir.parent / f"{out_dir.name}.out"
     with open(log, "w") as out:
@@ -392,6 +396,7 @@ def run_deployed(out_dir: Path) -> dict:
     return {"wall_s": launch["mission"]["wall_s"], "cpu_s": round(sum(cpu["cpu_s"].values()), 3),
             "cpu_by_process_s": cpu["cpu_s"], "clock_wall_s": cpu["wall_s"], "ticks": launch["ticks"],
             "launch_wall_s": round(launch_wall_s, 1), "codel_s": recorded_codel_s(out_dir / "session.mcap"),
+            "sample_path_s": sample_path_cpu_s(out_dir / "session.mcap", deployment),
             "thread_cpu_s": threads,
             "summary": json.loads((out_dir / "summary.json").read_text())}
 
@@ -460,6 +465,68 @@ class ThreadCpu:
         return out
 
 
+def sample_path_cpu_s(path: Path, deployment: Path = DEPLOYMENT) -> dict[str, float]:
+    """Per process, the CPU the port samples of a deployed run cost it outside the codels'
+    computation, measured by doing that work again here on the run's own recorded samples:
+    for every sample a process wrote, what :class:`~genomz.runtime.ports.OutPort` adds to the
+    monolith's in-memory write (packing, a Zenoh put, the tap's record; the value's check is
+    the monolith's too), and for every sample it read, one check and decode
+    (:func:`~genomz.runtime.ports.decode_sample`) per in port connected to it."""
+    import shutil
+
+    from genomz.record.reader import RecordingReader
+    from genomz.record.tap import Tap
+    from genomz.runtime.ports import decode_sample
+    from genomz.transport import open_session, unpack_sample
+
+    d = load(deployment)
+    process_of = {comp: p.name for p in d.processes for comp in p.components}
+    readers = in_ports_by_source(d)
+    samples: dict[tuple[str, str], list[bytes]] = {}
+    for m in RecordingReader(path).messages():
+        parts = m.topic.rsplit("/", 3)  # NS/COMP/port/PORT
+        if len(parts) == 4 and parts[2] == "port" and parts[1] in process_of:
+            samples.setdefault((parts[1], parts[3]), []).append(bytes(m.message.data))
+    cpu_s = dict.fromkeys(process_of.values(), 0.0)
+    folder = Path(tempfile.mkdtemp(prefix="sample-path-"))
+    session = open_session()
+    tap = Tap(folder / "replay.tap")
+    try:
+        for (comp, port), packed in samples.items():
+            decoded = [unpack_sample(data) for data in packed]
+            key = port_key(f"sample_path_{os.getpid()}", comp, port)
+            publisher = session.declare_publisher(key)
+            cpu0 = time.thread_time()
+            for t_s, seq, value in decoded:
+                data = pack_sample(t_s, seq, value)
+                publisher.put(data)
+                tap.sample(key, data)
+            cpu_s[process_of[comp]] += time.thread_time() - cpu0
+            publisher.undeclare()
+            for reader, value_type in readers.get(f"{comp}/{port}", []):
+                cpu0 = time.thread_time()
+                for data in packed:
+                    decode_sample(data, value_type)
+                cpu_s[process_of[reader]] += time.thread_time() - cpu0
+    finally:
+        tap.close()
+        session.close()
+        shutil.rmtree(folder, ignore_errors=True)
+    return {name: round(spent_s, 3) for name, spent_s in cpu_s.items()}
+
+
+def in_ports_by_source(d: Deployment) -> dict[str, list[tuple[str, Any]]]:
+    """``COMP/PORT`` of each out port read in the deployment: the readers and their ports' types."""
+    readers: dict[str, list[tuple[str, Any]]] = {}
+    for name, spec in d.components.items():
+        for port in spec.declaration.ports:
+            source = spec.connections.get(port.name, port.source)
+            if port.direction == "in" and source:
+                writer, _, remote = source.partition("/")
+                readers.setdefault(f"{writer}/{remote or port.name}", []).append((name, port.type))
+    return readers
+
+
 def recorded_codel_s(path: Path) -> dict[str, float]:
     """Per component, the time its tasks' cycles took as its last recorded ``genom_state`` says
     (cycles x mean cycle: wall time, published every half second)."""
@@ -475,19 +542,19 @@ def recorded_codel_s(path: Path) -> dict[str, float]:
 
 
 # -- the comparison --------------------------------------------------------------------------------
-def compare(pairs: int, folder: Path, profile: bool) -> dict:
+def compare(pairs: int, folder: Path, profile: bool, deployment: Path = DEPLOYMENT) -> dict:
     """``pairs`` deployed and monolith runs, interleaved: each pair's figures and the medians."""
     rows = []
     for i in range(pairs):
-        deployed = run_deployed(folder / f"deployed{i}")
-        monolith = run_monolith(folder / f"monolith{i}")
+        deployed = run_deployed(folder / f"deployed{i}", deployment)
+        monolith = run_monolith(folder / f"monolith{i}", deployment=deployment)
         rows.append({"pair": i, "deployed": deployed, "monolith": monolith,
                      "wall_ratio": round(deployed["wall_s"] / monolith["wall_s"], 3),
                      "cpu_ratio": round(deployed["cpu_s"] / monolith["cpu_s"], 3),
                      "deployed_hash": summary_hash(deployed["summary"]),
                      "monolith_hash": summary_hash(monolith["summary"])})
     hashes = {r[k] for r in rows for k in ("deployed_hash", "monolith_hash")}
-    profiled = run_monolith(folder / "monolith-profiled", profile=True) if profile else None
+    profiled = run_monolith(folder / "monolith-profiled", profile=True, deployment=deployment) if profile else None
     return {"pairs": rows, "profile": profiled["profile"] if profiled else None,
             "where": where_the_time_goes(rows), "median_wall_ratio": statistics.median(r["wall_ratio"] for r in rows),
             "median_cpu_ratio": statistics.median(r["cpu_ratio"] for r in rows),
@@ -511,6 +578,7 @@ def where_the_time_goes(rows: list[dict]) -> dict[str, dict[str, float]]:
     return {n: {"deployed_cpu_s": median("deployed", "cpu_by_process_s", n),
                 "monolith_codel_s": median("monolith", "codel_s", n),
                 "deployed_codel_wall_s": median("deployed", "codel_s", n),
+                "sample_path_s": median("deployed", "sample_path_s", n),
                 "zenoh_threads_s": threads(n, "zenoh"), "python_user_s": threads(n, "python_user"),
                 "python_kernel_s": threads(n, "python_kernel"), "ended_threads_s": threads(n, "ended_threads")}
             for n in rows[0]["deployed"]["cpu_by_process_s"]}
@@ -518,15 +586,16 @@ def where_the_time_goes(rows: list[dict]) -> dict[str, dict[str, float]]:
 
 def where_table(where: dict[str, dict[str, float]]) -> str:
     lines = [f"{'process':>10}  {'deployed CPU s':>14}  {'monolith codels s':>17}  {'deployment adds s':>17}  "
-             f"{'deployed codels wall s':>22}  {'zenoh threads s':>15}  {'python user s':>13}  {'python kernel s':>15}  {'ended threads s':>15}"]
+             f"{'of which port samples s':>23}  {'deployed codels wall s':>22}  {'zenoh threads s':>15}  {'python user s':>13}  {'python kernel s':>15}  {'ended threads s':>15}"]
     for name, w in where.items():
         lines.append(f"{name:>10}  {w['deployed_cpu_s']:>14.2f}  {w['monolith_codel_s']:>17.2f}  "
-                     f"{w['deployed_cpu_s'] - w['monolith_codel_s']:>17.2f}  {w['deployed_codel_wall_s']:>22.2f}  "
+                     f"{w['deployed_cpu_s'] - w['monolith_codel_s']:>17.2f}  {w['sample_path_s']:>23.2f}  "
+                     f"{w['deployed_codel_wall_s']:>22.2f}  "
                      f"{w['zenoh_threads_s']:>15.2f}  {w['python_user_s']:>13.2f}  {w['python_kernel_s']:>15.2f}  "
                      f"{w['ended_threads_s']:>15.2f}")
-    total = {k: sum(w[k] for w in where.values()) for k in ("deployed_cpu_s", "monolith_codel_s")}
+    total = {k: sum(w[k] for w in where.values()) for k in ("deployed_cpu_s", "monolith_codel_s", "sample_path_s")}
     lines.append(f"{'all':>10}  {total['deployed_cpu_s']:>14.2f}  {total['monolith_codel_s']:>17.2f}  "
-                 f"{total['deployed_cpu_s'] - total['monolith_codel_s']:>17.2f}")
+                 f"{total['deployed_cpu_s'] - total['monolith_codel_s']:>17.2f}  {total['sample_path_s']:>23.2f}")
     return "\n".join(lines)
 
 
@@ -559,18 +628,20 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=3, help="deployed/monolith pairs, interleaved")
     parser.add_argument("--out", type=Path, help="keep the runs' folders here (default: a temporary folder)")
     parser.add_argument("--profile", action="store_true", help="after the pairs, one more monolith run with its mission phase cProfiled")
+    parser.add_argument("--deployment", type=Path, default=DEPLOYMENT,
+                        help="the deployment file (default deploy/blackboard.toml); its [mission] is run")
     parser.add_argument("--one", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one is not None:  # the child of run_monolith
         os.chdir(ROOT)
-        result = mission_in_process(args.one, args.profile)
+        result = mission_in_process(args.one, args.profile, args.deployment.resolve())
         (args.one / "monolith.json").write_text(json.dumps(result, indent=1))
         return
     if args.pairs < 1:
         parser.error("--pairs must be at least 1")
     with tempfile.TemporaryDirectory(prefix="monolith-") as tmp:
         folder = args.out or Path(tmp)
-        result = compare(args.pairs, folder, args.profile)
+        result = compare(args.pairs, folder, args.profile, args.deployment.resolve())
     if result["profile"]:
         print(result["profile"])
     print(where_table(result["where"]))

@@ -11,7 +11,8 @@ from genomz.process import ComponentPlan
 from genomz.transport import pack_sample
 from tests.h2bis_support import PortLog, deployment, wait_for
 
-from benchmarks.monolith import DEPLOYMENT, Monolith, mission_ended
+from benchmarks.monolith import DEPLOYMENT, Monolith, in_ports_by_source, mission_ended, sample_path_cpu_s
+from components.h2bis_ports import ODOMETRY, WHEEL_CMD
 
 TICKS = 300
 """1.5 s of the mission: its start, the plan, the first move under way (platform and arm)."""
@@ -67,3 +68,18 @@ def test_the_thread_figures_end_with_the_line_that_gives_the_missions_outcome():
     assert mission_ended(LAUNCHER_OUTPUT + "mission: done in 3.2 s\n")
     assert mission_ended(LAUNCHER_OUTPUT + "mission failed after 2.0 s: supervisor::no_data {port: odometry}\n")
     assert mission_ended("mission failed: NoAnswer: supervisor is not running\n"), "failed before its call was said"
+
+
+def test_each_out_port_is_read_by_the_in_ports_the_deployment_connects_to_it():
+    readers = in_ports_by_source(load(DEPLOYMENT))
+    assert readers["locomotion/wheel_cmd"] == [("twin", WHEEL_CMD)]
+    assert sorted(name for name, _ in readers["locomotion/odometry"]) == ["force", "supervisor"]
+    assert all(t is ODOMETRY for _, t in readers["locomotion/odometry"])
+    assert "twin/truth" not in readers, "ground truth is for the evaluation: no component reads it"
+
+
+def test_the_port_samples_of_a_deployed_run_cost_each_process_that_writes_or_reads_them(nominal_mission):
+    assert nominal_mission.returncode == 0, nominal_mission.output[-500:]
+    cost_s = sample_path_cpu_s(nominal_mission.run_dir / "session.mcap")
+    assert set(cost_s) == {"twin", "locomotion", "arm", "force", "supervisor"}
+    assert all(spent_s > 0 for spent_s in cost_s.values()), cost_s
