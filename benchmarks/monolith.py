@@ -472,12 +472,10 @@ def sample_path_cpu_s(path: Path, deployment: Path = DEPLOYMENT) -> dict[str, fl
     monolith's in-memory write (packing, a Zenoh put, the tap's record; the value's check is
     the monolith's too), and for every sample it read, one check and decode
     (:func:`~genomz.runtime.ports.decode_sample`) per in port connected to it."""
-    import shutil
-
     from genomz.record.reader import RecordingReader
     from genomz.record.tap import Tap
     from genomz.runtime.ports import decode_sample
-    from genomz.transport import open_session, unpack_sample
+    from genomz.transport import ZenohSettings, open_session, unpack_sample
 
     d = load(deployment)
     process_of = {comp: p.name for p in d.processes for comp in p.components}
@@ -488,9 +486,9 @@ def sample_path_cpu_s(path: Path, deployment: Path = DEPLOYMENT) -> dict[str, fl
         if len(parts) == 4 and parts[2] == "port" and parts[1] in process_of:
             samples.setdefault((parts[1], parts[3]), []).append(bytes(m.message.data))
     cpu_s = dict.fromkeys(process_of.values(), 0.0)
-    folder = Path(tempfile.mkdtemp(prefix="sample-path-"))
-    session = open_session()
-    tap = Tap(folder / "replay.tap")
+    folder = tempfile.TemporaryDirectory(prefix="sample-path-")
+    session = open_session(ZenohSettings(listen=[], multicast=False))  # alone: no subscriber, as in the run
+    tap = Tap(Path(folder.name) / "replay.tap")
     try:
         for (comp, port), packed in samples.items():
             decoded = [unpack_sample(data) for data in packed]
@@ -511,7 +509,7 @@ def sample_path_cpu_s(path: Path, deployment: Path = DEPLOYMENT) -> dict[str, fl
     finally:
         tap.close()
         session.close()
-        shutil.rmtree(folder, ignore_errors=True)
+        folder.cleanup()
     return {name: round(spent_s, 3) for name, spent_s in cpu_s.items()}
 
 
