@@ -42,6 +42,10 @@ ALIVE_CHECK_S = 1.0
 """How long a client looks for a silent component's liveliness token before saying why it is silent."""
 WAIT_SLICE_S = 2.0
 """A wait is a series of held queries of this length, so a dead component is noticed."""
+MISSED_WAIT_ANSWERS = 3
+"""A wait gives up after this many held status queries in a row went unanswered: one answer
+late on a loaded machine (the component answers held queries from its housekeeping) is not
+the end of the activity."""
 
 
 class RemoteError(Exception):
@@ -263,12 +267,20 @@ class Request:
         """Block until the activity ends: its outputs, or raise its exception.
         ``on_progress`` is called with each intermediate status (every ~WAIT_SLICE_S)."""
         end = None if timeout is None else time.monotonic() + timeout
+        missed = 0
         while self._final is None:
             remaining = WAIT_SLICE_S if end is None else min(WAIT_SLICE_S, end - time.monotonic())
             if remaining <= 0:
                 raise TimeoutError(f"{self._proxy.name} activity {self.id} still {self.last.get('status')} "
                                    f"after {timeout} s")
-            reply = self._proxy._query(self._key(), None, remaining + 1.0, self._what(), f"wait={remaining:.3f}")
+            try:
+                reply = self._proxy._query(self._key(), None, remaining + 1.0, self._what(), f"wait={remaining:.3f}")
+            except NoAnswer:
+                missed += 1
+                if missed >= MISSED_WAIT_ANSWERS:
+                    raise
+                continue
+            missed = 0
             self._update(reply)
             if self._final is None and on_progress:
                 on_progress(self.last)

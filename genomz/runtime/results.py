@@ -29,6 +29,10 @@ a bound on memory (about 5 MB for the demo's one-float outputs) that ten minutes
 never reaches."""
 MAX_RESULT_WAIT_S = 60.0
 """The longest a result query may ask to be held (``wait=S``); clients ask for a few seconds."""
+HELD_ANSWER_LEAD_S = 0.5
+"""A held query is answered by the host's housekeeping, which comes every 0.5 s (later on a
+loaded machine): it is held for its wait less this much (half its wait at most), so that the
+answer leaves by the end of the wait rather than up to a period after it."""
 MAX_HELD_RESULT_QUERIES = 1000
 """At most this many result queries are held at once; beyond, they are answered at once."""
 _ID_TEXT = re.compile(r"-?[0-9]{1,19}")
@@ -94,7 +98,8 @@ class ResultStore:
         with self._lock:
             inst = self._instances.get(rq_id)
             if inst is not None and not inst.finished.is_set() and wait_s > 0 and self._may_hold():
-                self._waiters.setdefault(rq_id, []).append((query, time.monotonic() + wait_s))
+                held_s = max(wait_s - HELD_ANSWER_LEAD_S, wait_s / 2)
+                self._waiters.setdefault(rq_id, []).append((query, time.monotonic() + held_s))
                 return True
         send_reply(query, self.status(rq_id))
         return False

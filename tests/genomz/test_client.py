@@ -102,3 +102,41 @@ def test_an_aborted_activity_ends_interrupted(demo):
     rq.abort()
     with pytest.raises(Interrupted):
         rq.wait(timeout=30)
+
+
+LATE_ANSWERER = """
+import sys
+from genomz.transport import alive_key, open_session, result_key
+from genomz.types import encode
+session = open_session()
+token = session.liveliness().declare_token(alive_key(sys.argv[1], "late"))
+queries = []
+def on_query(query):
+    queries.append(query)
+    if len(queries) == 1:
+        return  # held past the caller's deadline, as a housekeeping that comes late
+    query.reply(query.key_expr, encode({"status": "done", "id": 1, "output": {"n": len(queries)}}))
+    query.drop()
+queryable = session.declare_queryable(result_key(sys.argv[1], "late", 1), on_query)
+print("ready", flush=True)
+sys.stdin.read()
+queryable.undeclare()
+token.undeclare()
+session.close()
+"""
+
+
+def test_a_wait_whose_held_status_query_goes_unanswered_asks_again_and_gets_the_end():
+    ns = unique_ns("client_late")
+    late = subprocess.Popen([sys.executable, "-c", LATE_ANSWERER, ns], cwd=ROOT, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert late.stdout.readline().strip() == "ready"
+        with genomz.connect(ns=ns) as client:
+            client.wait_alive("late", timeout=15)
+            proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
+            assert proxy.request(1).wait(timeout=30) == {"n": 2}
+    finally:
+        late.stdin.close()
+        late.wait(10)
+        late.stdout.close()
