@@ -3,8 +3,10 @@ what it says when nothing answers."""
 
 from __future__ import annotations
 
+import contextlib
 import subprocess
 import sys
+from typing import Iterator
 
 import pytest
 
@@ -24,6 +26,21 @@ session.close()
 """
 
 
+@contextlib.contextmanager
+def script_process(script: str, ns: str) -> Iterator[None]:
+    """``script`` run in a process of its own with ``ns`` as its argument, once it says ready;
+    ended (its stdin closed) on the way out."""
+    proc = subprocess.Popen([sys.executable, "-c", script, ns], cwd=ROOT, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        yield
+    finally:
+        proc.stdin.close()
+        proc.wait(10)
+        proc.stdout.close()
+
+
 @pytest.fixture(scope="module")
 def demo():
     with hosted(DEMO, "demo", unique_ns("client")) as (client, proxy, _):
@@ -40,20 +57,12 @@ def test_a_missing_component_is_said_not_running_or_denied():
 
 def test_a_component_alive_but_silent_is_said_alive_and_maybe_denied():
     ns = unique_ns("client_mute")
-    mute = subprocess.Popen([sys.executable, "-c", TOKEN_ONLY, ns], cwd=ROOT, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        assert mute.stdout.readline().strip() == "ready"
-        with genomz.connect(ns=ns) as client:
-            client.wait_alive("mute", timeout=15)
-            with pytest.raises(NoAnswer) as e:
-                client.interface("mute", timeout=0.5)
-        assert str(e.value) == (f"component 'mute' in namespace {ns!r} is alive but did not answer "
-                                f"its interface query (access denied?)")
-    finally:
-        mute.stdin.close()
-        mute.wait(10)
-        mute.stdout.close()
+    with script_process(TOKEN_ONLY, ns), genomz.connect(ns=ns) as client:
+        client.wait_alive("mute", timeout=15)
+        with pytest.raises(NoAnswer) as e:
+            client.interface("mute", timeout=0.5)
+    assert str(e.value) == (f"component 'mute' in namespace {ns!r} is alive but did not answer "
+                            f"its interface query (access denied?)")
 
 
 def test_attributes_answer_their_outputs_and_exceptions_come_typed(demo):
@@ -128,15 +137,7 @@ session.close()
 
 def test_a_wait_whose_held_status_query_goes_unanswered_asks_again_and_gets_the_end():
     ns = unique_ns("client_late")
-    late = subprocess.Popen([sys.executable, "-c", LATE_ANSWERER, ns], cwd=ROOT, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        assert late.stdout.readline().strip() == "ready"
-        with genomz.connect(ns=ns) as client:
-            client.wait_alive("late", timeout=15)
-            proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
-            assert proxy.request(1).wait(timeout=30) == {"n": 2}
-    finally:
-        late.stdin.close()
-        late.wait(10)
-        late.stdout.close()
+    with script_process(LATE_ANSWERER, ns), genomz.connect(ns=ns) as client:
+        client.wait_alive("late", timeout=15)
+        proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
+        assert proxy.request(1).wait(timeout=30) == {"n": 2}
