@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import socket
+import struct
 import threading
 import time
 import uuid
@@ -49,6 +50,9 @@ TICK_PART_BYTES = 32 * 1024
 QUEUE_FULL_WAIT_S = 0.02
 """How long the master keeps trying a datagram to a participant whose queue is full (the kernel
 queues 10 datagrams a socket: a tick in many parts can outrun a reader that is draining them)."""
+SEND_TIMEOUT_S = 1.0
+"""How long a participant's report or hello may wait for room in the master's queue (it sleeps
+meanwhile) before it is dropped: the master then resends the tick, which brings the report again."""
 SAMPLE_HEADER_MAX_BYTES = 1 + 9 + 9
 """``[timestamp_s, seq, value]`` around a value: an array marker, a float64, an integer."""
 
@@ -84,6 +88,16 @@ def _abstract(name: str) -> str:
     return "\0" + name
 
 
+def _set_kernel_timeouts(sock: socket.socket, receive_s: float, send_s: float) -> None:
+    """Bound a blocking socket's waits in the kernel itself. A Python timeout would make the socket
+    non-blocking, and a send to a master whose queue is full (the kernel queues 10 datagrams) then
+    spins (poll says writable, sendto says EAGAIN) until the timeout, on the cores the master
+    needs to drain that queue: blocking, the sender sleeps until the master reads."""
+    for option, seconds in ((socket.SO_RCVTIMEO, receive_s), (socket.SO_SNDTIMEO, send_s)):
+        whole = int(seconds)
+        sock.setsockopt(socket.SOL_SOCKET, option, struct.pack("ll", whole, int((seconds - whole) * 1e6)))
+
+
 class ParticipantLink:
     """One component's end: receives ticks, sends hellos and reports."""
 
@@ -92,7 +106,7 @@ class ParticipantLink:
         self._master = _abstract(address)
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self._sock.bind(_abstract(f"{address}/{comp}/{os.getpid()}-{uuid.uuid4().hex[:6]}"))
-        self._sock.settimeout(HELLO_EVERY_S)
+        _set_kernel_timeouts(self._sock, receive_s=HELLO_EVERY_S, send_s=SEND_TIMEOUT_S)
         self._hello = encode({"comp": comp, "hello": True})
         self._send(self._hello)
 
@@ -106,7 +120,7 @@ class ParticipantLink:
         while True:
             try:
                 return self._sock.recv(MAX_DATAGRAM)
-            except socket.timeout:
+            except BlockingIOError:  # HELLO_EVERY_S without a message
                 self._send(self._hello)  # the master may not be listening yet, or missed us
             except OSError:
                 return None
@@ -121,8 +135,8 @@ class ParticipantLink:
     def wake(self) -> None:
         """Make a blocked :meth:`recv` return ``b""``."""
         try:
-            self._sock.sendto(b"", self._sock.getsockname())
-        except OSError:  # closed already: nobody to wake
+            self._sock.sendto(b"", socket.MSG_DONTWAIT, self._sock.getsockname())
+        except OSError:  # closed already, or messages wait there already: nobody to wake
             pass
 
     def close(self) -> None:

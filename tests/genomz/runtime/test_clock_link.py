@@ -1,6 +1,7 @@
 """The clock link: hellos until the master listens, ticks out, reports back, a wake-up."""
 
 import queue
+import socket
 import threading
 
 from genomz.model import Port
@@ -9,7 +10,7 @@ from genomz.runtime.clock_link import (
     relayed, tick_datagrams,
 )
 from genomz.transport import unpack_sample
-from genomz.types import Array, Str, Struct
+from genomz.types import Array, Str, Struct, decode, encode
 
 
 def start_master(address: str) -> tuple[MasterLink, "queue.Queue[tuple[str, dict]]"]:
@@ -112,3 +113,34 @@ def test_a_tick_in_more_parts_than_the_kernel_queues_reaches_a_reader_that_drain
     finally:
         participant.close()
         master.close()
+
+
+HELLO = encode({"comp": "arm", "hello": True})
+
+
+def test_a_report_to_a_master_whose_queue_is_full_waits_for_room_and_arrives():
+    address = new_link_address()
+    master_sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)  # a master busy elsewhere: it reads nothing yet
+    master_sock.bind("\0" + address)
+    participant = ParticipantLink(address, "arm")  # its hello is the first datagram queued
+    filler = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        while True:  # fill the master's queue to the kernel's bound
+            try:
+                filler.sendto(b"x", socket.MSG_DONTWAIT, "\0" + address)
+            except BlockingIOError:
+                break
+        sent = threading.Thread(target=participant.report, args=(4, {"q": 9}, {}), daemon=True)
+        sent.start()
+        sent.join(3 * HELLO_EVERY_S)  # longer than a receive's wait: the report still waits for room
+        assert sent.is_alive()
+        master_sock.settimeout(2)  # now it reads: the report gets in, and nothing is left to wait
+        received = []
+        while not received or sent.is_alive() or received[-1] in (b"x", HELLO):
+            received.append(master_sock.recv(MAX_DATAGRAM))
+        reports = [decode(d) for d in received if d not in (b"x", HELLO)]
+        assert reports == [{"comp": "arm", "tick": 4, "seqs": {"q": 9}, "samples": {}}]
+    finally:
+        participant.close()
+        filler.close()
+        master_sock.close()
