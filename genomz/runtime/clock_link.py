@@ -175,7 +175,9 @@ class MasterLink:
         """To every participant heard, those named in ``first`` first, in that order."""
         with self._lock:
             peers = [self._peers[c] for c in first if c in self._peers]
-            peers += [p for c, p in self._peers.items() if c not in first]
+            if len(peers) < len(self._peers):
+                named = set(first)
+                peers += [p for c, p in self._peers.items() if c not in named]
         for peer in peers:
             for data in datagrams:
                 self._send_to(peer, data)
@@ -190,12 +192,13 @@ class MasterLink:
         self._sock.close()
 
     def _send_to(self, peer: bytes | str, data: bytes) -> None:
-        give_up = time.monotonic() + QUEUE_FULL_WAIT_S
+        give_up = None
         while True:
             try:
                 self._sock.sendto(data, socket.MSG_DONTWAIT, peer)
                 return
             except BlockingIOError:  # its queue is full: it may be reading them, try again
+                give_up = give_up or time.monotonic() + QUEUE_FULL_WAIT_S
                 if time.monotonic() > give_up:
                     return  # not reading: the tick goes again after RESEND_AFTER_S, or on a hello
                 time.sleep(0.0002)

@@ -125,6 +125,8 @@ class ComponentHost:
         self._standard = {"kill": self._kill, "abort_activity": self._abort,
                           "connect_port": self._connect_port}
         """The standard functions the runtime carries out itself (when no codel replaces them)."""
+        self._reported_ports = [(n, p) for n, p in self.ports.items()
+                                if isinstance(p, OutPort) and n != STATE_PORT.name]
         self.clock.attach([t.name for t in c.tasks if t.period_s is not None], self.ports, self._out_samples)
         self._rq_prefix = request_key(self.ns, c.name, "")
         # one queryable per service: zenoh routes exact keys faster than a wildcard, and the
@@ -166,8 +168,7 @@ class ComponentHost:
     def _out_samples(self) -> dict[str, tuple[int, bytes | None]]:
         """Out-port sequence numbers and last samples, for lockstep reports (the state port is
         wall-clock diagnostics and takes no part)."""
-        return {n: p.last() for n, p in self.ports.items()
-                if isinstance(p, OutPort) and n != STATE_PORT.name}
+        return {n: p.last() for n, p in self._reported_ports}
 
     def wait(self, timeout_s: float | None = None) -> bool:
         """Block until the component stopped (``kill`` or :meth:`shutdown`); Ctrl-C still works."""

@@ -288,7 +288,7 @@ class ClockMaster:
 
     def _all_reported(self, reports: Mapping[str, dict]) -> bool:
         """Whether ``reports`` (component -> seqs) holds every participant's (under ``_cond``)."""
-        return set(reports) >= set(self.participants)
+        return len(reports) >= len(self.participants) and reports.keys() >= set(self.participants)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         """A participant's token went away while ticking: tick on without it. It came back (the

@@ -177,6 +177,7 @@ class LockstepClock:
         self._t_s = 0.0
         self._pending: tuple[int, float, dict] | None = None
         self._order: list[str] = []
+        self._order_set: frozenset[str] = frozenset()
         self._waiting: dict[str, float] = {}
         self._running: str | None = None
         self._reported = True
@@ -195,6 +196,7 @@ class LockstepClock:
         where the out ports' sequence numbers and last sample bytes are."""
         with self._cond:
             self._order = list(periodic_tasks)
+            self._order_set = frozenset(periodic_tasks)
             self._ports = PinnedPorts(ports)
             self._out_samples = out_samples
             self._relayed_ports = frozenset(n for n, p in ports.items()
@@ -263,7 +265,7 @@ class LockstepClock:
         """Every task waits for a later tick: this tick is done, tell the master."""
         if self._reported or self._running is not None or self._tick < 0:
             return
-        if set(self._waiting) >= set(self._order) and self._turn() is None:
+        if self._waiting.keys() >= self._order_set and self._turn() is None:
             self._reported = True
             self._send_report()
 
@@ -321,7 +323,9 @@ class LockstepClock:
     def _take_tick(self, data: bytes) -> None:
         try:
             body = decode(data)[2]
-            self._ports.take_relayed(checked_samples(body.get("samples") or {}))
+            samples = body.get("samples")
+            if samples:
+                self._ports.take_relayed(checked_samples(samples))
             if body.get("part"):  # more samples of the tick that follows
                 return
             tick, t_s, seqs = body["tick"], body["t_s"], checked_seqs(body.get("seqs") or {})

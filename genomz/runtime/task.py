@@ -194,6 +194,8 @@ class ExecTask:
         self.last_s, self.max_s, self.total_s = dt, max(self.max_s, dt), self.total_s + dt
 
     def _admit_ready(self) -> None:
+        if not self._pending:  # the common cycle: nothing submitted (a submit racing this is admitted next cycle)
+            return
         with self._lock:
             ready = [a for a in self._pending if a.ready() or a.interrupted_by]
             self._pending = [a for a in self._pending if a not in ready]
