@@ -6,9 +6,9 @@ channels, the mission against the same computation in one process, and two hosts
 Everything runs as the launcher runs it, one process per component, on loopback:
 - lockstep: N idle components (``benchmarks/components/idle.py``: a 5 ms task, an empty codel)
   launched by :class:`genomz.deploy.launch.Launcher` in a process of its own; its clock master
-  is timed from outside the runtime (a subclass stamps each tick's send and each report's
-  arrival with CLOCK_MONOTONIC): wall ms per tick is the median interval between two ticks
-  sent, and the per-tick profile is where that interval goes, with the CPU each process used
+  is observed (:class:`genomz.runtime.lockstep.TickObserver`: CLOCK_MONOTONIC stamps of each
+  tick's start and send and of each report's arrival): wall ms per tick is the median interval
+  between two ticks sent, and the per-tick profile is where that interval goes, with the CPU each process used
   over the measured ticks (all its threads, and by thread name); 32 participants 8 to a process
   set grouping against one process each;
 - past one machine: the same deployment through a Zenoh router, its processes on 127.0.0.2 and
@@ -51,7 +51,6 @@ sys.path.insert(0, str(ROOT))
 import genomz  # noqa: E402
 from genomz.excerpt import excerpt  # noqa: E402
 from genomz.procs import stop_processes  # noqa: E402
-from genomz.runtime.lockstep import ClockMaster  # noqa: E402
 from genomz.transport import RELIABLE, open_session, pack_sample, unpack_sample  # noqa: E402
 
 COMPONENTS = ROOT / "benchmarks" / "components"
@@ -71,6 +70,7 @@ GROUPED = 8
 STOP_STEPS = [(None, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)]
 SUMMARY_NOISE = 0.02
 """Relative difference of two summary figures still taken as the same (the mission's noise)."""
+CORES = os.cpu_count() or 1
 GOAL_LOCKSTEP_RATIO = 8.0
 GOAL_FANOUT_RATIO = 64.0
 GOAL_MISSION_RATIO = 1.0
@@ -103,33 +103,32 @@ def run_child(args: list[str], timeout_s: float, **popen: Any) -> str:
         stop_processes([proc], STOP_STEPS)
 
 
-# -- lockstep: a timed clock master in a launcher of its own ------------------------------------
-class TimedClockMaster(ClockMaster):
-    """The launcher's clock master, stamping each tick's first send and each report's arrival
-    (CLOCK_MONOTONIC): the runtime itself is unchanged."""
+# -- lockstep: a launcher of its own, its clock master observed -----------------------------------
+class TickStamps:
+    """A :class:`~genomz.runtime.lockstep.TickObserver` stamping (CLOCK_MONOTONIC) when each tick
+    begins, when it goes out, and when each report arrives; ``marks`` (ticks counted from the
+    first one it sees) are events set as those ticks begin, so that nobody waits tick by tick."""
 
-    def __init__(self, *args: Any, **kwargs: Any):
-        super().__init__(*args, **kwargs)
+    def __init__(self, marks: tuple[int, ...]):
         self.begun_s: dict[int, float] = {}
         self.sent_s: dict[int, float] = {}
         self.reported_s: dict[int, dict[str, float]] = {}
+        self.first_tick: int | None = None
+        self.marks = {offset: threading.Event() for offset in marks}
 
-    def _publish_and_collect(self, tick: int) -> bool:
+    def on_tick_start(self, tick: int) -> None:
         self.begun_s[tick] = time.monotonic()
-        return super()._publish_and_collect(tick)
+        if self.first_tick is None:
+            self.first_tick = tick
+        mark = self.marks.get(tick - self.first_tick)
+        if mark is not None:
+            mark.set()
 
-    def _send_tick(self, data: bytes, link_data: list[bytes]) -> None:
-        outstanding = self._outstanding
-        if outstanding is not None:
-            self.sent_s.setdefault(outstanding[0], time.monotonic())
-        super()._send_tick(data, link_data)
+    def on_tick_sending(self, tick: int) -> None:
+        self.sent_s[tick] = time.monotonic()
 
-    def _take_report(self, comp: str, body: dict) -> None:
-        arrived_s = time.monotonic()
-        tick = body.get("tick") if isinstance(body, dict) else None
-        if type(tick) is int:
-            self.reported_s.setdefault(tick, {}).setdefault(comp, arrived_s)
-        super()._take_report(comp, body)
+    def on_report(self, tick: int, comp: str) -> None:
+        self.reported_s.setdefault(tick, {})[comp] = time.monotonic()
 
 
 def thread_cpu_s(pids: list[int]) -> dict[str, float]:
@@ -148,42 +147,42 @@ def thread_cpu_s(pids: list[int]) -> dict[str, float]:
 
 
 def launch_timed(deployment: Path, run_dir: Path, out: Path, warmup: int, ticks: int) -> int:
-    """The child: launch ``deployment`` with a timed master; from tick ``warmup`` on, account
-    for the CPU of every process (the launcher's included) over ``ticks`` ticks, then stop the
-    launcher (SIGTERM, as one stops it) and write the stamps to ``out``."""
-    import genomz.deploy.launch as launch
+    """The child: launch ``deployment``, its clock master observed by :class:`TickStamps` from
+    its first ticks on; from ``warmup`` ticks after the first one it saw, account for the CPU of
+    every process (the launcher's included) over ``ticks`` ticks, then stop the launcher
+    (SIGTERM, as one stops it) and write the stamps to ``out``."""
     from genomz.deploy.cpu import CpuAccount
+    from genomz.deploy.launch import Launcher
     from genomz.deploy.model import load
 
-    launch.ClockMaster = TimedClockMaster
-    launcher = launch.Launcher(load(deployment), run_dir, out=open(run_dir.parent / f"{run_dir.name}.out", "w"))
+    launcher = Launcher(load(deployment), run_dir, out=open(run_dir.parent / f"{run_dir.name}.out", "w"))
+    stamps = TickStamps(marks=(warmup, warmup + ticks))
     account = CpuAccount()
     window: list[int] = []
-
     threads: list[dict[str, float]] = []
 
-    def mark(tick: int, marker: Callable[[dict[str, int]], None]) -> None:
-        launcher.master.wait_tick(tick, 600)
+    def mark(offset: int, marker: Callable[[dict[str, int]], None]) -> None:
+        stamps.marks[offset].wait(600)
         marker({**launcher.processes.pids(), "launcher": os.getpid()})
         threads.append(thread_cpu_s(list(launcher.processes.pids().values())))
         window.append(launcher.master.tick)
 
     def measure_then_stop() -> None:
         while launcher.master is None:
-            time.sleep(0.05)
+            time.sleep(0.01)
+        launcher.master.observer = stamps
         mark(warmup, account.mark_start)
         mark(warmup + ticks, account.mark_stop)
         os.kill(os.getpid(), signal.SIGTERM)
 
     threading.Thread(target=measure_then_stop, daemon=True).start()
     code = launcher.run()
-    master = launcher.master
-    stamps = {"code": code}
-    if isinstance(master, TimedClockMaster) and len(window) == 2:
-        stamps.update(begun=master.begun_s, sent=master.sent_s, reported=master.reported_s,
-                      cpu=account.while_running(), cpu_ticks=window[1] - window[0],
+    result: dict[str, Any] = {"code": code}
+    if len(window) == 2:
+        result.update(begun=stamps.begun_s, sent=stamps.sent_s, reported=stamps.reported_s,
+                      first_tick=stamps.first_tick, cpu=account.while_running(), cpu_ticks=window[1] - window[0],
                       participant_threads_s={n: s - threads[0].get(n, 0.0) for n, s in threads[1].items()})
-    out.write_text(json.dumps(stamps))
+    out.write_text(json.dumps(result))
     return 0
 
 
@@ -230,7 +229,8 @@ def measure_lockstep(count: int, ticks: int, hosts: tuple[str, ...] = (), per_pr
         stamps = json.loads(out.read_text()) if out.exists() else {}
     if "sent" not in stamps:
         raise RuntimeError(f"lockstep with {count} participants: the launcher did not tick (stamps {stamps})")
-    return tick_profile(stamps, warmup, warmup + ticks)
+    first = stamps["first_tick"] + warmup
+    return tick_profile(stamps, first, first + ticks)
 
 
 def tick_profile(stamps: dict, first: int, last: int) -> dict:
@@ -263,6 +263,7 @@ def tick_profile(stamps: dict, first: int, last: int) -> dict:
                                 "each process": median(list(cpu_s.values())) / stamps["cpu_ticks"] * 1e3,
                                 "all": (launcher_s + sum(cpu_s.values())) / stamps["cpu_ticks"] * 1e3},
             "cores_busy": (launcher_s + sum(cpu_s.values())) / stamps["cpu"]["wall_s"],
+            "mean_ms_per_tick": stamps["cpu"]["wall_s"] / stamps["cpu_ticks"] * 1e3,
             "participant_threads_ms_per_tick": {n: s / stamps["cpu_ticks"] * 1e3 for n, s in sorted(
                 stamps["participant_threads_s"].items(), key=lambda kv: -kv[1]) if s > 0},
             "packing_ms": median(packing) * 1e3, "to_last_report_ms": median(last_report) * 1e3,
@@ -530,7 +531,9 @@ def lockstep_profile_lines(label: str, p: dict) -> list[str]:
             f" + tick sent -> last report {p['to_last_report_ms']:.2f} + master wakes {p['wake_up_ms']:.2f}",
             f"    CPU ms a tick: launcher {p['cpu_ms_per_tick']['launcher']:.2f}, each other process "
             f"{p['cpu_ms_per_tick']['each process']:.2f}, all {p['cpu_ms_per_tick']['all']:.2f} "
-            f"({p['cores_busy']:.2f} cores busy)",
+            f"({p['cores_busy']:.2f} cores busy); over the {CORES} cores, no tick can be shorter than "
+            f"{p['cpu_ms_per_tick']['all'] / CORES:.2f} ms (mean tick {p['mean_ms_per_tick']:.2f} ms, "
+            f"the pauses included)",
             "    participants' CPU ms a tick by thread, all together: "
             + ", ".join(f"{n} {ms:.2f}" for n, ms in p["participant_threads_ms_per_tick"].items()),
             "    k-th report after the send (ms): " + ", ".join(f"#{i + 1} {ranks[i]:.2f}" for i in marks),

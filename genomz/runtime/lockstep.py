@@ -55,7 +55,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Protocol
 
 import zenoh
 
@@ -65,7 +65,8 @@ from genomz.runtime.sink import Sink
 from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample
 from genomz.types import decode
 
-__all__ = ["ClockMaster", "done_key", "checked_seqs", "checked_samples", "CENSUS_TICK", "STUCK_AFTER_S"]
+__all__ = ["ClockMaster", "TickObserver", "done_key", "checked_seqs", "checked_samples", "CENSUS_TICK",
+           "STUCK_AFTER_S"]
 
 CENSUS_TICK = -1
 """The tick the master publishes before tick 0: participants answer with their out seqs."""
@@ -92,6 +93,21 @@ def checked_samples(value: object) -> dict[str, bytes]:
     return value
 
 
+class TickObserver(Protocol):
+    """What a :class:`ClockMaster` tells whoever watches its ticks (a benchmark stamping them): each
+    call is made once, from the master's threads, and must return at once."""
+
+    def on_tick_start(self, tick: int) -> None:
+        """The master begins ``tick`` (every participant reported the one before)."""
+
+    def on_tick_sending(self, tick: int) -> None:
+        """``tick`` is packed and about to go out for the first time."""
+
+    def on_report(self, tick: int, comp: str) -> None:
+        """``comp``'s report of ``tick`` arrived (its first copy; from the receiving thread, under the
+        master's lock: before the master can begin the next tick)."""
+
+
 class ClockMaster:
     """Publishes ticks at ``rate_hz`` of simulated time once all participants reported.
 
@@ -101,13 +117,16 @@ class ClockMaster:
     machine given it exchange ticks and reports over Unix datagrams; the others use Zenoh.
     ``tap``: where the ticks are recorded (a :class:`~genomz.runtime.sink.Sink`). ``stuck_after_s``: how long
     a tick may wait without a single report before the master gives up (:attr:`stuck`).
+    ``observer``: told when each tick begins, goes out, and each report arrives (:class:`TickObserver`;
+    :attr:`observer` may also be set while it ticks).
     """
 
     RESEND_AFTER_S = 0.5
 
     def __init__(self, session: zenoh.Session, ns: str, participants: list[str], rate_hz: float,
                  pace: float | None = None, log: Callable[[str], None] | None = None,
-                 link: str | None = None, tap: Sink | None = None, stuck_after_s: float = STUCK_AFTER_S):
+                 link: str | None = None, tap: Sink | None = None, stuck_after_s: float = STUCK_AFTER_S,
+                 observer: TickObserver | None = None):
         if rate_hz <= 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         if not stuck_after_s > 0:
@@ -144,6 +163,7 @@ class ClockMaster:
         """The tick published and not yet reported by all, with its link datagrams (for late hellos)."""
         self._link = MasterLink(link, self._on_link_message) if link else None
         self._tap = tap
+        self.observer = observer
         self.lost: list[str] = []
         """Participants dropped because their liveliness token went away while ticking (and
         not back)."""
@@ -232,11 +252,16 @@ class ClockMaster:
     def _publish_and_collect(self, tick: int) -> bool:
         """Publish ``tick`` and wait for every participant's report (``CENSUS_TICK`` included);
         False once stopped, or when the tick got no report for :attr:`stuck_after_s`."""
+        observer = self.observer  # the same one for the whole tick, if set meanwhile
+        if observer:
+            observer.on_tick_start(tick)
         body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
         data = pack_sample(body["t_s"], tick, body)
         link_data = tick_datagrams(body["t_s"], tick, body, self._relayed) if self._link else []
         with self._cond:
             self._outstanding = (tick, link_data)
+        if observer:
+            observer.on_tick_sending(tick)
         self._send_tick(data, link_data)
         waited = 0.0
         progress = (0, tuple(self.participants))
@@ -341,8 +366,11 @@ class ClockMaster:
         if not is_seq(tick) or comp not in self._members:
             return
         with self._cond:
-            if tick >= self.tick or (tick == CENSUS_TICK and not self._ticking):
-                reports = self._reports.setdefault(tick, {})
-                reports[comp] = (seqs, samples)
-                if self._all_reported(reports):  # the last one: wake the master once
-                    self._cond.notify_all()
+            if not (tick >= self.tick or (tick == CENSUS_TICK and not self._ticking)):
+                return
+            reports = self._reports.setdefault(tick, {})
+            if self.observer and comp not in reports:
+                self.observer.on_report(tick, comp)
+            reports[comp] = (seqs, samples)
+            if self._all_reported(reports):  # the last one: wake the master once
+                self._cond.notify_all()

@@ -435,3 +435,48 @@ def test_forged_clock_messages_and_reports_stop_neither_a_participant_nor_the_ma
         reached = master.tick
         assert master.wait_tick(reached + 100, timeout_s=30), f"the clock stopped at tick {master.tick}"
         assert len(rq_sink.wait(timeout=30)["seen"]) == 300
+
+
+class Stamps:
+    """A TickObserver keeping what it was told, in order."""
+
+    def __init__(self):
+        self.events: list[tuple] = []
+
+    def on_tick_start(self, tick: int) -> None:
+        self.events.append(("start", tick))
+
+    def on_tick_sending(self, tick: int) -> None:
+        self.events.append(("sending", tick))
+
+    def on_report(self, tick: int, comp: str) -> None:
+        self.events.append(("report", tick, comp))
+
+
+def test_an_observer_is_told_each_tick_s_start_first_send_and_first_report_of_each_participant():
+    ns, address = unique_ns("observed"), new_link_address()
+    tokens_session = open_session()
+    tokens = [tokens_session.liveliness().declare_token(alive_key(ns, c)) for c in ("a", "b")]
+    a, b = ParticipantLink(address, "a"), ParticipantLink(address, "b")
+    stamps = Stamps()
+    with genomz.connect(ns=ns) as g:
+        master = ClockMaster(g.session, ns, ["a", "b"], rate_hz=200, link=address, observer=stamps).start(ticks=2)
+        try:
+            for tick in (CENSUS_TICK, 0, 1):
+                for p in (a, b):
+                    next_tick(p, tick - 1)
+                a.report(tick, {}, {})
+                a.report(tick, {}, {})  # a copy: not a second report
+                b.report(tick, {}, {})
+            assert master.wait_tick(1, timeout_s=20)
+        finally:
+            master.stop()
+            a.close()
+            b.close()
+            for token in tokens:
+                token.undeclare()
+            tokens_session.close()
+    expected = []
+    for tick in (CENSUS_TICK, 0, 1):
+        expected += [("start", tick), ("sending", tick), ("report", tick, "a"), ("report", tick, "b")]
+    assert stamps.events == expected
