@@ -219,30 +219,40 @@ def next_tick(link: ParticipantLink, after: int) -> dict:
             return body
 
 
-def test_on_the_link_each_tick_brings_the_samples_its_participants_reported_with_the_last_one():
-    ns, address = unique_ns("relay"), new_link_address()
+@contextlib.contextmanager
+def master_of_two_links(what: str, **master_args) -> Iterator[tuple[ClockMaster, ParticipantLink, ParticipantLink]]:
+    """A master ticking twice for participants ``a`` and ``b``, alive (their tokens) and on its link,
+    whose ticks and reports the test exchanges by hand."""
+    ns, address = unique_ns(what), new_link_address()
     tokens_session = open_session()
     tokens = [tokens_session.liveliness().declare_token(alive_key(ns, c)) for c in ("a", "b")]
     a, b = ParticipantLink(address, "a"), ParticipantLink(address, "b")
-    with genomz.connect(ns=ns) as g:
-        master = ClockMaster(g.session, ns, ["a", "b"], rate_hz=200, link=address).start(ticks=2)
-        try:
-            assert [next_tick(p, CENSUS_TICK - 1)["tick"] for p in (a, b)] == [CENSUS_TICK] * 2
-            a.report(CENSUS_TICK, {"X": 1}, {"X": b"x1"})  # written before ticking began
-            b.report(CENSUS_TICK, {"Y": 0}, {})
-            for body in (next_tick(p, CENSUS_TICK) for p in (a, b)):
-                assert body["seqs"] == {"a/X": 1, "b/Y": 0} and body["samples"] == {"a/X": b"x1"}
-            a.report(0, {"X": 1}, {})
-            b.report(0, {"Y": 1}, {"Y": b"y1"})
-            for body in (next_tick(p, 0) for p in (a, b)):
-                assert body["seqs"] == {"a/X": 1, "b/Y": 1} and body["samples"] == {"b/Y": b"y1"}
-        finally:
-            master.stop()
-            a.close()
-            b.close()
-            for token in tokens:
-                token.undeclare()
-            tokens_session.close()
+    try:
+        with genomz.connect(ns=ns) as g:
+            master = ClockMaster(g.session, ns, ["a", "b"], rate_hz=200, link=address, **master_args).start(ticks=2)
+            try:
+                yield master, a, b
+            finally:
+                master.stop()
+    finally:
+        a.close()
+        b.close()
+        for token in tokens:
+            token.undeclare()
+        tokens_session.close()
+
+
+def test_on_the_link_each_tick_brings_the_samples_its_participants_reported_with_the_last_one():
+    with master_of_two_links("relay") as (master, a, b):
+        assert [next_tick(p, CENSUS_TICK - 1)["tick"] for p in (a, b)] == [CENSUS_TICK] * 2
+        a.report(CENSUS_TICK, {"X": 1}, {"X": b"x1"})  # written before ticking began
+        b.report(CENSUS_TICK, {"Y": 0}, {})
+        for body in (next_tick(p, CENSUS_TICK) for p in (a, b)):
+            assert body["seqs"] == {"a/X": 1, "b/Y": 0} and body["samples"] == {"a/X": b"x1"}
+        a.report(0, {"X": 1}, {})
+        b.report(0, {"Y": 1}, {"Y": b"y1"})
+        for body in (next_tick(p, 0) for p in (a, b)):
+            assert body["seqs"] == {"a/X": 1, "b/Y": 1} and body["samples"] == {"b/Y": b"y1"}
 
 
 class RelayedInPort(FakeInPort):
@@ -454,28 +464,15 @@ class Stamps:
 
 
 def test_an_observer_is_told_each_tick_s_start_first_send_and_first_report_of_each_participant():
-    ns, address = unique_ns("observed"), new_link_address()
-    tokens_session = open_session()
-    tokens = [tokens_session.liveliness().declare_token(alive_key(ns, c)) for c in ("a", "b")]
-    a, b = ParticipantLink(address, "a"), ParticipantLink(address, "b")
     stamps = Stamps()
-    with genomz.connect(ns=ns) as g:
-        master = ClockMaster(g.session, ns, ["a", "b"], rate_hz=200, link=address, observer=stamps).start(ticks=2)
-        try:
-            for tick in (CENSUS_TICK, 0, 1):
-                for p in (a, b):
-                    next_tick(p, tick - 1)
-                a.report(tick, {}, {})
-                a.report(tick, {}, {})  # a copy: not a second report
-                b.report(tick, {}, {})
-            assert master.wait_tick(1, timeout_s=20)
-        finally:
-            master.stop()
-            a.close()
-            b.close()
-            for token in tokens:
-                token.undeclare()
-            tokens_session.close()
+    with master_of_two_links("observed", observer=stamps) as (master, a, b):
+        for tick in (CENSUS_TICK, 0, 1):
+            for p in (a, b):
+                next_tick(p, tick - 1)
+            a.report(tick, {}, {})
+            a.report(tick, {}, {})  # a copy: not a second report
+            b.report(tick, {}, {})
+        assert master.wait_tick(1, timeout_s=20)
     expected = []
     for tick in (CENSUS_TICK, 0, 1):
         expected += [("start", tick), ("sending", tick), ("report", tick, "a"), ("report", tick, "b")]
