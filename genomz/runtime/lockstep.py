@@ -264,7 +264,7 @@ class ClockMaster:
             observer.on_tick_sending(tick)
         self._send_tick(data, link_data)
         waited = 0.0
-        progress = (0, tuple(self.participants))
+        progress = (0, self.participants)  # a list replaced, never changed, when someone leaves or comes back
         progress_at = time.monotonic()
         with self._cond:
             while not self._stop.is_set():
@@ -277,21 +277,24 @@ class ClockMaster:
                     self._slowest_first = list(reversed(got))  # reports keep their arrival order
                     self._outstanding = None
                     return True
-                if (len(got), tuple(self.participants)) != progress:
-                    progress, progress_at = (len(got), tuple(self.participants)), time.monotonic()
-                missing = sorted(set(self.participants) - set(got))
+                if len(got) != progress[0] or self.participants is not progress[1]:
+                    progress, progress_at = (len(got), self.participants), time.monotonic()
                 if time.monotonic() - progress_at >= self.stuck_after_s:
-                    self._give_up(tick, missing)
+                    self._give_up(tick, self._missing(got))
                     break
                 if self._cond.wait(self.RESEND_AFTER_S):
                     continue
                 waited += self.RESEND_AFTER_S
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
-                    self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
+                    self._log(f"tick {tick}: still waiting for {', '.join(self._missing(self._reports.get(tick, {})))}")
                 self._send_tick(data, link_data)
         if self.stuck is not None:
             self._log(f"lockstep: {self.stuck}; stopping")
         return False
+
+    def _missing(self, reports: Mapping[str, object]) -> list[str]:
+        """The participants ``reports`` lacks (under ``_cond``)."""
+        return sorted(set(self.participants) - set(reports))
 
     def _give_up(self, tick: int, missing: list[str]) -> None:
         """Stop ticking for good, saying why (under ``_cond``): wait_tick returns at once."""
