@@ -5,9 +5,9 @@
 The monolith runs ``deploy/blackboard.toml``'s components (or ``--deployment``'s: the same
 components hosted otherwise, say several to a process) (twin, locomotion, arm, force,
 supervisor) in one process, one thread: their declarations, ids, drivers and codels as genomz
-calls them (:class:`~genomz.runtime.codels.CodelCaller`, :class:`~genomz.runtime.task.ExecTask`'s
-cycle (:func:`run_cycle`), :class:`~genomz.runtime.activity.ActivityInstance`), with in-memory ports instead of
-Zenoh, and a loop instead of the lockstep clock master: no session, no host process, no
+calls them (:class:`~genomz.runtime.codels.CodelCaller`,
+:meth:`~genomz.runtime.task.ExecTask.run_cycle`, :class:`~genomz.runtime.activity.ActivityInstance`),
+with in-memory ports instead of Zenoh, and a loop instead of the lockstep clock master: no session, no host process, no
 serialization. It keeps lockstep's semantics (docs/architecture.md, "Time and the clock
 protocol"): tick ``k`` is at ``k / rate_hz``; each component runs its periodic tasks due at the
 tick in declaration order; every in port reads what its writer had at the end of tick ``k - 1``
@@ -141,17 +141,6 @@ class MemoryInPort(InPort):
         pass
 
 
-def run_cycle(task: ExecTask, t_s: float) -> None:
-    """One cycle of ``task`` at ``t_s`` as its thread runs it (its cycle codel, then its
-    activities), the loop standing in for the thread and the clock: through the task's public
-    ``run_cycle`` where it has one."""
-    public = getattr(task, "run_cycle", None)
-    if public is not None:
-        public(t_s)
-    else:  # an ExecTask without the seam yet
-        task._cycle(t_s)
-
-
 @dataclass
 class Scheduled:
     """A periodic task and its next deadline on the tick grid."""
@@ -262,7 +251,7 @@ class Monolith:
             cpu0 = time.thread_time()
             for entry in schedule:
                 if entry.deadline_s <= t_s + EPS_S:
-                    run_cycle(entry.task, t_s)
+                    entry.task.run_cycle(t_s)
                     entry.deadline_s += entry.task.decl.period_s
             self.cpu_s[name] += time.thread_time() - cpu0
         for port in self._outs:

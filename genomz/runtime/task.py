@@ -158,7 +158,7 @@ class ExecTask:
                 return
             started = self.clock.now_s()
             self.lateness.add(started - deadline)
-            self._cycle(started)
+            self.run_cycle(started)
             self.clock.cycle_done(self.name, deadline)
             deadline += period_s
             missed = missed_periods(deadline, period_s, self.clock.now_s())
@@ -174,9 +174,12 @@ class ExecTask:
             self._wake.clear()
             if self._stopping.is_set():
                 return
-            self._cycle(self.clock.now_s())
+            self.run_cycle(self.clock.now_s())
 
-    def _cycle(self, now_s: float) -> None:
+    def run_cycle(self, now_s: float) -> None:
+        """One cycle at ``now_s``: the cycle codel, then the activities. The task's own thread
+        calls it at each period (or event); a loop standing in for the thread and the clock,
+        such as ``benchmarks/monolith.py``, may call it instead."""
         if self.failed is not None:
             self._refuse_pending(self.failed)
             return
@@ -222,7 +225,7 @@ class ExecTask:
         for _ in range(100):
             if not self.running:
                 return
-            self._cycle(self.clock.now_s())
+            self.run_cycle(self.clock.now_s())
         for a in self.running:
             a.end_unstarted(exception_reply("genomz::interrupted", by=by))
             self._on_finished(a)
