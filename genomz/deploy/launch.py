@@ -7,8 +7,9 @@ times. On Ctrl-C, SIGTERM or the mission's end: the clock master stops, every co
 ``kill``, stragglers get SIGTERM after a grace period and SIGKILL after another; children
 also die with the launcher (PR_SET_PDEATHSIG), so no process is ever left behind. With
 ``[foxglove] port``, a Foxglove server serves the namespace from the components' start to the
-end (stopped last). Once all is down: the taps merged and the report run, each timed (on a
-terminal, a line redrawn while it works), then how each process ended, in a table.
+end (stopped last). Once all is down: the taps merged in a child process while the report runs
+(from the taps), each timed (on a terminal, a line redrawn while they work), then how each
+process ended, in a table.
 """
 
 from __future__ import annotations
@@ -65,7 +66,9 @@ class Launcher:
         self.live = self.out if self.out.isatty() else None
         """The terminal progress lines are redrawn on, if ``out`` is one."""
         self.timings_s: dict[str, float] = {}
-        """How long each phase took: start, mission (or running), stop, merge, report, all."""
+        """How long each phase took: start, mission (or running), stop, merge, report (side by
+        side), after_mission (stop to the end of both), all."""
+        self._post_started = 0.0
         self.failure: str | None = None
         self.alive_timeout_s = alive_timeout_s
         stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -160,10 +163,7 @@ class Launcher:
                 if self.cpu_latency:
                     self.cpu_latency.close()
                 restore_signals()
-        if self._ran:  # else the launch failed before anything ran: a report would describe nothing
-            report_s = run_report(self._say, self.d, self.run_dir, self.mission_outcome, self.live)
-            if report_s is not None:
-                self.timings_s["report"] = report_s
+        self._after_mission()
         return code
 
     def _fail(self, text: str) -> None:
@@ -172,7 +172,8 @@ class Launcher:
 
     def _ending(self, code: int) -> str:
         """The run's last line: its exit code, the time of each phase, the run folder."""
-        phases = ", ".join(f"{name} {s:.1f} s" for name, s in self.timings_s.items() if name != "all")
+        phases = ", ".join(f"{name} {s:.1f} s" for name, s in self.timings_s.items()
+                           if name not in ("all", "after_mission"))
         meaning = EXIT_MEANINGS.get(code, "")
         return (f"exit {code}{f' ({meaning})' if meaning else ''} after {self.timings_s['all']:.1f} s "
                 f"({phases}); results in {self.run_dir}")
@@ -299,13 +300,44 @@ class Launcher:
             self.foxglove.stop()  # last: it showed the deployment to its end
         if self._ran:
             self.timings_s["stop"] = time.monotonic() - stopping
-        self.recording.merge_taps(list(self.running), self.live)
-        if self.recording.merge_s is not None:
-            self.timings_s["merge"] = self.recording.merge_s
+        self._post_started = time.monotonic()
+        self.recording.start_merge(list(self.running), child_set_up(self.cpus.of("merge")))
         if self.client is not None:
             self.client.close()
         if self.router is not None:
             self.router.close()
+
+    def _after_mission(self) -> None:
+        """The report on this core while the taps merge in a child process on the other (the
+        report reads the samples from the taps, not from the merged file), then the merge's
+        end; how long each took, and all of it against the mission's wall time. A Ctrl-C ends
+        the report, never the merge (the taps stay until the file is whole)."""
+        if self._ran:  # else the launch failed before anything ran: a report would describe nothing
+            report_s = run_report(self._say, self.d, self.run_dir, self.mission_outcome, self.live,
+                                  self.recording.recorded(), self.recording.merge_progress)
+            if report_s is not None:
+                self.timings_s["report"] = report_s
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            self.recording.finish_merge(self.live)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        if self.recording.merge_s is not None:
+            self.timings_s["merge"] = self.recording.merge_s
+        if {"merge", "report"} & set(self.timings_s) and "stop" in self.timings_s:
+            self._say_after_mission(time.monotonic() - self._post_started)
+
+    def _say_after_mission(self, post_s: float) -> None:
+        """``after the mission: 5.1 s = 6.7 % of its 76.3 s (stop 0.5 s; merge 4.4 s and report 3.9 s
+        side by side)``; kept in :attr:`timings_s` as ``after_mission``."""
+        t = self.timings_s
+        after_s = t["stop"] + post_s
+        t["after_mission"] = after_s
+        mission_s = t.get("mission", t.get("running", 0.0))
+        share = f" = {100 * after_s / mission_s:.1f} % of its {mission_s:.1f} s" if mission_s > 0 else ""
+        steps = " and ".join(f"{name} {t[name]:.1f} s" for name in ("merge", "report") if name in t)
+        self._say(f"after the mission: {after_s:.1f} s{share} (stop {t['stop']:.1f} s; {steps}"
+                  f"{' side by side' if ' and ' in steps else ''})")
 
     def _write_summary(self, code: int) -> None:
         write_summary(self._say, self.d, self.run_dir, code, self.mission_outcome, self.running,

@@ -20,7 +20,8 @@ from genomz.procs import stop_processes
 from genomz.record.filters import FilterError, record_filter
 from genomz.record.layout import META_DEPLOYMENT
 from genomz.record.stop_notice import RecordingStopped, StopNoticeListener, disk_error_text
-from genomz.record.merge import merge_taps
+from genomz.record.merge import TapSamples
+from genomz.record.merge_job import MergeFailed, MergeJob
 from genomz.record.tap import TAP_SUFFIX, Tap
 from genomz.record.writer import RecordingStats
 
@@ -33,7 +34,8 @@ RECORDER_STOP_S = 30.0
 
 
 class Recording:
-    """What records the run, from :meth:`start` to :meth:`stop_recorder` and :meth:`merge_taps`."""
+    """What records the run, from :meth:`start` to :meth:`stop_recorder`, :meth:`start_merge` and
+    :meth:`finish_merge`."""
 
     def __init__(self, d: Deployment, run_dir: Path, say: Callable[[str], None]):
         self.d = d
@@ -50,6 +52,9 @@ class Recording:
         """How long merging the taps took, once merged."""
         self.stats: RecordingStats | None = None
         """What the merged recording holds, once merged."""
+        self._taps: list[Path] = []
+        """The taps being merged."""
+        self._merge: MergeJob | None = None
 
     def start(self, env: dict[str, str], preexec: Callable[[], None], timeout_s: float) -> None:
         """Through taps, merged at the end; or in a process of its own that subscribes (in the
@@ -133,35 +138,60 @@ class Recording:
             self.recorder_log.close()
         self._close_stop_notices()
 
-    def merge_taps(self, processes: list[str], live: TextIO | None = None) -> None:
-        """Every process has stopped (its tap closed or cut short): one MCAP file of them all,
-        its progress redrawn on ``live`` (a terminal) while it merges."""
+    def start_merge(self, processes: list[str], preexec: Callable[[], None]) -> None:
+        """Every process has stopped (its tap closed or cut short): their taps start merging
+        into one MCAP file, in a child process started with ``preexec`` (which a Ctrl-C does
+        not reach: the taps stay until the file is whole), while the launcher goes on."""
         if self.tap is None:
             return
         self.tap.close()
         self._close_stop_notices()
         rec = self.d.record
         assert rec is not None
-        taps = [t for t in [self.tap.path, *(self.tap_path(n) for n in processes)] if t.exists()]
-        path = self.run_dir / rec.path
-        phase = Phase(f"merging {len(taps)} taps into {path.name}", live)
+        self._taps = [t for t in [self.tap.path, *(self.tap_path(n) for n in processes)] if t.exists()]
+        metadata = {META_DEPLOYMENT: {"path": str(self.run_dir / "deployment.toml"), "text": self.d.text}}
+
+        def set_up() -> None:
+            preexec()
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
-            with phase:
-                stats = merge_taps(taps, path, self.d.namespace, self.tap_key_exprs(),
-                                   metadata={META_DEPLOYMENT: {"path": str(self.run_dir / "deployment.toml"),
-                                                               "text": self.d.text}},
-                                   command=shlex.join(["genomz", *sys.argv[1:]]),
-                                   progress=lambda written, total: phase.update(f"{100 * written // total} %"))
-        except (OSError, ValueError) as e:
-            reason = disk_error_text(e) if isinstance(e, OSError) else str(e)
-            self._say(f"recording: merging the taps into {path} failed ({reason}); they stay in "
-                      f"{self.run_dir} (genomz merge {self.run_dir} once there is room)")
+            self._merge = MergeJob(self._taps, self.run_dir / rec.path, self.d.namespace, self.tap_key_exprs(),
+                                   metadata, shlex.join(["genomz", *sys.argv[1:]]), set_up)
+        except OSError as e:
+            self._merge_failed(disk_error_text(e))
+
+    def recorded(self) -> TapSamples | None:
+        """The taps as the merged file will hold them, for the report (None: not through taps)."""
+        return TapSamples(self._taps) if self._taps else None
+
+    def merge_progress(self) -> str:
+        """``merging 6 taps 40 %`` while it merges; empty otherwise."""
+        if self._merge is None or self._merge.elapsed_s is not None:
+            return ""
+        return f"merging {len(self._taps)} taps {self._merge.progress_text()}".rstrip()
+
+    def finish_merge(self, live: TextIO | None = None) -> None:
+        """Once the merge has ended (its progress redrawn on ``live``, a terminal, meanwhile):
+        what it wrote, the taps removed; or, if it failed, why, the taps kept."""
+        job, self._merge = self._merge, None
+        if job is None:
             return
-        for t in taps:
+        with Phase(f"merging {len(self._taps)} taps into {job.path.name}", live, job.progress_text):
+            try:
+                stats = job.wait()
+            except MergeFailed as e:
+                self._merge_failed(str(e))
+                return
+        for t in self._taps:
             with contextlib.suppress(OSError):
                 t.unlink()
-        self.merge_s, self.stats = phase.elapsed_s, stats
-        self._say(f"merged {len(taps)} taps in {phase.elapsed_s:.1f} s: recorded {stats.total} messages on "
-                  f"{len(stats.messages)} channels into {path}")
+        self.merge_s, self.stats = job.elapsed_s, stats
+        self._say(f"merged {len(self._taps)} taps in {job.elapsed_s:.1f} s: recorded {stats.total} messages on "
+                  f"{len(stats.messages)} channels into {job.path}")
         for damage in stats.damage:
             self._say(f"recording: {damage}: merged what came before")
+
+    def _merge_failed(self, reason: str) -> None:
+        assert self.d.record is not None
+        self._say(f"recording: merging the taps into {self.run_dir / self.d.record.path} failed ({reason}); they stay "
+                  f"in {self.run_dir} (genomz merge {self.run_dir} once there is room)")

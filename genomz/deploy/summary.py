@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import contextlib
+import inspect
 import io
 import json
 import signal
@@ -118,10 +119,14 @@ def write_summary(say: Callable[[str], None], d: Deployment, run_dir: Path, code
 
 
 def run_report(say: Callable[[str], None], d: Deployment, run_dir: Path, mission: dict | None,
-               live: TextIO | None = None) -> float | None:
+               live: TextIO | None = None, recorded: object | None = None,
+               alongside: Callable[[], str] | None = None) -> float | None:
     """The deployment's own post-processing (pictures, figures), once everything stopped: its
-    progress redrawn on ``live`` (a terminal) while it runs, then how long it took and what it
-    wrote, then what it printed. Returns how long it took (None: no report)."""
+    progress redrawn on ``live`` (a terminal) while it runs, with what goes on ``alongside`` (the
+    merge), then how long it took and what it wrote, then what it printed. A report whose
+    ``report`` takes a ``recorded`` argument is given ``recorded`` (the run's samples, read from
+    its taps: docs/deployment.md); one that raises, or a Ctrl-C, ends it there, said in a line.
+    Returns how long it took (None: no report)."""
     if not d.report:
         return None
     import importlib
@@ -133,15 +138,20 @@ def run_report(say: Callable[[str], None], d: Deployment, run_dir: Path, mission
 
     def so_far() -> str:
         new = written()
-        return f"wrote {', '.join(new)}" if new else ""
+        doing = [f"wrote {', '.join(new)}" if new else "", alongside() if alongside else ""]
+        return "; ".join(x for x in doing if x)
 
     printed = io.StringIO()  # said after the progress line, not across it
     failed = None
     with Phase(f"report: {d.report}", live, so_far) as phase, contextlib.redirect_stdout(printed):
         try:
-            importlib.import_module(d.report).report(run_dir, d, mission)
+            report = importlib.import_module(d.report).report
+            extra = {"recorded": recorded} if recorded is not None and _takes(report, "recorded") else {}
+            report(run_dir, d, mission, **extra)
         except Exception as e:  # a broken report must not hide the run's outcome
             failed = f"{type(e).__name__}: {e}"
+        except KeyboardInterrupt:
+            failed = "interrupted (Ctrl-C)"
     if failed:
         say(f"report {d.report} failed after {phase.elapsed_s:.1f} s: {failed}")
     else:
@@ -149,6 +159,15 @@ def run_report(say: Callable[[str], None], d: Deployment, run_dir: Path, mission
     for line in printed.getvalue().splitlines():
         say(line)
     return phase.elapsed_s
+
+
+def _takes(function: Callable, name: str) -> bool:
+    """Whether ``function`` has a parameter ``name`` (or takes any keyword)."""
+    try:
+        parameters = inspect.signature(function).parameters
+    except (TypeError, ValueError):
+        return False
+    return name in parameters or any(p.kind is p.VAR_KEYWORD for p in parameters.values())
 
 
 def _files(folder: Path) -> dict[str, int]:

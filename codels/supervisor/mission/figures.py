@@ -174,7 +174,7 @@ def writing_errors(s: Session, mission: Mission, board: Board, f_star: float) ->
     in_writing = _in_modes(s.truth_t, writing)
     ab, strokes, glyphs, offset = written_trace(s, mission, state, board, end_s)
     path_t = [s.truth_t[_between(s.truth_t, iv.start_s, iv.end_s)] for iv in writing]
-    nearest = np.array([_nearest_on_polyline(p, glyphs[k]) for p, k in zip(ab, strokes)]).reshape(-1, 2)
+    nearest = _nearest_on_glyphs(ab, strokes, glyphs)
     return WritingErrors(force_t_s=s.truth_t[in_writing], force_error_n=_normal_force(s, board)[in_writing] - f_star,
                          path_t_s=np.concatenate([np.zeros(0), *path_t]),
                          path_error_m=_path_errors_m(ab, nearest) if len(ab) else np.zeros(0),
@@ -186,15 +186,27 @@ def _coordinates(board: Board, points_m: np.ndarray) -> np.ndarray:
     return (np.asarray(points_m) - board.point_m) @ board.rotation[:, 1:]
 
 
-def _nearest_on_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
+def _nearest_on_glyphs(ab: np.ndarray, strokes: np.ndarray, glyphs: list[np.ndarray]) -> np.ndarray:
+    """For each sample of ``ab`` (n, 2), the nearest point of the glyph of its stroke (n, 2)."""
+    nearest = np.zeros((len(ab), 2))
+    for k in np.unique(strokes):
+        mine = strokes == k
+        nearest[mine] = _nearest_on_polyline(ab[mine], glyphs[k])
+    return nearest
+
+
+def _nearest_on_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """The nearest point of the polyline ``line`` (m, 2) to each of ``points`` (n, 2): every
+    point against every segment at once (an (n, m - 1) array)."""
     if len(line) == 1:
-        return line[0]
+        return np.repeat(line[:1], len(points), axis=0)
     a, b = line[:-1], line[1:]
     ab = b - a
     sq = np.einsum("ij,ij->i", ab, ab)
-    tau = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(sq > 0, sq, 1.0), 0.0, 1.0)
-    near = a + tau[:, None] * ab
-    return near[np.argmin(np.linalg.norm(near - p, axis=1))]
+    tau = np.clip(np.einsum("nij,ij->ni", points[:, None, :] - a, ab) / np.where(sq > 0, sq, 1.0), 0.0, 1.0)
+    near = a + tau[:, :, None] * ab
+    closest = np.argmin(np.linalg.norm(near - points[:, None, :], axis=2), axis=1)
+    return near[np.arange(len(points)), closest]
 
 
 def _fit_offset(ab: np.ndarray, strokes: np.ndarray, glyphs: list[np.ndarray], iterations: int = 5) -> np.ndarray:
@@ -203,13 +215,13 @@ def _fit_offset(ab: np.ndarray, strokes: np.ndarray, glyphs: list[np.ndarray], i
     if not len(ab):
         return offset
     for _ in range(iterations):
-        nearest = np.array([_nearest_on_polyline(p, glyphs[k] + offset) for p, k in zip(ab, strokes)])
+        nearest = _nearest_on_glyphs(ab, strokes, [g + offset for g in glyphs])
         offset = offset + np.mean(ab - nearest, axis=0)
     return offset
 
 
 def _path_errors_m(ab: np.ndarray, nearest: np.ndarray) -> np.ndarray:
-    return np.array([np.linalg.norm(p - q) for p, q in zip(ab, nearest)])
+    return np.linalg.norm(ab - nearest, axis=1)
 
 
 def summarize(s: Session, mission: Mission, board: Board, f_star: float, outcome: dict | None = None,

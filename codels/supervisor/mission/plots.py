@@ -39,18 +39,21 @@ SPLIT_RATIO = 3.0
 the free moves."""
 GAP_PERIODS = 4
 """A series is broken (no line drawn) where consecutive samples are this many periods apart."""
+PNG = {"compress_level": 1}
+"""The pictures' PNG encoding: zlib's fastest level, the same pixels as the default (6) in a
+third of the time, for files about 10 % larger."""
 LABEL_X = -0.075
 """Where the left column's y labels stand (axes fraction): aligned, whatever the tick widths."""
 
 
 def plot_mission(s: Session, mission: Mission, board: Board, summary: dict, path: str | os.PathLike[str],
                  errors: WritingErrors | None = None) -> None:
-    mission_figure(s, mission, board, summary, errors).savefig(path, dpi=110, bbox_inches="tight")
+    mission_figure(s, mission, board, summary, errors).savefig(path, dpi=110, bbox_inches="tight", pil_kwargs=PNG)
 
 
 def plot_written(s: Session, mission: Mission, board: Board, summary: dict, path: str | os.PathLike[str],
                  errors: WritingErrors | None = None) -> None:
-    written_figure(s, mission, board, summary, errors).savefig(path, dpi=120, bbox_inches="tight")
+    written_figure(s, mission, board, summary, errors).savefig(path, dpi=120, bbox_inches="tight", pil_kwargs=PNG)
 
 
 def mode_colors(mission: Mission) -> dict[str, tuple]:

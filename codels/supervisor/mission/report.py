@@ -2,7 +2,7 @@
 run folder, from its ``session.mcap``, and a summary table on the console.
 
 The deployment's ``[report] module = "codels.supervisor.mission.report"`` runs :func:`report` once every
-process stopped (docs/deployment.md). The true board is the twin's (``board_pose`` parameter,
+process stopped, from the taps while they merge (docs/deployment.md). The true board is the twin's (``board_pose`` parameter,
 else its driver settings); ``f*`` and the mission file are the mission's arguments (or their
 defaults).
 
@@ -22,7 +22,7 @@ from typing import Any
 from codels.supervisor.mission.automaton import load
 from codels.supervisor.mission.figures import summarize, writing_errors
 from codels.supervisor.mission.plots import plot_mission, plot_written
-from codels.supervisor.mission.session import read_session
+from codels.supervisor.mission.session import Recorded, read_session, session_of
 from codels.supervisor.go_and_write import mission_path
 from codels.supervisor.schemes import Board
 
@@ -48,14 +48,17 @@ def mission_arguments(deployment: Any) -> dict:
     return dict(deployment.mission.args) if deployment.mission is not None else {}
 
 
-def report(run_dir: str | Path, deployment: Any, outcome: dict | None) -> dict:
-    """Write the run's figures and pictures; returns the summary."""
+def report(run_dir: str | Path, deployment: Any, outcome: dict | None, recorded: Recorded | None = None) -> dict:
+    """Write the run's figures and pictures; returns the summary. ``recorded``: the run's
+    samples as the launcher has them (its taps, merging meanwhile); without it, the run
+    folder's ``session.mcap``. Either gives the same ``summary.json``."""
     run_dir = Path(run_dir)
     args = mission_arguments(deployment)
     mission = load(mission_path(args.get("mission_file", DEFAULT_MISSION)))
     f_star = float(args.get("force_n", mission.parameters.get("force_n", 5.0)))
     board = true_board(deployment)
-    session = read_session(run_dir / "session.mcap")  # the namespace it recorded
+    session = (session_of(recorded, deployment.namespace) if recorded is not None
+               else read_session(run_dir / "session.mcap"))  # the namespace it recorded
     errors = writing_errors(session, mission, board, f_star)  # once, for the figures and both pictures
     summary = summarize(session, mission, board, f_star, outcome, errors)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))

@@ -1,19 +1,26 @@
-"""A recorded mission (``session.mcap``) as arrays: the twin's ground truth, the supervisor's
-telemetry and its mission states."""
+"""A recorded mission as arrays: the twin's ground truth, the supervisor's telemetry and its
+mission states; from its ``session.mcap``, or from the taps the launcher has not merged yet."""
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import Iterable, Protocol
 
 import numpy as np
 
 from genomz.record.reader import RecordingReader, recorded_ns
 from genomz.transport import unpack_sample
 
-__all__ = ["Session", "read_session"]
+__all__ = ["Session", "read_session", "session_of", "Recorded"]
 
 TOPICS = ("twin/port/truth", "supervisor/port/telemetry", "supervisor/port/mission_state")
+
+
+class Recorded(Protocol):
+    """A recording's samples by key, without its file (:class:`genomz.record.merge.TapSamples`)."""
+
+    def of(self, keys: Iterable[str]) -> dict[str, list[tuple[int, bytes]]]: ...
 
 
 @dataclass
@@ -48,18 +55,31 @@ class Session:
 
 def read_session(path: str | os.PathLike[str], ns: str | None = None) -> Session:
     """The truth, telemetry and mission states of a recording (namespace: the recorded one)."""
-    ns = ns or recorded_ns(path)
-    topics = {f"{ns}/{t}": t for t in TOPICS}
-    rows: dict[str, list] = {t: [] for t in TOPICS}
-    log_s: list[float] = []
+    keys = _keys(ns or recorded_ns(path))
+    rows: dict[str, list[tuple[int, bytes]]] = {k: [] for k in keys}
     for m in RecordingReader(path).messages():
-        topic = topics.get(m.topic)
-        if topic is None:
-            continue
-        rows[topic].append(unpack_sample(m.message.data)[2])
-        if topic == "supervisor/port/mission_state":
-            log_s.append(m.message.log_time * 1e-9)
-    s = Session(states=rows["supervisor/port/mission_state"], state_log_s=log_s)
+        samples = rows.get(m.topic)
+        if samples is not None:
+            samples.append((m.message.log_time, m.message.data))
+    return _session({keys[k]: samples for k, samples in rows.items()})
+
+
+def session_of(recorded: Recorded, ns: str) -> Session:
+    """:func:`read_session` of the recording ``recorded`` stands for (the launcher's taps,
+    before or while they merge: :class:`genomz.record.merge.TapSamples`), namespace ``ns``."""
+    keys = _keys(ns)
+    return _session({keys[k]: samples for k, samples in recorded.of(list(keys)).items()})
+
+
+def _keys(ns: str) -> dict[str, str]:
+    return {f"{ns}/{t}": t for t in TOPICS}
+
+
+def _session(recorded: dict[str, list[tuple[int, bytes]]]) -> Session:
+    """The session from each topic's samples ``(log_ns, data)``, in the recording's order."""
+    rows = {t: [unpack_sample(data)[2] for _, data in recorded[t]] for t in TOPICS}
+    s = Session(states=rows["supervisor/port/mission_state"],
+                state_log_s=[log_ns * 1e-9 for log_ns, _ in recorded["supervisor/port/mission_state"]])
     truth = rows["twin/port/truth"]
     if truth:
         s.truth_t = np.array([v["stamp_s"] for v in truth])
