@@ -35,8 +35,8 @@ from genomz.deploy.recording import Recording
 from genomz.deploy.run_folder import why_unusable
 from genomz.deploy.spawn import LaunchError, Processes, Supervisor, child_set_up
 from genomz.deploy.specs import Deployment
-from genomz.deploy.summary import (print_outcome, print_table, process_outcomes, run_report, write_status,
-                                   write_summary)
+from genomz.deploy.summary import (import_report_early, print_outcome, print_table, process_outcomes,
+                                   report_takes_recorded, run_report, write_status, write_summary)
 from genomz.record.stop_notice import disk_error_text
 from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
@@ -131,6 +131,7 @@ class Launcher:
             self.recording.start(client_env(self.d, self.router_port), child_set_up(self.cpus.of("recorder")),
                                  self.alive_timeout_s)
             assert self.client is not None
+            import_report_early(self.d)  # while the processes start, which the launcher mostly waits for
             self.processes.start(self.client, self.router_port, self.recording.tap_plan)
             print_table(self._say, self.d, self.run_dir, self.running, self.cpus, self.cpu_latency)
             self._start_foxglove()
@@ -308,15 +309,26 @@ class Launcher:
             self.router.close()
 
     def _after_mission(self) -> None:
-        """The report on this core while the taps merge in a child process on the other (the
-        report reads the samples from the taps, not from the merged file), then the merge's
-        end; how long each took, and all of it against the mission's wall time. A Ctrl-C ends
-        the report, never the merge (the taps stay until the file is whole)."""
+        """The report on this core while the taps merge in a child process on the other (a
+        report that takes ``recorded`` reads the samples from the taps; one that does not, once
+        the merge is done), then the merge's end; how long each took, and all of it against the
+        mission's wall time. A Ctrl-C ends the report, never the merge (the taps stay until the
+        file is whole)."""
+        alongside = self._ran and report_takes_recorded(self.d)
+        if not alongside:
+            self._finish_merge()
         if self._ran:  # else the launch failed before anything ran: a report would describe nothing
             report_s = run_report(self._say, self.d, self.run_dir, self.mission_outcome, self.live,
-                                  self.recording.recorded(), self.recording.merge_progress)
+                                  self.recording.recorded() if alongside else None, self.recording.merge_progress,
+                                  [Path(self.d.record.path).name] if self.d.record else [])
             if report_s is not None:
                 self.timings_s["report"] = report_s
+        self._finish_merge()
+        if {"merge", "report"} & set(self.timings_s) and "stop" in self.timings_s:
+            self._say_after_mission(time.monotonic() - self._post_started, alongside)
+
+    def _finish_merge(self) -> None:
+        """The merge's end, which a Ctrl-C does not cut short."""
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             self.recording.finish_merge(self.live)
@@ -324,20 +336,20 @@ class Launcher:
             signal.signal(signal.SIGINT, previous)
         if self.recording.merge_s is not None:
             self.timings_s["merge"] = self.recording.merge_s
-        if {"merge", "report"} & set(self.timings_s) and "stop" in self.timings_s:
-            self._say_after_mission(time.monotonic() - self._post_started)
 
-    def _say_after_mission(self, post_s: float) -> None:
+    def _say_after_mission(self, post_s: float, side_by_side: bool) -> None:
         """``after the mission: 5.1 s = 6.7 % of its 76.3 s (stop 0.5 s; merge 4.4 s and report 3.9 s
-        side by side)``; kept in :attr:`timings_s` as ``after_mission``."""
+        side by side)`` (or ``merge 4.4 s, then report 5.2 s``); kept in :attr:`timings_s` as
+        ``after_mission``."""
         t = self.timings_s
         after_s = t["stop"] + post_s
         t["after_mission"] = after_s
         mission_s = t.get("mission", t.get("running", 0.0))
         share = f" = {100 * after_s / mission_s:.1f} % of its {mission_s:.1f} s" if mission_s > 0 else ""
-        steps = " and ".join(f"{name} {t[name]:.1f} s" for name in ("merge", "report") if name in t)
-        self._say(f"after the mission: {after_s:.1f} s{share} (stop {t['stop']:.1f} s; {steps}"
-                  f"{' side by side' if ' and ' in steps else ''})")
+        steps = [f"{name} {t[name]:.1f} s" for name in ("merge", "report") if name in t]
+        both = " and ".join(steps) + " side by side" if side_by_side else ", then ".join(steps)
+        self._say(f"after the mission: {after_s:.1f} s{share} (stop {t['stop']:.1f} s; "
+                  f"{both if len(steps) == 2 else steps[0]})")
 
     def _write_summary(self, code: int) -> None:
         write_summary(self._say, self.d, self.run_dir, code, self.mission_outcome, self.running,

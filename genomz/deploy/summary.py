@@ -8,8 +8,9 @@ import inspect
 import io
 import json
 import signal
+import threading
 from pathlib import Path
-from typing import Callable, TextIO
+from typing import Callable, Collection, TextIO
 
 from genomz.deploy.cpu import CpuPlacement
 from genomz.deploy.phase import Phase
@@ -19,7 +20,8 @@ from genomz.record.stop_notice import disk_error_text
 from genomz.runtime.scheduling import CpuLatencyRequest
 from genomz.table import table
 
-__all__ = ["print_table", "print_outcome", "process_outcomes", "write_status", "write_summary", "run_report"]
+__all__ = ["print_table", "print_outcome", "process_outcomes", "write_status", "write_summary", "run_report",
+           "import_report_early", "report_takes_recorded"]
 
 
 def print_table(say: Callable[[str], None], d: Deployment, run_dir: Path, running: dict[str, Running],
@@ -118,14 +120,41 @@ def write_summary(say: Callable[[str], None], d: Deployment, run_dir: Path, code
         say(f"{path} not written: {disk_error_text(e)}")
 
 
+def import_report_early(d: Deployment) -> None:
+    """The report's module imported in a thread while the processes start, not after the
+    mission (the blackboard's, matplotlib and all: 1.1 s of CPU). One that fails to import
+    fails again, and is said, when the report runs."""
+    if d.report:
+        threading.Thread(target=_import_quietly, args=(d.report,), name="report-import", daemon=True).start()
+
+
+def _import_quietly(module: str) -> None:
+    import importlib
+
+    with contextlib.suppress(Exception):
+        importlib.import_module(module)
+
+
+def report_takes_recorded(d: Deployment) -> bool:
+    """Whether the deployment's report function takes ``recorded`` (the run's samples from its
+    taps, while they merge); a report that does not reads the recording once merged."""
+    import importlib
+
+    try:
+        return _takes(importlib.import_module(d.report).report, "recorded") if d.report else False
+    except Exception:  # said when the report runs
+        return False
+
+
 def run_report(say: Callable[[str], None], d: Deployment, run_dir: Path, mission: dict | None,
                live: TextIO | None = None, recorded: object | None = None,
-               alongside: Callable[[], str] | None = None) -> float | None:
+               alongside: Callable[[], str] | None = None, not_its: Collection[str] = ()) -> float | None:
     """The deployment's own post-processing (pictures, figures), once everything stopped: its
     progress redrawn on ``live`` (a terminal) while it runs, with what goes on ``alongside`` (the
-    merge), then how long it took and what it wrote, then what it printed. A report whose
-    ``report`` takes a ``recorded`` argument is given ``recorded`` (the run's samples, read from
-    its taps: docs/deployment.md); one that raises, or a Ctrl-C, ends it there, said in a line.
+    merge), then how long it took and what it wrote (not the files ``not_its``, nor hidden
+    ones: the merge's), then what it printed. ``recorded`` (the run's samples, read from its
+    taps: docs/deployment.md) is given to a report that takes it (:func:`report_takes_recorded`);
+    one that raises, or a Ctrl-C, ends the report there, said in a line.
     Returns how long it took (None: no report)."""
     if not d.report:
         return None
@@ -134,7 +163,8 @@ def run_report(say: Callable[[str], None], d: Deployment, run_dir: Path, mission
     before = _files(run_dir)
 
     def written() -> list[str]:
-        return [name for name, stamp in _files(run_dir).items() if before.get(name) != stamp]
+        return [name for name, stamp in _files(run_dir).items()
+                if before.get(name) != stamp and name not in not_its and not name.startswith(".")]
 
     def so_far() -> str:
         new = written()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -123,6 +124,28 @@ def test_the_nominal_mission_writes_its_message_within_its_goals(nominal_mission
         assert re.search(rf"^  {process} +\d+ +0 +none \(policy never\)$", said, re.M), said[-3000:]
     assert re.search(r"^exit 0 \(done\) after [0-9.]+ s \(start [0-9.]+ s, mission [0-9.]+ s, stop [0-9.]+ s, "
                      r"merge [0-9.]+ s, report [0-9.]+ s\); results in ", said.splitlines()[-1])
+
+
+def test_the_launcher_s_report_from_the_taps_equals_a_redraw_from_session_mcap(nominal_mission, tmp_path):
+    """The launcher reports from the taps while they merge; ``python -m ... report RUN_DIR`` reads
+    ``session.mcap``: the same summary, field for field, and the same pictures, pixel for pixel."""
+    from PIL import Image
+
+    run_dir = nominal_mission.run_dir
+    assert re.search(r"^report in [0-9.]+ s: wrote mission\.png, summary\.json, written\.png$", nominal_mission.output,
+                     re.M), nominal_mission.output[-3000:]
+    assert re.search(r"^after the mission: [0-9.]+ s = [0-9.]+ % of its [0-9.]+ s \(stop [0-9.]+ s; merge [0-9.]+ s "
+                     r"and report [0-9.]+ s side by side\)$", nominal_mission.output, re.M), nominal_mission.output[-3000:]
+    again = tmp_path / "again"
+    again.mkdir()
+    for name in ("deployment.toml", "launch.json", "session.mcap"):
+        shutil.copy(run_dir / name, again / name)
+    done = subprocess.run([sys.executable, "-m", "codels.supervisor.mission.report", str(again)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((again / "summary.json").read_text()) == json.loads((run_dir / "summary.json").read_text())
+    for picture in ("mission.png", "written.png"):
+        assert np.array_equal(np.asarray(Image.open(again / picture)), np.asarray(Image.open(run_dir / picture))), picture
 
 
 def test_a_board_30_cm_farther_than_believed_stops_with_no_contact_in_the_window(tmp_path):

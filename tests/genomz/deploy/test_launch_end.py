@@ -4,7 +4,9 @@ the mission's reply in words, the outcome as a table, ``launch --json`` and ``ch
 import dataclasses
 import io
 import json
+import os
 import re
+import signal
 import socket
 import subprocess
 import sys
@@ -14,11 +16,13 @@ from genomz.deploy.mission import outcome_text
 from genomz.deploy.model import load
 from genomz.deploy.phase import ERASE_LINE, Phase
 from genomz.deploy.summary import run_report
+from genomz.procs import stop_processes
 from genomz.record.merge import PROGRESS_EVERY, merge_taps
+from genomz.record.reader import RecordingReader
 from genomz.record.tap import Tap
 from genomz.transport import pack_sample
 from tests.genomz.deploy.test_launch import TWO_PROCESSES, launch, summary, write
-from tests.support import ROOT, unique_ns
+from tests.support import ROOT, unique_ns, wait_for
 
 DEMO = ROOT / "deploy" / "demo.toml"
 
@@ -162,3 +166,127 @@ def test_check_json_prints_the_validated_model():
     assert set(model["components"]) == {"twin", "locomotion", "arm", "force", "supervisor"}
     assert model["mission"]["call"] == "supervisor.GoAndWrite" and model["record"]["mode"] == "taps"
     assert model["foxglove"]["port"] == 8765 and model["foxglove"]["host"] == "127.0.0.1"
+
+
+RECORDED_REPORT = """
+import json, pathlib, time
+def report(run_dir, deployment, outcome, recorded=None):
+    key = deployment.namespace + "/demo/port/Mobile"
+    got = recorded.of([key])[key] if recorded is not None else None
+    (run_dir / "figures.json").write_text(json.dumps(None if got is None else [[t, d.hex()] for t, d in got]))
+    if (run_dir.parent / "stay").exists():
+        (run_dir.parent / "reporting").write_text("")
+        time.sleep(60)
+    print("  the report table")
+"""
+
+
+THREE_ARGUMENT_REPORT = """
+import json
+from genomz.record.reader import RecordingReader
+def report(run_dir, deployment, outcome):
+    key = deployment.namespace + "/demo/port/Mobile"
+    got = [[m.message.log_time, bytes(m.message.data).hex()] for m in RecordingReader(run_dir / "s.mcap").messages()
+           if m.topic == key]
+    (run_dir / "figures.json").write_text(json.dumps(got))
+    print("  the report table")
+"""
+
+
+def launch_with_report(tmp_path, name: str, source: str = RECORDED_REPORT) -> tuple[list[str], subprocess.Popen]:
+    """A recorded two-process deployment whose report (``source``: by default one that takes
+    ``recorded``), its launcher in a process group of its own (a terminal's Ctrl-C reaches the
+    whole group)."""
+    (tmp_path / "recorded_report.py").write_text(source)
+    text = (TWO_PROCESSES.format(ns=unique_ns(name)) + '[record]\npath = "s.mcap"\n'
+            + '[report]\nmodule = "recorded_report"\n')
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    command = [sys.executable, "-m", "genomz.cli", "launch", str(write(tmp_path, "d.toml", text)),
+               "--run-dir", str(tmp_path / "run")]
+    return command, subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, start_new_session=True)
+
+
+def mcap_samples(path, key: str) -> list[list]:
+    return [[m.message.log_time, bytes(m.message.data).hex()] for m in RecordingReader(path).messages()
+            if m.topic == key]
+
+
+def test_the_report_reads_the_taps_while_they_merge_and_the_time_after_the_mission_is_said(tmp_path):
+    _, proc = launch_with_report(tmp_path, "launch_post")
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        stop_launch_group(proc)
+    assert proc.returncode == 0, out
+    run = tmp_path / "run"
+    ns = summary(run)["namespace"]
+    given = json.loads((run / "figures.json").read_text())
+    assert given is not None and len(given) > 10  # the report was given the samples, as the merged file holds them
+    assert given == mcap_samples(run / "s.mcap", f"{ns}/demo/port/Mobile")
+    lines = out.splitlines()
+    report = next(i for i, x in enumerate(lines) if x.startswith("report in "))
+    assert re.fullmatch(r"report in \d+\.\d s: wrote figures\.json", lines[report])  # not the merge's file
+    assert lines[report + 1] == "  the report table"
+    assert re.fullmatch(r"merged 3 taps in \d+\.\d s: recorded \d+ messages on \d+ channels into .*s\.mcap",
+                        lines[report + 2])
+    assert re.fullmatch(r"after the mission: \d+\.\d s = \d+\.\d % of its \d+\.\d s \(stop \d+\.\d s; "
+                        r"merge \d+\.\d s and report \d+\.\d s side by side\)", lines[report + 3]), out
+    assert not list(run.glob("*.tap")) and not list(run.glob(".*.part"))
+
+
+def test_a_report_without_recorded_runs_once_the_merge_is_done_and_reads_the_whole_file(tmp_path):
+    _, proc = launch_with_report(tmp_path, "launch_post_three", THREE_ARGUMENT_REPORT)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        stop_launch_group(proc)
+    assert proc.returncode == 0, out
+    run = tmp_path / "run"
+    read = json.loads((run / "figures.json").read_text())
+    assert len(read) > 10 and read == mcap_samples(run / "s.mcap", f"{summary(run)['namespace']}/demo/port/Mobile")
+    assert out.index("merged 3 taps in ") < out.index("report in ")
+    assert re.search(r"^after the mission: \d+\.\d s = \d+\.\d % of its \d+\.\d s \(stop \d+\.\d s; "
+                     r"merge \d+\.\d s, then report \d+\.\d s\)$", out, re.M), out
+
+
+def test_ctrl_c_during_the_report_ends_it_the_merge_finishes_and_the_outcome_is_said(tmp_path):
+    (tmp_path / "stay").write_text("")  # the report waits, to be interrupted
+    _, proc = launch_with_report(tmp_path, "launch_post_int")
+    try:
+        assert wait_for((tmp_path / "reporting").exists, 120), "the report never started"
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the launcher and the merging child
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        stop_launch_group(proc)
+    run = tmp_path / "run"
+    assert proc.returncode == 0, out  # the mission's outcome, which the report does not hide
+    assert "Traceback" not in out
+    assert re.search(r"^report recorded_report failed after \d+\.\d s: interrupted \(Ctrl-C\)$", out, re.M), out
+    assert re.search(r"^merged 3 taps in \d+\.\d s: recorded \d+ messages", out, re.M), out
+    assert "  process  pids" in out and "exit 0 (done)" in out
+    ns = summary(run)["namespace"]
+    assert len(mcap_samples(run / "s.mcap", f"{ns}/demo/port/Mobile")) > 10  # whole, readable
+    assert not list(run.glob("*.tap"))  # merged, then removed
+
+
+def stop_launch_group(proc: subprocess.Popen) -> None:
+    """If a test gave up on it: its group stopped (SIGINT, then SIGKILL), by its pid."""
+    if proc.poll() is None:
+        stop_processes([proc], [(signal.SIGINT, 30.0), (signal.SIGKILL, 0.0)])
+    if proc.stdout is not None:
+        proc.stdout.close()
+
+
+def test_the_report_s_progress_line_says_what_goes_on_alongside_and_an_old_report_still_runs(tmp_path, monkeypatch):
+    (tmp_path / "three_argument_report.py").write_text(
+        "import time\n"
+        "def report(run_dir, deployment, outcome):\n"  # no ``recorded``: it is not given one
+        "    time.sleep(1.2)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    said: list[str] = []
+    screen = Terminal()
+    d = dataclasses.replace(load(DEMO), report="three_argument_report")
+    run_report(said.append, d, tmp_path, None, live=screen, recorded=object(), alongside=lambda: "merging 6 taps 40 %")
+    assert re.fullmatch(r"report in \d\.\d s: wrote nothing", said[0]), said
+    assert ERASE_LINE + "report: three_argument_report … merging 6 taps 40 % 1 s" in screen.getvalue()
