@@ -21,6 +21,7 @@ Prints one table; its last line is one JSON object with every figure.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import os
@@ -52,9 +53,10 @@ def launch(tree: Path, run_dir: Path, label: str) -> dict:
     t = result["timings_s"]
     after_s = t.get("after_mission", t.get("stop", 0.0) + t.get("merge", 0.0) + t.get("report", 0.0))
     return {"tree": label, "exit": result["exit_code"], "summary_hash": summary_hash(run_dir / "summary.json"),
-            "mission_s": t.get("mission"), "stop_s": t.get("stop"),
+            "start_s": t.get("start"), "mission_s": t.get("mission"), "stop_s": t.get("stop"),
             "merge_s": t.get("merge"), "report_s": t.get("report"), "after_s": after_s,
-            "after_over_mission": after_s / t["mission"] if t.get("mission") else None}
+            "after_over_mission": after_s / t["mission"] if t.get("mission") else None,
+            "after_cpu_s": result.get("after_mission_cpu_s")}
 
 
 def summary_hash(path: Path) -> str | None:
@@ -116,8 +118,9 @@ def run_post_phase(mode: str, run_dir: Path) -> None:
     from genomz.deploy import load
     from genomz.record.merge import merge_taps
 
-    d = load(run_dir / "deployment.toml")
-    outcome = json.loads((run_dir / "launch.json").read_text())["mission"]
+    launched = json.loads((run_dir / "launch.json").read_text())
+    d = dataclasses.replace(load(run_dir / "deployment.toml"), namespace=launched["namespace"])  # its --set
+    outcome = launched["mission"]
     taps = sorted(run_dir.glob("*.tap"))
     report = importlib.import_module(d.report).report
     started, cpu = time.monotonic(), _cpu_s()
@@ -183,18 +186,18 @@ def main() -> None:
     shutil.rmtree(folder, ignore_errors=True)
 
     print("after the mission (s; last column: stop + merge + report, as the user waits, over the mission)")
-    print(f"{'launch':<8}{'exit':>5}{'summary':>12}{'mission':>9}{'stop':>7}{'merge':>7}{'report':>8}{'after':>7}{'after/mission':>15}")
+    print(f"{'launch':<8}{'exit':>5}{'summary':>12}{'mission':>9}{'stop':>7}{'merge':>7}{'report':>8}{'after':>7}{'after/mission':>15}{'after CPU':>11}")
     for r in launches:
         print(f"{r['tree']:<8}{r['exit']:>5}{r['summary_hash'] or '-':>12}{_cell(r['mission_s']):>9}{_cell(r['stop_s']):>7}{_cell(r['merge_s']):>7}"
-              f"{_cell(r['report_s']):>8}{_cell(r['after_s']):>7}{_cell(r['after_over_mission'], True):>15}")
+              f"{_cell(r['report_s']):>8}{_cell(r['after_s']):>7}{_cell(r['after_over_mission'], True):>15}{_cell(r['after_cpu_s']):>11}")
     medians = {}
     for label, _ in trees:
         rows = [r for r in launches if r["tree"] == label]
         medians[label] = {k: _median(rows, k) for k in ("mission_s", "stop_s", "merge_s", "report_s", "after_s",
-                                                          "after_over_mission")}
+                                                          "after_over_mission", "after_cpu_s")}
         m = medians[label]
         print(f"{'median ' + label:<25}{_cell(m['mission_s']):>9}{_cell(m['stop_s']):>7}{_cell(m['merge_s']):>7}"
-              f"{_cell(m['report_s']):>8}{_cell(m['after_s']):>7}{_cell(m['after_over_mission'], True):>15}")
+              f"{_cell(m['report_s']):>8}{_cell(m['after_s']):>7}{_cell(m['after_over_mission'], True):>15}{_cell(m['after_cpu_s']):>11}")
     post = {mode: {"wall_s": _median(rows, "wall_s"), "cpu_s": _median(rows, "cpu_s")} for mode, rows in posts.items()}
     ratio = {k: post["concurrent"][k] / post["sequential"][k] for k in ("wall_s", "cpu_s")}
     print(f"post phase alone, medians of {repeats} (taps of new0): merge in a child + report from the taps "

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import signal
 import sys
 import threading
@@ -68,7 +69,10 @@ class Launcher:
         self.timings_s: dict[str, float] = {}
         """How long each phase took: start, mission (or running), stop, merge, report (side by
         side), after_mission (stop to the end of both), all."""
-        self._post_started = 0.0
+        self._post_started = self._post_cpu_s = 0.0
+        self.after_mission_cpu_s: float | None = None
+        """The CPU the launcher and its merging child burnt once everything stopped, until the
+        end of the merge and the report (s)."""
         self.failure: str | None = None
         self.alive_timeout_s = alive_timeout_s
         stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -187,6 +191,7 @@ class Launcher:
             "exit_code": code, "outcome": EXIT_MEANINGS.get(code), "error": self.failure,
             "mission": self.mission_outcome,
             "timings_s": {name: round(s, 3) for name, s in self.timings_s.items()},
+            "after_mission_cpu_s": None if self.after_mission_cpu_s is None else round(self.after_mission_cpu_s, 3),
             "processes": process_outcomes(self.running),
             "recording": None if stats is None else {
                 "path": str(self.run_dir / self.d.record.path) if self.d.record else None,
@@ -301,7 +306,7 @@ class Launcher:
             self.foxglove.stop()  # last: it showed the deployment to its end
         if self._ran:
             self.timings_s["stop"] = time.monotonic() - stopping
-        self._post_started = time.monotonic()
+        self._post_started, self._post_cpu_s = time.monotonic(), _cpu_with_children_s()
         self.recording.start_merge(list(self.running), child_set_up(self.cpus.of("merge")))
         if self.client is not None:
             self.client.close()
@@ -325,6 +330,7 @@ class Launcher:
                 self.timings_s["report"] = report_s
         self._finish_merge()
         if {"merge", "report"} & set(self.timings_s) and "stop" in self.timings_s:
+            self.after_mission_cpu_s = _cpu_with_children_s() - self._post_cpu_s
             self._say_after_mission(time.monotonic() - self._post_started, alongside)
 
     def _finish_merge(self) -> None:
@@ -339,8 +345,8 @@ class Launcher:
 
     def _say_after_mission(self, post_s: float, side_by_side: bool) -> None:
         """``after the mission: 5.1 s = 6.7 % of its 76.3 s (stop 0.5 s; merge 4.4 s and report 3.9 s
-        side by side)`` (or ``merge 4.4 s, then report 5.2 s``); kept in :attr:`timings_s` as
-        ``after_mission``."""
+        side by side), 8.7 s of CPU`` (or ``merge 4.4 s, then report 5.2 s``); kept in
+        :attr:`timings_s` as ``after_mission``."""
         t = self.timings_s
         after_s = t["stop"] + post_s
         t["after_mission"] = after_s
@@ -349,9 +355,15 @@ class Launcher:
         steps = [f"{name} {t[name]:.1f} s" for name in ("merge", "report") if name in t]
         both = " and ".join(steps) + " side by side" if side_by_side else ", then ".join(steps)
         self._say(f"after the mission: {after_s:.1f} s{share} (stop {t['stop']:.1f} s; "
-                  f"{both if len(steps) == 2 else steps[0]})")
+                  f"{both if len(steps) == 2 else steps[0]}), {self.after_mission_cpu_s:.1f} s of CPU")
 
     def _write_summary(self, code: int) -> None:
         write_summary(self._say, self.d, self.run_dir, code, self.mission_outcome, self.running,
                       self.master.tick if self.master else None, self.cpu_account.while_running(),
                       self.cpus, self.cpu_latency, self.foxglove.outcome() if self.foxglove else None)
+
+
+def _cpu_with_children_s() -> float:
+    """The CPU this process and its reaped children have burnt (s)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime

@@ -135,7 +135,7 @@ def test_the_launcher_s_report_from_the_taps_equals_a_redraw_from_session_mcap(n
     assert re.search(r"^report in [0-9.]+ s: wrote mission\.png, summary\.json, written\.png$", nominal_mission.output,
                      re.M), nominal_mission.output[-3000:]
     assert re.search(r"^after the mission: [0-9.]+ s = [0-9.]+ % of its [0-9.]+ s \(stop [0-9.]+ s; merge [0-9.]+ s "
-                     r"and report [0-9.]+ s side by side\)$", nominal_mission.output, re.M), nominal_mission.output[-3000:]
+                     r"and report [0-9.]+ s side by side\), [0-9.]+ s of CPU$", nominal_mission.output, re.M), nominal_mission.output[-3000:]
     again = tmp_path / "again"
     again.mkdir()
     for name in ("deployment.toml", "launch.json", "session.mcap"):

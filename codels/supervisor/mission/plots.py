@@ -40,8 +40,8 @@ the free moves."""
 GAP_PERIODS = 4
 """A series is broken (no line drawn) where consecutive samples are this many periods apart."""
 PNG = {"compress_level": 1}
-"""The pictures' PNG encoding: zlib's fastest level, the same pixels as the default (6) in a
-third of the time, for files about 10 % larger."""
+"""The pictures' PNG encoding: zlib's fastest level, the same pixels as the default (6); on the
+nominal mission, savefig of mission.png 2.05 -> 1.36 s of CPU, its file 11 % larger."""
 LABEL_X = -0.075
 """Where the left column's y labels stand (axes fraction): aligned, whatever the tick widths."""
 

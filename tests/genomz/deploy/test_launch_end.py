@@ -231,7 +231,7 @@ def test_the_report_reads_the_taps_while_they_merge_and_the_time_after_the_missi
     assert re.fullmatch(r"merged 3 taps in \d+\.\d s: recorded \d+ messages on \d+ channels into .*s\.mcap",
                         lines[report + 2])
     assert re.fullmatch(r"after the mission: \d+\.\d s = \d+\.\d % of its \d+\.\d s \(stop \d+\.\d s; "
-                        r"merge \d+\.\d s and report \d+\.\d s side by side\)", lines[report + 3]), out
+                        r"merge \d+\.\d s and report \d+\.\d s side by side\), \d+\.\d s of CPU", lines[report + 3]), out
     assert not list(run.glob("*.tap")) and not list(run.glob(".*.part"))
 
 
@@ -247,7 +247,7 @@ def test_a_report_without_recorded_runs_once_the_merge_is_done_and_reads_the_who
     assert len(read) > 10 and read == mcap_samples(run / "s.mcap", f"{summary(run)['namespace']}/demo/port/Mobile")
     assert out.index("merged 3 taps in ") < out.index("report in ")
     assert re.search(r"^after the mission: \d+\.\d s = \d+\.\d % of its \d+\.\d s \(stop \d+\.\d s; "
-                     r"merge \d+\.\d s, then report \d+\.\d s\)$", out, re.M), out
+                     r"merge \d+\.\d s, then report \d+\.\d s\), \d+\.\d s of CPU$", out, re.M), out
 
 
 def test_ctrl_c_during_the_report_ends_it_the_merge_finishes_and_the_outcome_is_said(tmp_path):
