@@ -49,6 +49,8 @@ __all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LA
 EXIT_LAUNCH_FAILED = 3
 EXIT_INTERRUPTED = 130
 ALIVE_TIMEOUT_S = 30.0
+PHASES = ("start", "mission", "running", "stop", "merge", "report")
+"""The phases the run's last line times, in this order (the merge and the report side by side)."""
 EXIT_MEANINGS = {EXIT_OK: "done", EXIT_MISSION_FAILED: "the mission failed", EXIT_LAUNCH_FAILED: "the launch failed",
                  EXIT_INTERRUPTED: "interrupted"}
 
@@ -177,8 +179,7 @@ class Launcher:
 
     def _ending(self, code: int) -> str:
         """The run's last line: its exit code, the time of each phase, the run folder."""
-        phases = ", ".join(f"{name} {s:.1f} s" for name, s in self.timings_s.items()
-                           if name not in ("all", "after_mission"))
+        phases = ", ".join(f"{name} {self.timings_s[name]:.1f} s" for name in PHASES if name in self.timings_s)
         meaning = EXIT_MEANINGS.get(code, "")
         return (f"exit {code}{f' ({meaning})' if meaning else ''} after {self.timings_s['all']:.1f} s "
                 f"({phases}); results in {self.run_dir}")
