@@ -205,7 +205,7 @@ def main() -> None:
           f"merge then report from session.mcap ({'baseline tree' if args.baseline else 'this tree'}) "
           f"{post['sequential']['wall_s']:.2f} s wall / {post['sequential']['cpu_s']:.2f} s CPU; "
           f"ratio {ratio['wall_s']:.2f} wall, {ratio['cpu_s']:.2f} CPU")
-    print(json.dumps({"launches": launches, "medians": medians, "post_phase": post, "post_phase_ratio": ratio,
+    print(json.dumps({"launches": launches, "medians": medians, "post_phase": post, "post_phase_runs": posts, "post_phase_ratio": ratio,
                       "post_phase_repeats": repeats, "baseline": str(args.baseline) if args.baseline else None}))
 
 
