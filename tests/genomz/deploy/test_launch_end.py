@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from genomz.deploy.mission import outcome_text
 from genomz.deploy.model import load
@@ -193,7 +194,7 @@ def report(run_dir, deployment, outcome):
 """
 
 
-def launch_with_report(tmp_path, name: str, source: str = RECORDED_REPORT) -> tuple[list[str], subprocess.Popen]:
+def launch_with_report(tmp_path, name: str, source: str = RECORDED_REPORT) -> subprocess.Popen:
     """A recorded two-process deployment whose report (``source``: by default one that takes
     ``recorded``), its launcher in a process group of its own (a terminal's Ctrl-C reaches the
     whole group)."""
@@ -203,8 +204,19 @@ def launch_with_report(tmp_path, name: str, source: str = RECORDED_REPORT) -> tu
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
     command = [sys.executable, "-m", "genomz.cli", "launch", str(write(tmp_path, "d.toml", text)),
                "--run-dir", str(tmp_path / "run")]
-    return command, subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, start_new_session=True)
+    return subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def run_with_report(tmp_path, name: str, source: str = RECORDED_REPORT) -> tuple[str, Path]:
+    """:func:`launch_with_report` to its end: what it said, and its run folder (the run done)."""
+    proc = launch_with_report(tmp_path, name, source)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        stop_launch_group(proc)
+    assert proc.returncode == 0, out
+    return out, tmp_path / "run"
 
 
 def mcap_samples(path, key: str) -> list[list]:
@@ -213,13 +225,7 @@ def mcap_samples(path, key: str) -> list[list]:
 
 
 def test_the_report_reads_the_taps_while_they_merge_and_the_time_after_the_mission_is_said(tmp_path):
-    _, proc = launch_with_report(tmp_path, "launch_post")
-    try:
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        stop_launch_group(proc)
-    assert proc.returncode == 0, out
-    run = tmp_path / "run"
+    out, run = run_with_report(tmp_path, "launch_post")
     ns = summary(run)["namespace"]
     given = json.loads((run / "figures.json").read_text())
     assert given is not None and len(given) > 10  # the report was given the samples, as the merged file holds them
@@ -236,13 +242,7 @@ def test_the_report_reads_the_taps_while_they_merge_and_the_time_after_the_missi
 
 
 def test_a_report_without_recorded_runs_once_the_merge_is_done_and_reads_the_whole_file(tmp_path):
-    _, proc = launch_with_report(tmp_path, "launch_post_three", THREE_ARGUMENT_REPORT)
-    try:
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        stop_launch_group(proc)
-    assert proc.returncode == 0, out
-    run = tmp_path / "run"
+    out, run = run_with_report(tmp_path, "launch_post_three", THREE_ARGUMENT_REPORT)
     read = json.loads((run / "figures.json").read_text())
     assert len(read) > 10 and read == mcap_samples(run / "s.mcap", f"{summary(run)['namespace']}/demo/port/Mobile")
     assert out.index("merged 3 taps in ") < out.index("report in ")
@@ -252,7 +252,7 @@ def test_a_report_without_recorded_runs_once_the_merge_is_done_and_reads_the_who
 
 def test_ctrl_c_during_the_report_ends_it_the_merge_finishes_and_the_outcome_is_said(tmp_path):
     (tmp_path / "stay").write_text("")  # the report waits, to be interrupted
-    _, proc = launch_with_report(tmp_path, "launch_post_int")
+    proc = launch_with_report(tmp_path, "launch_post_int")
     try:
         assert wait_for((tmp_path / "reporting").exists, 120), "the report never started"
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the launcher and the merging child
