@@ -320,6 +320,7 @@ class Launcher:
         the merge is done), then the merge's end; how long each took, and all of it against the
         mission's wall time. A Ctrl-C ends the report, never the merge (the taps stay until the
         file is whole)."""
+        os.sched_setaffinity(0, self.cpus.of("report"))  # off the core it shared with the clock master
         alongside = self._ran and report_takes_recorded(self.d)
         if not alongside:
             self._finish_merge()
