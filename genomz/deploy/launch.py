@@ -7,14 +7,16 @@ times. On Ctrl-C, SIGTERM or the mission's end: the clock master stops, every co
 ``kill``, stragglers get SIGTERM after a grace period and SIGKILL after another; children
 also die with the launcher (PR_SET_PDEATHSIG), so no process is ever left behind. With
 ``[foxglove] port``, a Foxglove server serves the namespace from the components' start to the
-end (stopped last). Once all is down: the taps merged and the report run, each timed (on a
-terminal, a line redrawn while it works), then how each process ended, in a table.
+end (stopped last). Once all is down: the taps merged in a child process while the report runs
+(from the taps), each timed (on a terminal, a line redrawn while they work), then how each
+process ended, in a table.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import signal
 import sys
 import threading
@@ -34,8 +36,8 @@ from genomz.deploy.recording import Recording
 from genomz.deploy.run_folder import why_unusable
 from genomz.deploy.spawn import LaunchError, Processes, Supervisor, child_set_up
 from genomz.deploy.specs import Deployment
-from genomz.deploy.summary import (print_outcome, print_table, process_outcomes, run_report, write_status,
-                                   write_summary)
+from genomz.deploy.summary import (import_report_early, print_outcome, print_table, process_outcomes,
+                                   report_takes_recorded, run_report, write_status, write_summary)
 from genomz.record.stop_notice import disk_error_text
 from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
@@ -47,6 +49,8 @@ __all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LA
 EXIT_LAUNCH_FAILED = 3
 EXIT_INTERRUPTED = 130
 ALIVE_TIMEOUT_S = 30.0
+PHASES = ("start", "mission", "running", "stop", "merge", "report")
+"""The phases the run's last line times, in this order (the merge and the report side by side)."""
 EXIT_MEANINGS = {EXIT_OK: "done", EXIT_MISSION_FAILED: "the mission failed", EXIT_LAUNCH_FAILED: "the launch failed",
                  EXIT_INTERRUPTED: "interrupted"}
 
@@ -65,7 +69,12 @@ class Launcher:
         self.live = self.out if self.out.isatty() else None
         """The terminal progress lines are redrawn on, if ``out`` is one."""
         self.timings_s: dict[str, float] = {}
-        """How long each phase took: start, mission (or running), stop, merge, report, all."""
+        """How long each phase took: start, mission (or running), stop, merge, report (side by
+        side), after_mission (stop to the end of both), all."""
+        self._post_started = self._post_cpu_s = 0.0
+        self.after_mission_cpu_s: float | None = None
+        """The CPU the launcher and its merging child burnt once everything stopped, until the
+        end of the merge and the report (s)."""
         self.failure: str | None = None
         self.alive_timeout_s = alive_timeout_s
         stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -128,6 +137,7 @@ class Launcher:
             self.recording.start(client_env(self.d, self.router_port), child_set_up(self.cpus.of("recorder")),
                                  self.alive_timeout_s)
             assert self.client is not None
+            import_report_early(self.d)  # while the processes start, which the launcher mostly waits for
             self.processes.start(self.client, self.router_port, self.recording.tap_plan)
             print_table(self._say, self.d, self.run_dir, self.running, self.cpus, self.cpu_latency)
             self._start_foxglove()
@@ -160,10 +170,7 @@ class Launcher:
                 if self.cpu_latency:
                     self.cpu_latency.close()
                 restore_signals()
-        if self._ran:  # else the launch failed before anything ran: a report would describe nothing
-            report_s = run_report(self._say, self.d, self.run_dir, self.mission_outcome, self.live)
-            if report_s is not None:
-                self.timings_s["report"] = report_s
+        self._after_mission()
         return code
 
     def _fail(self, text: str) -> None:
@@ -172,7 +179,7 @@ class Launcher:
 
     def _ending(self, code: int) -> str:
         """The run's last line: its exit code, the time of each phase, the run folder."""
-        phases = ", ".join(f"{name} {s:.1f} s" for name, s in self.timings_s.items() if name != "all")
+        phases = ", ".join(f"{name} {self.timings_s[name]:.1f} s" for name in PHASES if name in self.timings_s)
         meaning = EXIT_MEANINGS.get(code, "")
         return (f"exit {code}{f' ({meaning})' if meaning else ''} after {self.timings_s['all']:.1f} s "
                 f"({phases}); results in {self.run_dir}")
@@ -185,6 +192,7 @@ class Launcher:
             "exit_code": code, "outcome": EXIT_MEANINGS.get(code), "error": self.failure,
             "mission": self.mission_outcome,
             "timings_s": {name: round(s, 3) for name, s in self.timings_s.items()},
+            "after_mission_cpu_s": None if self.after_mission_cpu_s is None else round(self.after_mission_cpu_s, 3),
             "processes": process_outcomes(self.running),
             "recording": None if stats is None else {
                 "path": str(self.run_dir / self.d.record.path) if self.d.record else None,
@@ -299,15 +307,65 @@ class Launcher:
             self.foxglove.stop()  # last: it showed the deployment to its end
         if self._ran:
             self.timings_s["stop"] = time.monotonic() - stopping
-        self.recording.merge_taps(list(self.running), self.live)
-        if self.recording.merge_s is not None:
-            self.timings_s["merge"] = self.recording.merge_s
+        self._post_started, self._post_cpu_s = time.monotonic(), _cpu_with_children_s()
+        self.recording.start_merge(list(self.running), child_set_up(self.cpus.of("merge")))
         if self.client is not None:
             self.client.close()
         if self.router is not None:
             self.router.close()
 
+    def _after_mission(self) -> None:
+        """The report on this core while the taps merge in a child process on the other (a
+        report that takes ``recorded`` reads the samples from the taps; one that does not, once
+        the merge is done), then the merge's end; how long each took, and all of it against the
+        mission's wall time. A Ctrl-C ends the report, never the merge (the taps stay until the
+        file is whole)."""
+        os.sched_setaffinity(0, self.cpus.of("report"))  # off the core it shared with the clock master
+        alongside = self._ran and report_takes_recorded(self.d)
+        if not alongside:
+            self._finish_merge()
+        if self._ran:  # else the launch failed before anything ran: a report would describe nothing
+            report_s = run_report(self._say, self.d, self.run_dir, self.mission_outcome, self.live,
+                                  self.recording.recorded() if alongside else None, self.recording.merge_progress,
+                                  [Path(self.d.record.path).name] if self.d.record else [])
+            if report_s is not None:
+                self.timings_s["report"] = report_s
+        self._finish_merge()
+        if {"merge", "report"} & set(self.timings_s) and "stop" in self.timings_s:
+            self.after_mission_cpu_s = _cpu_with_children_s() - self._post_cpu_s
+            self._say_after_mission(time.monotonic() - self._post_started, alongside)
+
+    def _finish_merge(self) -> None:
+        """The merge's end, which a Ctrl-C does not cut short."""
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            self.recording.finish_merge(self.live)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        if self.recording.merge_s is not None:
+            self.timings_s["merge"] = self.recording.merge_s
+
+    def _say_after_mission(self, post_s: float, side_by_side: bool) -> None:
+        """``after the mission: 5.1 s = 6.7 % of its 76.3 s (stop 0.5 s; merge 4.4 s and report 3.9 s
+        side by side), 8.7 s of CPU`` (or ``merge 4.4 s, then report 5.2 s``); kept in
+        :attr:`timings_s` as ``after_mission``."""
+        t = self.timings_s
+        after_s = t["stop"] + post_s
+        t["after_mission"] = after_s
+        mission_s = t.get("mission", t.get("running", 0.0))
+        share = f" = {100 * after_s / mission_s:.1f} % of its {mission_s:.1f} s" if mission_s > 0 else ""
+        steps = [f"{name} {t[name]:.1f} s" for name in ("merge", "report") if name in t]
+        both = " and ".join(steps) + " side by side" if side_by_side else ", then ".join(steps)
+        self._say(f"after the mission: {after_s:.1f} s{share} (stop {t['stop']:.1f} s; "
+                  f"{both if len(steps) == 2 else steps[0]}), {self.after_mission_cpu_s:.1f} s of CPU")
+
     def _write_summary(self, code: int) -> None:
         write_summary(self._say, self.d, self.run_dir, code, self.mission_outcome, self.running,
                       self.master.tick if self.master else None, self.cpu_account.while_running(),
                       self.cpus, self.cpu_latency, self.foxglove.outcome() if self.foxglove else None)
+
+
+def _cpu_with_children_s() -> float:
+    """The CPU this process and its reaped children have burnt (s)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
