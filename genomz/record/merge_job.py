@@ -1,5 +1,5 @@
 """:func:`~genomz.record.merge.merge_taps` in a process of its own, so that the launcher's
-report runs on the other core meanwhile (docs/deployment.md, "After the mission").
+report runs on the other core meanwhile (docs/deployment.md, "After the run").
 
 The parent gives the job as one JSON object on the child's stdin; the child answers one JSON
 object a line on its stdout: ``{"written": n, "total": m}`` as it goes, then
