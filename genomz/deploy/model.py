@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 
 __all__ = [
     "Deployment", "ProcessSpec", "ComponentSpec", "ZenohSpec", "MissionSpec", "ProgressSpec", "RecordSpec", "FoxgloveSpec",
-    "Cores", "DeploymentError", "load", "apply_override", "in_namespace", "redact", "REDACTED", "RESTART_POLICIES",
+    "Cores", "DeploymentError", "load", "apply_override", "in_namespace", "with_namespace", "redact", "REDACTED", "RESTART_POLICIES",
 ]
 
 NAMESPACE = re.compile(r"[A-Za-z0-9_\-]+")
@@ -84,7 +85,26 @@ def in_namespace(d: Deployment, ns: str, given_by: str) -> Deployment:
     if not NAMESPACE.fullmatch(ns):
         raise DeploymentError(given_by, None, "", f"namespace {excerpt(ns)!r} refused: expected letters, "
                                                   f"digits, - and _ only")
-    return dataclasses.replace(d, namespace=ns, namespace_from=given_by)
+    return dataclasses.replace(d, namespace=ns, namespace_from=given_by, text=with_namespace(d.text, ns))
+
+
+_TOP_NAMESPACE = re.compile(r"^namespace[ \t]*=.*$", re.M)
+_FIRST_TABLE = re.compile(r"^[ \t]*\[", re.M)
+
+
+def with_namespace(text: str, ns: str) -> str:
+    """The file's ``text`` with ``namespace = "ns"`` at its top level (its own line replaced, or
+    one put first), so that what the run folder keeps (and what ``genomz merge`` of a killed run
+    reads) says where the run was; ``text`` itself if the result would not read back so."""
+    table = _FIRST_TABLE.search(text)
+    line = _TOP_NAMESPACE.search(text, 0, table.start() if table else len(text))
+    given = f'namespace = "{ns}"'
+    changed = text[:line.start()] + given + text[line.end():] if line else f"{given}\n{text}"
+    try:
+        ok = tomllib.loads(changed).get("namespace") == ns
+    except tomllib.TOMLDecodeError:
+        ok = False
+    return changed if ok else text
 
 
 def _validate(raw: dict, r: Reader, file: Path, text: str, load_timeout_s: float) -> Deployment:

@@ -4,10 +4,12 @@ import json
 import os
 import subprocess
 import sys
+import tomllib
 
 from mcap.reader import make_reader
 
 import genomz
+from genomz.deploy.model import with_namespace
 from tests.genomz.deploy.test_launch import FIXTURES, assert_all_gone, start_launch, stop_launch, summary
 from tests.support import ROOT, unique_ns, wait_for
 
@@ -46,6 +48,7 @@ def assert_runs_in(ns: str, file_ns: str, proc: subprocess.Popen, run_dir) -> st
         out = stop_launch(proc)
     s = summary(run_dir)
     assert s["namespace"] == ns
+    assert tomllib.loads((run_dir / "deployment.toml").read_text())["namespace"] == ns  # what genomz merge reads
     assert_all_gone(s)
     return out
 
@@ -120,3 +123,11 @@ def test_a_namespace_that_is_not_a_name_is_refused_in_one_line():
     out = genomz_cli("launch", str(DEMO), "--ns", "a/b")
     assert out.returncode == 2 and out.stdout == ""
     assert out.stderr.strip() == "genomz launch: --ns: namespace 'a/b' refused: expected letters, digits, - and _ only"
+
+
+def test_the_namespace_given_replaces_the_file_s_own_line_or_comes_first_and_nothing_else_changes():
+    text = 'namespace = "demo"  # the file\'s\n[mission]\nargs = { namespace = "keep" }\n'
+    given = tomllib.loads(with_namespace(text, "elsewhere"))
+    assert given == {**tomllib.loads(text), "namespace": "elsewhere"}
+    no_line = '[record]\npath = "s.mcap"\n'
+    assert tomllib.loads(with_namespace(no_line, "elsewhere")) == {"namespace": "elsewhere", "record": {"path": "s.mcap"}}
