@@ -315,8 +315,8 @@ def main(argv: Sequence[str] | None = None) -> None:
                          args.seed)
     emulator = BoardEmulator(args.port, faults=faults)
     host, port = emulator.address
-    print(f"board emulator listening on {host}:{port}", flush=True)
-    try:
+    try:  # the address inside: a Ctrl-C as soon as it is read must end the serving quietly too
+        print(f"board emulator listening on {host}:{port}", flush=True)
         emulator.serve_until_stopped()
     except KeyboardInterrupt:
         pass
