@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import heapq
 import math
+import signal
 import socket
 import threading
 import time
@@ -308,14 +309,19 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def _interrupt(*_: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    """Serve until interrupted; prints the address first, on one line, then flushes."""
+    """Serve until Ctrl-C or SIGTERM; prints the address first, on one line, then flushes."""
     args = _parse_args(argv)
     faults = FaultConfig(args.loss, args.corruption, args.duplication, args.delay_rate, args.delay,
                          args.seed)
     emulator = BoardEmulator(args.port, faults=faults)
     host, port = emulator.address
-    try:  # the address inside: a Ctrl-C as soon as it is read must end the serving quietly too
+    signal.signal(signal.SIGTERM, _interrupt)  # stopped as by Ctrl-C (which a background job may ignore)
+    try:  # the address inside: a stop as soon as it is read must end the serving quietly too
         print(f"board emulator listening on {host}:{port}", flush=True)
         emulator.serve_until_stopped()
     except KeyboardInterrupt:

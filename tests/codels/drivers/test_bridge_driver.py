@@ -251,7 +251,7 @@ def test_the_emulator_runs_as_a_standalone_process():
             driver.set_joint_speeds([0.5] * 6)
             assert driver.read_joint_angles().stamp_s > 0
     finally:
-        process.send_signal(signal.SIGINT)
+        process.send_signal(signal.SIGTERM)
         assert process.wait(timeout=10) == 0
         process.stdout.close()
 
