@@ -11,6 +11,7 @@ says something else, is a failed merge (the taps stay)::
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -49,13 +50,23 @@ class MergeJob:
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=preexec)
         job = {"taps": [str(t) for t in taps], "path": str(path), "ns": ns, "key_exprs": list(key_exprs),
                "metadata": {k: dict(v) for k, v in metadata.items()}, "command": command}
-        assert self._proc.stdin is not None
-        with self._proc.stdin:
-            self._proc.stdin.write(json.dumps(job).encode())
+        self._give(json.dumps(job).encode())
         self._listeners = [threading.Thread(target=self._listen, name="merge-job", daemon=True),
                            threading.Thread(target=self._read_stderr, name="merge-job-stderr", daemon=True)]
         for listener in self._listeners:
             listener.start()
+
+    def _give(self, job: bytes) -> None:
+        """The job on the child's stdin, then closed; a child already dead (a broken pipe) is
+        not an error here: :meth:`wait` says it failed."""
+        stdin = self._proc.stdin
+        assert stdin is not None
+        try:
+            stdin.write(job)
+            stdin.close()
+        except BrokenPipeError:
+            with contextlib.suppress(OSError):
+                stdin.close()  # the file is closed even when its last flush fails
 
     @property
     def pid(self) -> int:

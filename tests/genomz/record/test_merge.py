@@ -80,8 +80,10 @@ def test_a_merge_job_that_cannot_write_says_why_in_one_line_and_leaves_the_taps(
 
 
 def test_a_merge_job_killed_is_a_failed_merge_not_a_hang(tmp_path):
+    """Killed before it reads its job, which is more than a pipe holds: the write breaks."""
     taps = two_taps(tmp_path)
-    job = MergeJob(taps, tmp_path / "s.mcap", NS, [], {}, "", preexec=lambda: os.kill(os.getpid(), signal.SIGKILL))
+    big = {"genomz.deployment": {"path": "d.toml", "text": "x" * 2**20}}
+    job = MergeJob(taps, tmp_path / "s.mcap", NS, [], big, "", preexec=lambda: os.kill(os.getpid(), signal.SIGKILL))
     with pytest.raises(MergeFailed, match="the merging process failed: exit status -9"):
         job.wait()
     assert all(t.exists() for t in taps)
