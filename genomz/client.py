@@ -43,9 +43,9 @@ ALIVE_CHECK_S = 1.0
 WAIT_SLICE_S = 2.0
 """A wait is a series of held queries of this length, so a dead component is noticed."""
 MISSED_WAIT_ANSWERS = 3
-"""A wait gives up after this many held status queries in a row went unanswered: one answer
-late on a loaded machine (the component answers held queries from its housekeeping) is not
-the end of the activity."""
+"""A wait gives up after this many held status queries in a row went unanswered by a component
+still alive: one answer late on a loaded machine (the component answers held queries from its
+housekeeping) is not the end of the activity. A component gone ends the wait at once."""
 
 
 class RemoteError(Exception):
@@ -67,7 +67,12 @@ class BadInput(RemoteError):
 
 
 class NoAnswer(ConnectionError):
-    """Nothing answered: the component is not running, or access is denied."""
+    """Nothing answered: the component is not running, or access is denied. ``alive``: its
+    liveliness token was seen meanwhile (it runs, and was silent)."""
+
+    def __init__(self, message: str, alive: bool = False):
+        super().__init__(message)
+        self.alive = alive
 
 
 _SUBCLASSES = {"genomz::interrupted": Interrupted, "genomz::bad_input": BadInput}
@@ -137,7 +142,7 @@ class Client:
         for reply in self.session.get(interface_key(self.ns, name), timeout=timeout):
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())
-        raise NoAnswer(self._silent(name, "its interface query"))
+        raise self._silent(name, "its interface query")
 
     def component(self, name: str, timeout: float = 5.0) -> "ComponentProxy":
         """A proxy of ``name``, once it is alive (waits up to ``timeout`` seconds)."""
@@ -147,13 +152,13 @@ class Client:
     def _no_component(self, name: str) -> str:
         return f"no component {name!r} in namespace {self.ns!r} (not running, or access denied)"
 
-    def _silent(self, name: str, what: str) -> str:
+    def _silent(self, name: str, what: str) -> NoAnswer:
         """Why component ``name`` did not answer ``what``: gone, or alive and silent (a router's
         access control drops a denied query without a word)."""
         if is_alive(self.session, self.ns, name, ALIVE_CHECK_S):
-            return (f"component {name!r} in namespace {self.ns!r} is alive but did not answer {what} "
-                    f"(access denied?)")
-        return self._no_component(name)
+            return NoAnswer(f"component {name!r} in namespace {self.ns!r} is alive but did not answer {what} "
+                            f"(access denied?)", alive=True)
+        return NoAnswer(self._no_component(name))
 
     def _register(self, reader: "PortReader") -> None:
         self._readers.append(reader)
@@ -214,7 +219,7 @@ class ComponentProxy:
             ok = reply.ok  # one conversion: each read of it builds a new object
             if ok is not None:
                 return decode(ok.payload.to_bytes())
-        raise NoAnswer(self._client._silent(self.name, what))
+        raise self._client._silent(self.name, what)
 
     def request(self, rq_id: int) -> "Request":
         """A handle on an activity by id, for instance one started by another client."""
@@ -275,9 +280,9 @@ class Request:
                                    f"after {timeout} s")
             try:
                 reply = self._proxy._query(self._key(), None, remaining + 1.0, self._what(), f"wait={remaining:.3f}")
-            except NoAnswer:
+            except NoAnswer as e:
                 missed += 1
-                if missed >= MISSED_WAIT_ANSWERS:
+                if not e.alive or missed >= MISSED_WAIT_ANSWERS:
                     raise
                 continue
             missed = 0

@@ -27,17 +27,19 @@ session.close()
 
 
 @contextlib.contextmanager
-def script_process(script: str, ns: str) -> Iterator[None]:
-    """``script`` run in a process of its own with ``ns`` as its argument, once it says ready;
-    ended (its stdin closed) on the way out."""
-    proc = subprocess.Popen([sys.executable, "-c", script, ns], cwd=ROOT, stdin=subprocess.PIPE,
+def script_process(script: str, *args: str) -> Iterator[list[str]]:
+    """``script`` run in a process of its own with ``args``, once it says ready; ended (its
+    stdin closed) on the way out, what it printed after ``ready`` then in the list yielded."""
+    proc = subprocess.Popen([sys.executable, "-c", script, *args], cwd=ROOT, stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)
+    said: list[str] = []
     try:
         assert proc.stdout.readline().strip() == "ready"
-        yield
+        yield said
     finally:
         proc.stdin.close()
         proc.wait(10)
+        said += proc.stdout.read().split()
         proc.stdout.close()
 
 
@@ -113,31 +115,43 @@ def test_an_aborted_activity_ends_interrupted(demo):
         rq.wait(timeout=30)
 
 
-LATE_ANSWERER = """
+RESULT_ANSWERER = """
 import sys
 from genomz.transport import alive_key, open_session, result_key
 from genomz.types import encode
+ns, answer_from, with_token = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "token"
 session = open_session()
-token = session.liveliness().declare_token(alive_key(sys.argv[1], "late"))
+token = session.liveliness().declare_token(alive_key(ns, "late")) if with_token else None
 queries = []
 def on_query(query):
     queries.append(query)
-    if len(queries) == 1:
-        return  # held past the caller's deadline, as a housekeeping that comes late
+    if not answer_from or len(queries) < answer_from:
+        return  # held past the caller's deadline, as a housekeeping that comes late (or never)
     query.reply(query.key_expr, encode({"status": "done", "id": 1, "output": {"n": len(queries)}}))
     query.drop()
-queryable = session.declare_queryable(result_key(sys.argv[1], "late", 1), on_query)
+queryable = session.declare_queryable(result_key(ns, "late", 1), on_query)
 print("ready", flush=True)
 sys.stdin.read()
+print(len(queries), flush=True)
 queryable.undeclare()
-token.undeclare()
+if token:
+    token.undeclare()
 session.close()
 """
 
 
 def test_a_wait_whose_held_status_query_goes_unanswered_asks_again_and_gets_the_end():
     ns = unique_ns("client_late")
-    with script_process(LATE_ANSWERER, ns), genomz.connect(ns=ns) as client:
+    with script_process(RESULT_ANSWERER, ns, "2", "token"), genomz.connect(ns=ns) as client:
         client.wait_alive("late", timeout=15)
         proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
         assert proxy.request(1).wait(timeout=30) == {"n": 2}
+
+
+def test_a_wait_on_a_component_gone_ends_at_its_first_unanswered_query():
+    ns = unique_ns("client_gone")
+    with script_process(RESULT_ANSWERER, ns, "0", "none") as said, genomz.connect(ns=ns) as client:
+        proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
+        with pytest.raises(NoAnswer, match="no component 'late'"):
+            proxy.request(1).wait(timeout=30)
+    assert said == ["1"]
