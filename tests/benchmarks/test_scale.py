@@ -19,7 +19,7 @@ def test_tick_stamps_mark_ticks_counted_from_the_first_one_seen():
 
 
 def test_the_lockstep_profile_of_two_participants_covers_the_measured_ticks_and_each_report():
-    ticks = 40
+    ticks = 1000  # enough CPU for /proc's 10 ms accounting to see every process's share
     p = measure_lockstep(2, ticks)
     assert ticks - 2 <= p["ticks"] <= ticks  # intervals between ticks of the window, all stamped
     assert sorted(p["per_participant_ms"]) == ["idle0", "idle1"]

@@ -121,7 +121,6 @@ from genomz.transport import alive_key, open_session, result_key
 from genomz.types import encode
 ns, answer_from, with_token = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "token"
 session = open_session()
-token = session.liveliness().declare_token(alive_key(ns, "late")) if with_token else None
 queries = []
 def on_query(query):
     queries.append(query)
@@ -130,12 +129,13 @@ def on_query(query):
     query.reply(query.key_expr, encode({"status": "done", "id": 1, "output": {"n": len(queries)}}))
     query.drop()
 queryable = session.declare_queryable(result_key(ns, "late", 1), on_query)
+# after the queryable: a client that sees the token reaches the queryable; "witness" only says so
+token = session.liveliness().declare_token(alive_key(ns, "late" if with_token else "witness"))
 print("ready", flush=True)
 sys.stdin.read()
 print(len(queries), flush=True)
 queryable.undeclare()
-if token:
-    token.undeclare()
+token.undeclare()
 session.close()
 """
 
@@ -151,6 +151,7 @@ def test_a_wait_whose_held_status_query_goes_unanswered_asks_again_and_gets_the_
 def test_a_wait_on_a_component_gone_ends_at_its_first_unanswered_query():
     ns = unique_ns("client_gone")
     with script_process(RESULT_ANSWERER, ns, "0", "none") as said, genomz.connect(ns=ns) as client:
+        client.wait_alive("witness", timeout=15)  # its queryable reachable, "late" never alive
         proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
         with pytest.raises(NoAnswer, match="no component 'late'"):
             proxy.request(1).wait(timeout=30)
