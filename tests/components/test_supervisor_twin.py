@@ -235,7 +235,7 @@ def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path
             for port, key in (("locomotion/wheel_cmd", ("right_rad_s", "left_rad_s")), ("arm/joint_cmd", ("speeds_rad_s",))):
                 size = [(t, np.abs(np.hstack([v[k] for k in key])).max()) for t, v in log.samples(port)]
                 before = [m for t, m in size if t <= last_cmd][-1]
-                halts[port] = min(t for t, m in size if t > last_cmd and m < 0.2 * before) - last_cmd
+                halts[port] = min((t for t, m in size if t > last_cmd and m < 0.2 * before), default=np.inf) - last_cmd
             truth = log.samples("twin/truth")
             slowed = {}  # truth speed under a fifth of its speed at the last command
             for key in ("base", "pen_position"):
@@ -248,12 +248,12 @@ def test_sigkill_of_the_supervisor_while_moving_stops_wheels_and_joints(tmp_path
                   f"{slowed['base'] * 1e3:.0f} ms, pen {slowed['pen_position'] * 1e3:.0f} ms after it (the arm's "
                   f"hold loop then creeps the pen over 2 mm/s until {creep_s * 1e3:.0f} ms)")
             # behaviour, not timing (the figures are printed): without the liveliness halt and the
-            # watchdogs the commands never halt and the robot never slows. Measured on a quiet
-            # machine: halts 15-25 ms, slowed 35-51 ms; both cores loaded: 36-48 and 61-65 ms, and
-            # once 169 ms (a starved process: arrival times here are wall clock). The watchdogs
-            # alone: halts 50 ms and a loop. test_commander_lost.py shows the liveliness halt
-            # without timing.
-            assert all(h <= 0.3 for h in halts.values())
-            assert slowed["base"] <= 0.4 and slowed["pen_position"] <= 0.4
+            # watchdogs the commands never halt and the robot never slows within the 2 s watched,
+            # so the bound is half that window. Measured on a quiet machine: halts 15-25 ms, slowed
+            # 35-51 ms; both cores loaded: 36-48 and 61-65 ms, and in CI once 301 ms (a starved
+            # process: arrival times here are wall clock). The watchdogs alone: halts 50 ms and a
+            # loop. test_commander_lost.py shows the liveliness halt without timing.
+            assert all(h <= 1.0 for h in halts.values()), halts
+            assert slowed["base"] <= 1.0 and slowed["pen_position"] <= 1.0, slowed
         finally:
             log.close()
