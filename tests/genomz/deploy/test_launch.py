@@ -110,15 +110,18 @@ def test_cpu_time_counts_what_a_process_burnt_and_nothing_once_it_is_gone():
     from genomz.deploy.cpu import cpu_time_s
 
     busy = subprocess.Popen([sys.executable, "-c", "import time\nend = time.process_time() + 0.5\n"
-                             "while time.process_time() < end: pass\ntime.sleep(30)"])
+                             "while time.process_time() < end: pass\nprint('asleep', flush=True)\ntime.sleep(30)"],
+                            stdout=subprocess.PIPE, text=True)
     try:
-        assert wait_for(lambda: (cpu_time_s(busy.pid) or 0.0) >= 0.5, 20.0)
+        assert busy.stdout.readline() == "asleep\n"  # not before: the CPU is read once it stopped growing
         burnt = cpu_time_s(busy.pid)
+        assert burnt >= 0.5
         time.sleep(0.3)
         assert cpu_time_s(busy.pid) - burnt < 0.05  # asleep now: no more CPU
     finally:
         busy.kill()
         busy.wait()
+        busy.stdout.close()
     assert cpu_time_s(busy.pid) is None
 
 
