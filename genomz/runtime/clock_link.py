@@ -9,8 +9,9 @@ processes a link address; the master still publishes every tick on ``<ns>/@clock
 recorders, tools and participants elsewhere, and takes reports from both.
 
 Between participants of the link, port samples travel with the clock too: a report carries the
-last sample of each out port written during the tick, and the master hands them all to every
-participant with the next tick. A reader then has, when the tick arrives, the sample it must
+last sample of each out port written during the tick, and the master hands them to every
+participant with the next tick it sends it (all those reported since the tick it took before:
+a participant with nothing due gets no tick). A reader then has, when the tick arrives, the sample it must
 read at that tick, without waiting for zenoh to bring it (two more threads a side, ten
 deliveries a tick in the blackboard deployment); its in port drops its zenoh subscription once
 the link brings its writer's samples (:meth:`genomz.runtime.ports.InPort.take_relayed`). Only
@@ -110,9 +111,13 @@ class ParticipantLink:
         self._hello = encode({"comp": comp, "hello": True})
         self._send(self._hello)
 
-    def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes]) -> None:
-        """``samples``: the last sample of each out port written since the last report."""
-        self._send(encode({"comp": self.comp, "tick": tick, "seqs": seqs, "samples": samples}))
+    def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes], next_s: float | None = None) -> None:
+        """``samples``: the last sample of each out port written since the last report;
+        ``next_s``: when the participant's next task is due (None: at every tick)."""
+        body = {"comp": self.comp, "tick": tick, "seqs": seqs, "samples": samples}
+        if next_s is not None:
+            body["next_s"] = next_s
+        self._send(encode(body))
 
     def recv(self) -> bytes | None:
         """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,
@@ -171,14 +176,11 @@ class MasterLink:
             for data in datagrams:
                 self._send_to(peer, data)
 
-    def send_all(self, datagrams: Sequence[bytes], first: Sequence[str] = ()) -> None:
-        """To every participant heard, those named in ``first`` first, in that order."""
+    def send_each(self, datagrams_of: Sequence[tuple[str, Sequence[bytes]]]) -> None:
+        """To each participant named, its own datagrams, in that order (the unknown skipped)."""
         with self._lock:
-            peers = [self._peers[c] for c in first if c in self._peers]
-            if len(peers) < len(self._peers):
-                named = set(first)
-                peers += [p for c, p in self._peers.items() if c not in named]
-        for peer in peers:
+            peers = [(self._peers[c], data) for c, data in datagrams_of if c in self._peers]
+        for peer, datagrams in peers:
             for data in datagrams:
                 self._send_to(peer, data)
 

@@ -10,9 +10,10 @@ participant reached at the end of tick ``k - 1``. Each participant:
    never a newer one, whatever the processes' speeds;
 2. runs the periodic tasks due at ``t_s``, one at a time in declaration order (so that tasks
    sharing ids fields interleave the same way every run);
-3. reports ``{"tick": k, "seqs": {port: seq}}`` on ``<ns>/@clock/done/<comp>``.
+3. reports ``{"tick": k, "seqs": {port: seq}, "next_s": t}`` on ``<ns>/@clock/done/<comp>``,
+   ``next_s`` being when its first task is due next.
 
-The master publishes tick ``k + 1`` once every participant reported tick ``k``. Runs with the
+The master publishes tick ``k + 1`` once every participant due at tick ``k`` reported it. Runs with the
 same inputs then give the same port data, bit for bit, as fast as the CPUs allow. Within a
 tick, time does not advance: codels see ``now_s() == t_s``.
 
@@ -44,7 +45,11 @@ Between the launcher and the processes of its host, ticks and reports travel ove
 (:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
 instead of four; the master still publishes each tick on ``<ns>/@clock`` for everyone else.
 On the link, reports also carry the samples written during the tick, and the master relays them
-with the next tick: step 1 then finds them there and waits for nothing.
+with the next tick each participant takes: step 1 then finds them there and waits for nothing.
+On the link too, a participant gets only the ticks it is due at (``next_s``), and one at least
+every :data:`MAX_SKIP_S` of simulated time: a process whose tasks all wait for a later tick is
+not woken for nothing (the force sensor and the supervisor run every 10 ms on a 5 ms tick).
+Through Zenoh every participant still receives every tick; the master waits only for those due.
 
 The participant's side, the clock its exec tasks run on, is :mod:`genomz.runtime.lockstep_clock`;
 this module holds the master and what both sides agree on (keys, message checks, the census).
@@ -52,6 +57,7 @@ this module holds the master and what both sides agree on (keys, message checks,
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -72,6 +78,12 @@ CENSUS_TICK = -1
 """The tick the master publishes before tick 0: participants answer with their out seqs."""
 STUCK_AFTER_S = 30.0
 """Wall time a tick may go without a report before the master gives up."""
+MAX_SKIP_S = 0.1
+"""Simulated time a participant may go without a tick, whatever it says it needs: a report saying
+its next task is due later (forged, say) starves it of ticks no longer than this."""
+DUE_SLACK_S = 1e-6
+"""A task's deadline is a sum of periods: the tick it is due at is found with this slack, early
+rather than late (a tick too early is reported at once; one too late would make the task late)."""
 
 
 def done_key(ns: str, comp: str = "*") -> str:
@@ -143,11 +155,19 @@ class ClockMaster:
         self._pace = pace
         self._log = log or (lambda msg: None)
         self._cond = threading.Condition()
-        self._reports: dict[int, dict[str, tuple[dict, dict]]] = {}
+        self._reports: dict[int, dict[str, tuple[dict, dict, float | None]]] = {}
+        """tick -> component -> its report: seqs, samples, when its next task is due."""
         self._seqs: dict[str, int] = {}
-        self._relayed: dict[str, bytes] = {}
-        """``COMP/PORT`` -> the sample the reports of the last tick brought, for the next tick
-        on the link."""
+        self._latest: dict[str, tuple[int, bytes]] = {}
+        """``COMP/PORT`` -> the tick whose report brought its last sample, and that sample: a
+        participant on the link gets, with a tick, the samples reported since the last tick it took."""
+        self._due: dict[str, int] = {}
+        """The tick each participant is next due at (the first at which a task of it runs), from
+        its last report; absent: at every tick."""
+        self._last_taken: dict[str, int] = {}
+        """The last tick sent to each participant."""
+        self._awaited: frozenset[str] = frozenset()
+        """The participants whose reports the tick under way waits for: those due at it."""
         self.tick = 0
         self._stop = threading.Event()
         self._running = threading.Event()
@@ -159,8 +179,10 @@ class ClockMaster:
         self._sub = session.declare_subscriber(done_key(ns), self._on_done)
         self._slowest_first: list[str] = []
         """The participants in the reverse order of their reports of the last tick."""
-        self._outstanding: tuple[int, list[bytes]] | None = None
-        """The tick published and not yet reported by all, with its link datagrams (for late hellos)."""
+        self._outstanding: tuple[int, dict, dict[int | None, list[bytes]], dict[str, list[bytes]]] | None = None
+        """The tick published and not yet reported by all awaited, its body, its link datagrams by
+        the last tick their receivers took, and those each participant was sent (for late hellos
+        and resends)."""
         self._link = MasterLink(link, self._on_link_message) if link else None
         self._tap = tap
         self.observer = observer
@@ -257,12 +279,13 @@ class ClockMaster:
             observer.on_tick_start(tick)
         body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
         data = pack_sample(body["t_s"], tick, body)
-        link_data = tick_datagrams(body["t_s"], tick, body, self._relayed) if self._link else []
         with self._cond:
-            self._outstanding = (tick, link_data)
+            self._awaited = self._due_at(tick)
+            self._outstanding = (tick, body, {}, {})
+            order = self._sending_order()
         if observer:
             observer.on_tick_sending(tick)
-        self._send_tick(data, link_data)
+        self._send_tick(data, order)
         waited = 0.0
         progress = (0, self.participants)  # a list replaced, never changed, when someone leaves or comes back
         progress_at = time.monotonic()
@@ -270,10 +293,12 @@ class ClockMaster:
             while not self._stop.is_set():
                 got = self._reports.get(tick, {})
                 if self._all_reported(got):
-                    self._relayed = {}
-                    for comp, (seqs, samples) in self._reports.pop(tick).items():
+                    for comp, (seqs, samples, next_s) in self._reports.pop(tick, {}).items():  # none: nobody was due
                         self._seqs.update({f"{comp}/{p}": s for p, s in seqs.items()})
-                        self._relayed.update({f"{comp}/{p}": d for p, d in samples.items()})
+                        self._latest.update({f"{comp}/{p}": (tick, d) for p, d in samples.items()})
+                        self._due[comp] = self._due_after(tick, next_s)
+                    for late in [t for t in self._reports if t < tick]:  # of participants not awaited, too late
+                        del self._reports[late]
                     self._slowest_first = list(reversed(got))  # reports keep their arrival order
                     self._outstanding = None
                     return True
@@ -287,14 +312,45 @@ class ClockMaster:
                 waited += self.RESEND_AFTER_S
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
                     self._log(f"tick {tick}: still waiting for {', '.join(self._missing(self._reports.get(tick, {})))}")
-                self._send_tick(data, link_data)
+                self._send_tick(data, self._missing(self._reports.get(tick, {})))
         if self.stuck is not None:
             self._log(f"lockstep: {self.stuck}; stopping")
         return False
 
     def _missing(self, reports: Mapping[str, object]) -> list[str]:
-        """The participants ``reports`` lacks (under ``_cond``)."""
-        return sorted(set(self.participants) - set(reports))
+        """The participants awaited that ``reports`` lacks (under ``_cond``)."""
+        return sorted(self._awaited - set(reports))
+
+    def _due_at(self, tick: int) -> frozenset[str]:
+        """The participants due at ``tick`` (under ``_cond``)."""
+        return frozenset(p for p in self.participants if self._due.get(p, tick) <= tick)
+
+    def _due_after(self, tick: int, next_s: float | None) -> int:
+        """The tick a participant that reported ``tick`` is next due at, when its next task is
+        due at ``next_s`` (None: at once): never later than :data:`MAX_SKIP_S` on."""
+        if next_s is None:
+            return tick + 1
+        due = math.ceil((next_s - DUE_SLACK_S) / self.period_s)
+        return min(max(due, tick + 1), tick + max(1, int(MAX_SKIP_S / self.period_s)))
+
+    def _sending_order(self) -> list[str]:
+        """The participants awaited, the one that reported last at its last tick first (under ``_cond``)."""
+        first = [c for c in self._slowest_first if c in self._awaited]
+        return first + sorted(self._awaited.difference(first))
+
+    def _link_datagrams(self, comp: str) -> list[bytes]:
+        """The outstanding tick for ``comp`` on the link, with the samples reported since the last
+        tick it took (every sample known, for one that never took one); sent, that tick is the last
+        it took (under ``_cond``)."""
+        tick, body, by_since, sent = self._outstanding
+        if comp not in sent:
+            since = self._last_taken.get(comp)
+            if since not in by_since:
+                samples = {key: data for key, (at, data) in self._latest.items() if since is None or at >= since}
+                by_since[since] = tick_datagrams(body["t_s"], tick, body, samples)
+            sent[comp] = by_since[since]
+            self._last_taken[comp] = tick
+        return sent[comp]
 
     def _give_up(self, tick: int, missing: list[str]) -> None:
         """Stop ticking for good, saying why (under ``_cond``): wait_tick returns at once."""
@@ -302,21 +358,23 @@ class ClockMaster:
         self._stop.set()
         self._cond.notify_all()
 
-    def _send_tick(self, data: bytes, link_data: list[bytes]) -> None:
-        """To the participants on the link first (they wait on it), the samples of the last tick
-        with it (``link_data``), then on Zenoh for the others and for everyone watching the
-        clock. On the link, the one that reported last at the
-        previous tick gets it first: a participant woken on the master's core may run its whole
-        tick before the master sends the next datagram, and the slowest must not wait for that."""
+    def _send_tick(self, data: bytes, to: list[str]) -> None:
+        """To the participants ``to`` on the link first (they wait on it), in that order, with the
+        samples reported since they last took one, then on Zenoh for the others and for everyone
+        watching the clock. On the link, the one that reported last at the previous tick gets it
+        first: a participant woken on the master's core may run its whole tick before the master
+        sends the next datagram, and the slowest must not wait for that."""
         if self._link:
-            self._link.send_all(link_data, first=self._slowest_first)
+            with self._cond:
+                datagrams_of = [(c, self._link_datagrams(c)) for c in to]
+            self._link.send_each(datagrams_of)
         self._pub.put(data)
         if self._tap:
             self._tap.sample(self._clock_key, data)
 
-    def _all_reported(self, reports: Mapping[str, dict]) -> bool:
-        """Whether ``reports`` (component -> seqs) holds every participant's (under ``_cond``)."""
-        return len(reports) >= len(self.participants) and reports.keys() >= set(self.participants)
+    def _all_reported(self, reports: Mapping[str, object]) -> bool:
+        """Whether ``reports`` (component -> report) holds every awaited participant's (under ``_cond``)."""
+        return len(reports) >= len(self._awaited) and reports.keys() >= self._awaited
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         """A participant's token went away while ticking: tick on without it. It came back (the
@@ -331,9 +389,13 @@ class ClockMaster:
                 self.lost.remove(name)
                 self.rejoined.append(name)
                 self.participants = sorted([*self.participants, name])
+                self._due.pop(name, None)  # due at once: it takes the tick under way as its first
+                self._last_taken.pop(name, None)
+                self._awaited = self._awaited | {name}
             else:
                 self.participants = [p for p in self.participants if p != name]
                 self.lost.append(name)
+                self._awaited = self._awaited - {name}
             self._cond.notify_all()
             tick = self.tick
         if back:
@@ -356,9 +418,10 @@ class ClockMaster:
             return
         with self._cond:
             outstanding = self._outstanding
-            if outstanding is None or comp in self._reports.get(outstanding[0], {}):
+            if outstanding is None or comp not in self._awaited or comp in self._reports.get(outstanding[0], {}):
                 return
-        self._link.send(comp, outstanding[1])
+            datagrams = self._link_datagrams(comp)
+        self._link.send(comp, datagrams)
 
     def _take_report(self, comp: str, body: dict) -> None:
         try:
@@ -366,6 +429,9 @@ class ClockMaster:
             samples = checked_samples(body.get("samples") or {})
         except (ValueError, KeyError, TypeError):
             return
+        next_s = body.get("next_s")
+        if type(next_s) is not float or not math.isfinite(next_s):
+            next_s = None  # absent or not a time: due at every tick
         if not is_seq(tick) or comp not in self._members:
             return
         with self._cond:
@@ -374,6 +440,6 @@ class ClockMaster:
             reports = self._reports.setdefault(tick, {})
             if self.observer and comp not in reports:
                 self.observer.on_report(tick, comp)
-            reports[comp] = (seqs, samples)
+            reports[comp] = (seqs, samples, next_s)
             if self._all_reported(reports):  # the last one: wake the master once
                 self._cond.notify_all()

@@ -135,9 +135,12 @@ class ZenohTicks:
         self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
         self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
 
-    def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes]) -> None:
+    def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes], next_s: float | None = None) -> None:
         """``samples`` are not sent: a participant off the link reads its ports through zenoh."""
-        self._done_pub.put(encode({"tick": tick, "seqs": seqs}))
+        body = {"tick": tick, "seqs": seqs}
+        if next_s is not None:
+            body["next_s"] = next_s
+        self._done_pub.put(encode(body))
 
     def recv(self) -> bytes | None:
         """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,
@@ -186,7 +189,7 @@ class LockstepClock:
         self._out_samples: OutSamples = dict
         self._relayed_ports: frozenset[str] = frozenset()
         self._sent_seqs: dict[str, int] = {}
-        self._report: tuple[int, dict[str, int], dict[str, bytes]] | None = None
+        self._report: tuple[int, dict[str, int], dict[str, bytes], float | None] | None = None
         """The last report sent, for a resend: the samples it carries are in no other."""
         self._ticks: ParticipantLink | ZenohTicks = ParticipantLink(link, comp) if link else ZenohTicks(session, ns, comp)
         self._receiving = False
@@ -277,8 +280,14 @@ class LockstepClock:
         samples = {n: data for n, (seq, data) in last.items()
                    if n in self._relayed_ports and data is not None and seq != self._sent_seqs.get(n)}
         self._sent_seqs = seqs
-        self._report = (self._tick, seqs, samples)
+        self._report = (self._tick, seqs, samples, self._next_due_s())
         self._ticks.report(*self._report)
+
+    def _next_due_s(self) -> float | None:
+        """When the task due first waits to run: the master need not tick us before. None (at every
+        tick) without periodic tasks, or while one has not begun waiting (at the census)."""
+        due = [self._waiting.get(name) for name in self._order]
+        return None if not due or None in due else min(due)
 
     def _resend_report(self) -> None:
         """The report of this tick again (the master missed it), or a first one (the census)."""
@@ -313,6 +322,11 @@ class LockstepClock:
             self._take_tick(data)
         self._cond.notify_all()
 
+    def _may_skip_to(self, t_s: float) -> bool:
+        """Whether a tick at ``t_s`` comes no later than the task due first said it needs one."""
+        due_s = self._report[3] if self._report is not None and self._report[0] == self._tick else None
+        return due_s is not None and t_s <= due_s + EPS_S
+
     def _take_waiting_message(self) -> None:
         """Take a message already there, without waiting: a pending tick waits for samples,
         and those that travel with the ticks come again only with the tick, sent again."""
@@ -337,6 +351,6 @@ class LockstepClock:
             if tick == self._tick and self._reported:  # the master missed our report: resend
                 self._resend_report()
             return
-        if self._tick >= 0 and tick > self._tick + 1:  # the master never skips one: not its
-            return
+        if self._tick >= 0 and tick > self._tick + 1 and not self._may_skip_to(t_s):
+            return  # the master skips only ticks at which nothing of ours is due: not its
         self._pending = (tick, t_s, seqs)

@@ -44,7 +44,7 @@ def test_a_participant_up_before_its_master_is_heard_once_the_master_listens():
         master.close()
 
 
-def test_send_all_reaches_every_participant_heard_and_a_gone_one_costs_nothing():
+def test_send_each_gives_each_participant_heard_its_own_and_a_gone_or_unknown_one_costs_nothing():
     address = new_link_address()
     master, heard = start_master(address)
     participants = [ParticipantLink(address, name) for name in ("arm", "force", "gone")]
@@ -52,8 +52,9 @@ def test_send_all_reaches_every_participant_heard_and_a_gone_one_costs_nothing()
         assert {heard.get(timeout=2)[0] for _ in participants} == {"arm", "force", "gone"}
         participants[2].close()
         waiting = [receive_in_thread(p) for p in participants[:2]]
-        master.send_all([b"tick 7"])  # the closed one's address refuses: ignored
-        assert [w.get(timeout=2) for w in waiting] == [b"tick 7", b"tick 7"]
+        # the closed one's address refuses, and nobody said hello as "ghost": both ignored
+        master.send_each([("gone", [b"tick 7"]), ("force", [b"tick 7 f"]), ("ghost", [b"?"]), ("arm", [b"tick 7 a"])])
+        assert [w.get(timeout=2) for w in waiting] == [b"tick 7 a", b"tick 7 f"]
     finally:
         for p in participants:
             p.close()

@@ -17,7 +17,7 @@ import pytest
 
 import genomz
 from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_address, tick_datagrams
-from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, done_key
+from genomz.runtime.lockstep import CENSUS_TICK, MAX_SKIP_S, ClockMaster, done_key
 from genomz.runtime.lockstep_clock import LockstepClock, PinnedPorts
 from genomz.process import ComponentPlan, ProcessPlan
 from genomz.procs import stop_processes
@@ -53,8 +53,8 @@ def reap(procs: list[subprocess.Popen]) -> None:
     stop_processes(procs, [(None, 10.0), (signal.SIGKILL, 5.0)])
 
 
-def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
-              transport: str = "zenoh") -> tuple[list[bytes], list[bytes], list[int]]:
+def run_chain(tmp_path, ns: str, sink_params: dict | None = None, transport: str = "zenoh",
+              observer: object | None = None) -> tuple[list[bytes], list[bytes], list[int]]:
     """Run source and sink in two lockstep processes for TICKS ticks; their raw port samples."""
     master_link, source_link, sink_link = links_of(transport)
     procs = [start_process(tmp_path, ns, "p_source", SOURCE, link=source_link),
@@ -74,7 +74,8 @@ def run_chain(tmp_path, ns: str, sink_params: dict | None = None,
             time.sleep(0.5)  # let the subscriptions reach the writers before tick 0
             rq_source = source.Run(n=TICKS // 2, wait=False)
             rq_sink = sink.Run(n=TICKS, wait=False)
-            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200, link=master_link).start(ticks=TICKS)
+            master = ClockMaster(g.session, ns, ["source", "sink"], rate_hz=200, link=master_link,
+                                 observer=observer).start(ticks=TICKS)
             assert master.wait_tick(TICKS - 1, timeout_s=60)
             rq_source.wait(timeout=10)
             seen = rq_sink.wait(timeout=10)["seen"]
@@ -107,6 +108,18 @@ def test_a_reader_sees_the_value_of_the_previous_tick(tmp_path, transport):
     _, _, seen = run_chain(tmp_path, unique_ns("lockstep_pin"), transport=transport)
     # sink runs every tick (5 ms), source every other tick (10 ms) from tick 0: at tick k the
     # sink sees what the source had written by the end of tick k-1, i.e. ceil(k/2) samples
+    assert seen == [(k + 1) // 2 for k in range(TICKS)]
+
+
+def test_on_the_link_a_participant_is_ticked_only_at_the_ticks_a_task_of_it_is_due(tmp_path):
+    """The source's 10 ms task on a 5 ms tick: the master sends it every other tick (its reports
+    say when its task is due next), and the sink still sees at each tick what the source wrote
+    by the end of the one before."""
+    stamps = Stamps()
+    _, _, seen = run_chain(tmp_path, unique_ns("lockstep_due"), transport="link", observer=stamps)
+    reported = {c: [e[1] for e in stamps.events if e[0] == "report" and e[2] == c] for c in ("source", "sink")}
+    assert reported["sink"] == [CENSUS_TICK, *range(TICKS)]
+    assert reported["source"] == [CENSUS_TICK, *range(0, TICKS, 2)]
     assert seen == [(k + 1) // 2 for k in range(TICKS)]
 
 
@@ -220,16 +233,17 @@ def next_tick(link: ParticipantLink, after: int) -> dict:
 
 
 @contextlib.contextmanager
-def master_of_two_links(what: str, **master_args) -> Iterator[tuple[ClockMaster, ParticipantLink, ParticipantLink]]:
-    """A master ticking twice for participants ``a`` and ``b``, alive (their tokens) and on its link,
-    whose ticks and reports the test exchanges by hand."""
+def master_of_two_links(what: str, ticks: int = 2,
+                        **master_args) -> Iterator[tuple[ClockMaster, ParticipantLink, ParticipantLink]]:
+    """A master ticking ``ticks`` times for participants ``a`` and ``b``, alive (their tokens) and on
+    its link, whose ticks and reports the test exchanges by hand."""
     ns, address = unique_ns(what), new_link_address()
     tokens_session = open_session()
     tokens = [tokens_session.liveliness().declare_token(alive_key(ns, c)) for c in ("a", "b")]
     a, b = ParticipantLink(address, "a"), ParticipantLink(address, "b")
     try:
         with genomz.connect(ns=ns) as g:
-            master = ClockMaster(g.session, ns, ["a", "b"], rate_hz=200, link=address, **master_args).start(ticks=2)
+            master = ClockMaster(g.session, ns, ["a", "b"], rate_hz=200, link=address, **master_args).start(ticks=ticks)
             try:
                 yield master, a, b
             finally:
@@ -253,6 +267,55 @@ def test_on_the_link_each_tick_brings_the_samples_its_participants_reported_with
         b.report(0, {"Y": 1}, {"Y": b"y1"})
         for body in (next_tick(p, 0) for p in (a, b)):
             assert body["seqs"] == {"a/X": 1, "b/Y": 1} and body["samples"] == {"b/Y": b"y1"}
+
+
+def test_a_participant_not_due_gets_no_tick_and_its_next_one_brings_the_samples_it_missed():
+    with master_of_two_links("skipped", ticks=4) as (master, a, b):
+        for p in (a, b):
+            next_tick(p, CENSUS_TICK - 1)
+        a.report(CENSUS_TICK, {}, {}, next_s=0.0)
+        b.report(CENSUS_TICK, {"Y": 0}, {})
+        for p in (a, b):
+            next_tick(p, CENSUS_TICK)
+        a.report(0, {}, {}, next_s=0.015)  # its task is due next at tick 3
+        for tick in range(3):
+            if tick:
+                assert next_tick(b, tick - 1)["tick"] == tick
+            b.report(tick, {"Y": tick + 1}, {"Y": b"y%d" % (tick + 1)})
+        first_after_0 = unpack_sample(a.recv())[2]  # nothing came for ticks 1 and 2, not even on a hello
+        assert first_after_0["tick"] == 3 and first_after_0["t_s"] == pytest.approx(0.015)
+        assert first_after_0["seqs"] == {"b/Y": 3} and first_after_0["samples"] == {"b/Y": b"y3"}
+        assert next_tick(b, 2)["samples"] == {"b/Y": b"y3"}
+        for p in (a, b):
+            p.report(3, {}, {})
+        assert master.wait_tick(3, timeout_s=20)
+
+
+def test_a_tick_at_which_nobody_is_due_passes_at_once():
+    with master_of_two_links("nobody_due", ticks=3) as (master, a, b):
+        for tick, next_s in ((CENSUS_TICK, 0.0), (0, 0.010)):
+            for p in (a, b):
+                next_tick(p, tick - 1)
+                p.report(tick, {}, {}, next_s=next_s)
+        assert [next_tick(p, 0)["tick"] for p in (a, b)] == [2, 2]  # tick 1 went by, sent to nobody
+        for p in (a, b):
+            p.report(2, {}, {})
+        assert master.wait_tick(2, timeout_s=20) and master.stuck is None
+
+
+def test_a_report_that_puts_its_next_task_far_ahead_goes_without_ticks_for_max_skip_s_at_most():
+    """A forged report cannot starve a participant of ticks for longer than MAX_SKIP_S."""
+    skip = round(MAX_SKIP_S * 200)  # ticks at 200 Hz
+    with master_of_two_links("far_ahead", ticks=skip + 2) as (master, a, b):
+        for tick in (CENSUS_TICK, 0):
+            for p in (a, b):
+                next_tick(p, tick - 1)
+            a.report(tick, {}, {}, next_s=0.0 if tick == CENSUS_TICK else 1e9)
+            b.report(tick, {}, {})
+        for tick in range(1, skip + 1):
+            assert next_tick(b, tick - 1)["tick"] == tick
+            b.report(tick, {}, {})
+        assert next_tick(a, 0)["tick"] == skip
 
 
 class RelayedInPort(FakeInPort):
