@@ -53,7 +53,9 @@ def test_shell_completes_calls_stops_waiting_on_ctrl_c_and_leaves_on_ctrl_d(demo
     assert d.request(rq_id).status == "running"
 
     shell.send("abort demo \t")  # Tab completes the id of the activity that runs
-    shell.expect(rf"\b{rq_id}\b")
+    # shown in the completion menu (" 2"), or on the line: "demo 2", or "demo2" once the escapes
+    # are stripped (a redraw may skip the space with a cursor move); never a prompt's "...a2>"
+    shell.expect(rf"(?:demo ?|(?<![\w>])){rq_id}\b")
     shell.send("\r")
     shell.expect(rf"demo #{rq_id} aborted")
 
