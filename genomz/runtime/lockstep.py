@@ -310,9 +310,10 @@ class ClockMaster:
                 if self._cond.wait(self.RESEND_AFTER_S):
                     continue
                 waited += self.RESEND_AFTER_S
+                missing = self._missing(self._reports.get(tick, {}))
                 if waited >= 5.0 and waited % 5.0 < self.RESEND_AFTER_S:
-                    self._log(f"tick {tick}: still waiting for {', '.join(self._missing(self._reports.get(tick, {})))}")
-                self._send_tick(data, self._missing(self._reports.get(tick, {})))
+                    self._log(f"tick {tick}: still waiting for {', '.join(missing)}")
+                self._send_tick(data, missing)
         if self.stuck is not None:
             self._log(f"lockstep: {self.stuck}; stopping")
         return False
