@@ -6,8 +6,10 @@ component's: ``list`` shows it, and the in port sees a live writer), connects th
 with the standard ``connect_port`` service, and publishes the value at ``--rate``. When it
 stops (Ctrl-C, SIGTERM, ``--count`` reached, or an error) it connects the in port back to the
 source it had before (what ``connect_port`` answered, ``previous``), then leaves: its token
-goes, so a component that watches its writer's liveliness knows at once. An in port that read
-nowhere before stays connected to the gone writer, and keeps the last value it read.
+goes, so a component that watches its writer's liveliness knows at once. The writer's name is
+no component's, so the in port holds it on a lease: when its token goes without pub connecting
+back (pub was killed), the host connects the port back to ``previous`` itself. An in port that
+read nowhere before reads nowhere again, and keeps the last value it read.
 
 ``--count N`` publishes N samples, one period apart, and stops one period after the last (as
 ROS 2's ``topic pub --times N``; ``--count 1`` for ``--once``): a port without a source keeps

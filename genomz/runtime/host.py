@@ -414,8 +414,27 @@ class ComponentHost:
         if "/" not in remote.strip("/"):
             return exception_reply("genomz::bad_input", field="remote", reason="expected COMPONENT/PORT")
         previous = port.remote
-        port.connect(remote)
+        comp, _, name = remote.partition("/")
+        leased = f"{comp}/{name or local}"
+        on_gone = None if _is_component_name(comp) else self._lease_end(port, leased, previous)
+        port.connect(remote, on_writer_gone=on_gone)
         return done_reply({"previous": previous})
+
+    def _lease_end(self, port: InPort, leased: str, previous: str | None) -> Callable[[], None]:
+        """What ends a tool's lease on ``port``: a writer whose name no component may have
+        (``genomz pub``'s ``pub-<pid>``) holds the port only while its liveliness token lives;
+        when the token goes (the tool was killed), the port reads ``previous`` again, or nowhere.
+        The reconnection runs in a thread of its own: it queries, which a zenoh callback must not."""
+        def give_back() -> None:
+            if port.remote != leased or self.stopped.is_set():
+                return
+            if previous is None:
+                port.disconnect()
+            else:
+                port.connect(previous)
+            self._log(f"in port {port.decl.name}: its writer {leased} went away; reading {previous or 'nowhere'} again")
+
+        return lambda: threading.Thread(target=give_back, name="lease-end", daemon=True).start()
 
     def _on_finished(self, inst: ActivityInstance) -> None:
         reply, held = self.results.finish(inst)
@@ -460,6 +479,12 @@ class ComponentHost:
             return None
         return CodelCaller(codel, self.ids, self.ports, self.clock, f"{self.component.name}: {label}",
                            self.drivers)
+
+
+def _is_component_name(name: str) -> bool:
+    """Whether ``name`` may name a component (an identifier: ``genomz._checks``); a tool's
+    temporary writer is named otherwise."""
+    return bool(name) and name.replace("_", "a").isalnum() and not name[0].isdigit()
 
 
 def _release_freed_memory() -> None:

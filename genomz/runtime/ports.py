@@ -157,6 +157,7 @@ class InPort:
         self._liveliness: zenoh.Subscriber | None = None
         self._writer_alive = True
         self._on_change = on_change
+        self._on_writer_gone: Callable[[], None] | None = None
         self.remote: str | None = None
         self.received = 0
         """Samples taken (valid, and not one already here)."""
@@ -167,8 +168,10 @@ class InPort:
         self._epoch_before_last_seq = 0
         """The last seq of the epoch before the current one (0: none)."""
 
-    def connect(self, remote: str) -> None:
-        """Read ``COMPONENT/PORT`` from now on (``COMPONENT`` alone: its port of our name)."""
+    def connect(self, remote: str, on_writer_gone: Callable[[], None] | None = None) -> None:
+        """Read ``COMPONENT/PORT`` from now on (``COMPONENT`` alone: its port of our name).
+        ``on_writer_gone`` is called (from a zenoh thread) when that writer's liveliness token
+        goes, while the port still reads it."""
         comp, _, port = remote.partition("/")
         port = port or self.decl.name
         key = port_key(self._ns, comp, port)
@@ -179,6 +182,7 @@ class InPort:
             self._epoch_before_last_seq = 0
             self.remote = f"{comp}/{port}"
             self._subscriber = subscriber
+        self._on_writer_gone = on_writer_gone
         self._writer_alive = True  # until its liveliness token is seen going
         self._liveliness = self._session.liveliness().declare_subscriber(alive_key(self._ns, comp),
                                                                          self._on_liveliness)
@@ -187,8 +191,11 @@ class InPort:
                 self._store_initial(reply.ok.payload)
 
     def disconnect(self) -> None:
+        """Read nowhere from now on; the last value read stays."""
         with self._lock:
             subscriber, self._subscriber = self._subscriber, None
+            self.remote = None
+        self._on_writer_gone = None
         if subscriber is not None:
             subscriber.undeclare()
         if self._liveliness is not None:
@@ -205,6 +212,8 @@ class InPort:
         self._writer_alive = sample.kind != zenoh.SampleKind.DELETE
         if self._on_change:
             self._on_change()
+        if not self._writer_alive and self._on_writer_gone is not None:
+            self._on_writer_gone()
 
     def read(self) -> Sample | None:
         """The latest sample (at most the pinned one under lockstep), or None."""

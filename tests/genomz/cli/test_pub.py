@@ -86,6 +86,20 @@ def test_pub_ends_on_sigterm_and_count_and_says_it_in_json(probe):
     assert source_of(probe, "In", "probe/Out") == "probe/Out"
 
 
+def test_a_killed_pub_gives_the_in_port_back_to_its_source(probe):
+    """SIGKILL leaves pub no time to connect the port back: the host sees pub's writer token go
+    and connects the port back itself."""
+    pub = start_pub("probe/In", "8.5", "--rate", "20", "--ns", NS)
+    try:
+        assert wait_for(lambda: probe.Read()["x"] == 8.5, 20), pub.stderr.read() if pub.poll() is not None else ""
+    finally:
+        end(pub, signal.SIGKILL)
+    assert pub.returncode == -signal.SIGKILL
+    probe.Write(x=9.0)
+    assert wait_for(lambda: probe.Read()["x"] == 9.0, 15)  # it follows its source again
+    assert source_of(probe, "In", "probe/Out") == "probe/Out"
+
+
 @pytest.mark.parametrize("args, message", [
     (["probe/In", "fast"], "value: expected a number, got a string ('fast')"),
     (["probe/Out", "1.0"], "probe/Out is an out port: pub writes in ports (in ports of probe: In)"),
