@@ -26,7 +26,7 @@ from genomz.cli.render import (
     service_usage,
 )
 from genomz.cli.values import (
-    add_timeout, extract_field, find_port, find_service, inputs_from_args, positive_int, split_target,
+    add_timeout, component_name, extract_field, find_port, find_service, inputs_from_args, positive_int, split_target,
 )
 from genomz.client import Client, ComponentProxy, PortReader, RemoteError, Request, Sample, is_alive, remote_error
 from genomz.signals import forward_signals
@@ -112,7 +112,7 @@ def _add_port_target(p: argparse.ArgumentParser) -> None:
 
 
 def _component(args: argparse.Namespace, name: str) -> ComponentProxy:
-    return args.console.client(args.ns).component(name, timeout=args.timeout)
+    return args.console.client(args.ns).component(component_name(name), timeout=args.timeout)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -232,7 +232,7 @@ def _doc_target(target: str) -> tuple[str, str, str]:
     comp, _, name = target.partition(sep) if sep else (target, "", "")
     if sep and not (comp and name):
         raise UsageError(f"expected COMP, COMP.SERVICE or COMP/PORT, got {target!r}")
-    return comp, sep, name
+    return component_name(comp), sep, name and component_name(name, "port" if sep == "/" else "service")
 
 
 def _call(args: argparse.Namespace) -> int:

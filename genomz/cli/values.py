@@ -18,12 +18,15 @@ from genomz.types import (
 )
 
 __all__ = ["parse_value", "inputs_from_args", "extract_field", "split_target", "find_service", "find_port",
-           "did_you_mean", "positive_int", "positive_s", "positive_hz", "add_timeout", "DEFAULT_TIMEOUT_S",
+           "did_you_mean", "component_name", "positive_int", "positive_s", "positive_hz", "add_timeout", "DEFAULT_TIMEOUT_S",
            "type_of_schema", "port_value"]
 
 DEFAULT_TIMEOUT_S = 2.0
 """How long a verb waits for a component to show up before it says nothing answered."""
 _NAME_VALUE = re.compile(r"^([A-Za-z_]\w*)=(.*)$", re.DOTALL)
+_NOT_IN_NAMES = "*$?#/"
+"""Characters no component name has: Zenoh's wildcards (``*``, ``**``, ``$*``), its reserved
+characters (``?``, ``#``) and the key separator: a name is one chunk of a key, never a pattern."""
 
 
 def did_you_mean(name: str, known: Sequence[str]) -> str:
@@ -37,7 +40,19 @@ def split_target(target: str, separator: str, what: str) -> tuple[str, str]:
     comp, sep, name = target.partition(separator)
     if not (comp and sep and name):
         raise UsageError(f"expected COMPONENT{separator}{what}, got {target!r}")
-    return comp, name
+    return component_name(comp), component_name(name, what.lower())
+
+
+def component_name(text: str, what: str = "component") -> str:
+    """``text`` as the name of one component (or of one of its ports or services), or
+    :class:`UsageError`: a verb acts on one, so a wildcard (``*``, ``**``, ``$*``), ``?``,
+    ``#``, a ``/`` (an empty chunk, a chunk more), a space or an empty name is refused."""
+    bad = sorted({c for c in text if c in _NOT_IN_NAMES or c.isspace()})
+    if not text or bad:
+        why = "it is empty" if not text else f"it has {' '.join(repr(c) for c in bad)}"
+        raise UsageError(f"{text!r} is not a {what} name: {why} (a name is one chunk of a key, never a "
+                         f"pattern: * $ ? # / and spaces are refused)")
+    return text
 
 
 def parse_value(text: str, schema: dict | None = None) -> Any:

@@ -88,6 +88,26 @@ def test_usage_errors_are_one_json_object_with_json_else_usage_text(args, verb, 
     assert plain.returncode == 2 and plain.stderr.startswith("usage: genomz") and message in plain.stderr
 
 
+@pytest.mark.parametrize("args, message", [
+    (["pub", "*/X", "1"], "'*' is not a component name: it has '*'"),
+    (["echo", "**/Mobile", "--once"], "'**' is not a component name: it has '*'"),
+    (["hz", "$*/Mobile"], "'$*' is not a component name: it has '$' '*'"),
+    (["bw", "de?mo/Mobile"], "'de?mo' is not a component name: it has '?'"),
+    (["call", "demo#1.Stop"], "'demo#1' is not a component name: it has '#'"),
+    (["call", "a/b.Stop"], "'a/b' is not a component name: it has '/'"),
+    (["doc", "*"], "'*' is not a component name"),
+    (["doc", "demo.Set*"], "'Set*' is not a service name"),
+    (["abort", "**", "1"], "'**' is not a component name"),
+    (["echo", "demo//Mobile"], "'/Mobile' is not a port name: it has '/'"),
+    (["pub", "demo/*", "1"], "'*' is not a port name"),
+])
+def test_a_name_with_wildcards_is_refused_as_a_usage_error_before_anything_is_asked(args, message):
+    """A verb acts on one component: a key-expression pattern as its name is no name."""
+    r = genomz_cmd(*args, "--ns", NOBODY, "--timeout", "0.3")
+    assert r.returncode == 2 and r.stdout == "", r.stderr
+    assert r.stderr.strip().splitlines() == [r.stderr.strip()] and message in r.stderr and "Traceback" not in r.stderr
+
+
 def test_errors_of_verbs_are_one_json_object_with_json(demo):
     r = run("echo", "demo/Mobil", "--once", "--json")
     assert r.returncode == 2 and r.stdout == ""
