@@ -18,8 +18,8 @@ from genomz.types import (
 )
 
 __all__ = ["parse_value", "inputs_from_args", "extract_field", "split_target", "find_service", "find_port",
-           "did_you_mean", "component_name", "positive_int", "positive_s", "positive_hz", "add_timeout", "DEFAULT_TIMEOUT_S",
-           "type_of_schema", "port_value"]
+           "did_you_mean", "component_name", "positive_int", "positive_s", "positive_hz", "add_timeout",
+           "DEFAULT_TIMEOUT_S", "type_of_schema", "port_value"]
 
 DEFAULT_TIMEOUT_S = 2.0
 """How long a verb waits for a component to show up before it says nothing answered."""

@@ -27,6 +27,7 @@ from genomz.runtime.codels import CodelCaller, IdsStore
 from genomz.runtime.drivers import build_drivers, close_drivers, driver_choices
 from genomz.runtime.lockstep_clock import LockstepClock
 from genomz.runtime.ports import InPort, OutPort
+from genomz.runtime.request_keys import RESULT_CHUNK, key_refusal
 from genomz.runtime.results import ResultStore, send_reply
 from genomz.runtime.scheduling import NORMAL_SCHEDULING, TaskScheduling
 from genomz.runtime.sink import Sink
@@ -133,8 +134,11 @@ class ComponentHost:
         # callback needs no key parsing (a client learns unknown services from the interface)
         self._queryables = [self.session.declare_queryable(self._rq_prefix + name, self._on_request(name))
                             for name in self._plans]
-        self._result_queryable = self.session.declare_queryable(self._rq_prefix + "@result/*",
+        self._result_queryable = self.session.declare_queryable(self._rq_prefix + RESULT_CHUNK + "/*",
                                                                 self._on_result_query)
+        # '@result' is a verbatim chunk, which '**' does not match: a catch-all of its own
+        self._misaddressed_queryables = [self.session.declare_queryable(self._rq_prefix + keys, self._on_misaddressed)
+                                         for keys in ("**", RESULT_CHUNK + "/**")]
         self._iface_queryable = self.session.declare_queryable(interface_key(self.ns, c.name),
                                                                self._on_interface)
         self._tracers = {s.name: self.session.declare_publisher(trace_key(self.ns, c.name, s.name),
@@ -187,6 +191,8 @@ class ComponentHost:
             for q in self._queryables:
                 q.undeclare()
             self._result_queryable.undeclare()
+            for q in self._misaddressed_queryables:
+                q.undeclare()
             self._iface_queryable.undeclare()
             for t in self.tasks.values():
                 t.request_stop()
@@ -251,6 +257,17 @@ class ComponentHost:
         except Exception as e:
             self._log(f"result query {excerpt(rq_id_text)}: {type(e).__name__}: {excerpt(e)}")
             send_reply(query, exception_reply("genomz::internal", what=excerpt(f"{type(e).__name__}: {e}")))
+
+    def _on_misaddressed(self, query: zenoh.Query) -> None:
+        """Answer a key under ``rq/`` that names no service with why (an unknown service, a
+        chunk more, ``@result`` without an id); every other key, a wildcard or one a service's
+        or the results' queryable answers, is let go without a word (:mod:`genomz.runtime.request_keys`)."""
+        key, prefix = str(query.key_expr), self._rq_prefix
+        refusal = key_refusal(key[len(prefix):], list(self._plans)) if key.startswith(prefix) else None
+        if refusal is None:
+            query.drop()
+        else:
+            send_reply(query, refusal)
 
     def _trace(self, service: str, shown: dict, reply: dict) -> None:
         """Tell recorders, if any listen or tap, what was asked and answered."""

@@ -70,6 +70,28 @@ def test_wildcard_queries_run_no_service_and_discovery_still_answers():
         assert [k for k, _ in replies(s, f"{ns}/*/@interface")] == [f"{ns}/demo/@interface"]
 
 
+@pytest.mark.parametrize("rest, name, detail", [
+    ("NoSuch", "genomz::unknown_service", {"service": "NoSuch"}),
+    ("setspeed", "genomz::unknown_service", {"service": "setspeed", "did_you_mean": "SetSpeed"}),
+    ("SetSpedd", "genomz::unknown_service", {"service": "SetSpedd", "did_you_mean": "SetSpeed"}),
+    ("SetSpeed/extra", "genomz::bad_key", {"key": "rq/SetSpeed/extra"}),
+    ("kill/now", "genomz::bad_key", {"key": "rq/kill/now"}),
+    ("@result", "genomz::bad_key", {"key": "rq/@result"}),
+    ("@result/1/extra", "genomz::bad_key", {"key": "rq/@result/1/extra"}),
+])
+def test_a_request_key_that_names_no_service_gets_a_typed_error_and_runs_nothing(demo, rest, name, detail):
+    """A raw zenoh client that misspells a key learns why, instead of waiting for a timeout."""
+    client, d, proc = demo
+    d.SetSpeed(speed=0.3)
+    got = answer(client.session, f"{client.ns}/demo/rq/{rest}", msgpack.packb({"input": {"speed": 0.9}}))[0]
+    got_name, got_detail = error_of(got)
+    assert got_name == name and detail.items() <= got_detail.items(), got_detail
+    assert "SetSpeed" in got_detail.get("known", ["SetSpeed"]) and got_detail.get("reason", "x")
+    assert proc.poll() is None and d.GetSpeed() == {"speed": 0.3}  # nothing ran
+    assert answer(client.session, request_key(client.ns, "demo", "GetSpeed"), msgpack.packb({"input": {}}))[0] == {
+        "status": "done", "output": {"speed": 0.3}}  # a service's own key: one reply, its own
+
+
 def test_a_request_must_be_a_map_with_its_input_map_an_empty_payload_is_none(demo):
     client, d, proc = demo
     s = client.session
