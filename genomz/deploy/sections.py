@@ -13,7 +13,7 @@ from genomz.deploy.specs import (RECORD_MODES, RESTART_POLICIES, ComponentSpec, 
                                  ProcessSpec, ProgressSpec, RecordSpec, ZenohSpec)
 from genomz.model import Component, DeclarationError
 from genomz.runtime.drivers import driver_choices
-from genomz.runtime.loader import describe_load_error, load_component, probe_components
+from genomz.runtime.loader import LoadTimeout, describe_load_error, load_component_within, probe_components
 from genomz.runtime.lockstep import STUCK_AFTER_S
 from genomz.runtime.scheduling import check_priority
 from genomz.excerpt import excerpt
@@ -126,7 +126,7 @@ def read_components(raw: dict, r: Reader, base: Path, max_payload_bytes: int,
         path = ["component", name]
         if specs[name] in refused:
             raise r.fail(path + ["spec"], refused[specs[name]])
-        decl = _declaration(specs[name], base, r, path)
+        decl = _declaration(specs[name], base, r, path, load_timeout_s)
         c = ComponentSpec(name, specs[name], r.get(table, path, "params", dict, {}),
                           r.get(table, path, "connections", dict, {}), r.get(table, path, "drivers", dict, {}),
                           decl, r.count(table, path, "max_payload_bytes", max_payload_bytes))
@@ -135,11 +135,14 @@ def read_components(raw: dict, r: Reader, base: Path, max_payload_bytes: int,
     return out
 
 
-def _declaration(spec: str, base: Path, r: Reader, path: list[Any]) -> Component:
-    """The declaration ``spec`` holds, loaded here (a spec that behaves otherwise here than in
-    the child that loaded it first still cannot end the checker)."""
+def _declaration(spec: str, base: Path, r: Reader, path: list[Any], load_timeout_s: float) -> Component:
+    """The declaration ``spec`` holds, loaded here within the same bound as in the child that
+    loaded it first (a spec that behaves otherwise here, exits or hangs, still cannot end or
+    freeze the checker)."""
     try:
-        decl = load_component(spec, base)
+        decl = load_component_within(spec, base, load_timeout_s)
+    except LoadTimeout as e:
+        raise r.fail(path + ["spec"], str(e)) from None
     except (Exception, SystemExit) as e:  # the user's module failed: say so, located
         raise r.fail(path + ["spec"], describe_load_error(spec, e)) from None
     if decl.name != path[-1]:

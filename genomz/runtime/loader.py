@@ -11,12 +11,14 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from genomz.model import Component, DeclarationError
 from genomz.excerpt import excerpt
 
-__all__ = ["load_component", "probe_components", "describe_load_error", "LOAD_TIMEOUT_S"]
+__all__ = ["load_component", "load_component_within", "probe_components", "describe_load_error", "LoadTimeout",
+           "LOAD_TIMEOUT_S"]
 
 
 def load_component(spec: str, base: Path | None = None) -> Component:
@@ -105,6 +107,37 @@ def probe_components(specs: list[str], base: Path, timeout_s: float = LOAD_TIMEO
     return _refusal(specs, _reports(out), child.returncode, timed_out, timeout_s)
 
 
+class LoadTimeout(Exception):
+    """A spec's import did not return within its bound."""
+
+
+def load_component_within(spec: str, base: Path, timeout_s: float = LOAD_TIMEOUT_S) -> Component:
+    """:func:`load_component` in this process, waited for at most ``timeout_s``, else
+    :class:`LoadTimeout` naming the spec. For a spec :func:`probe_components` loaded in its
+    child: code may tell where it runs, and sleep only here; the import left behind goes on in
+    a daemon thread, which does not keep the process alive."""
+    outcome: dict[str, object] = {}
+
+    def load() -> None:
+        try:
+            outcome["component"] = load_component(spec, base)
+        except BaseException as e:  # the caller re-raises it, as if it had loaded the spec itself
+            outcome["error"] = e
+
+    loading = threading.Thread(target=load, name=f"load {excerpt(spec)}", daemon=True)
+    loading.start()
+    loading.join(timeout_s)
+    if loading.is_alive():
+        raise LoadTimeout(_hang_text(spec, timeout_s))
+    if "error" in outcome:
+        raise outcome["error"]  # type: ignore[misc]
+    return outcome["component"]  # type: ignore[return-value]
+
+
+def _hang_text(spec: str, timeout_s: float) -> str:
+    return f"{spec} did not finish loading within {timeout_s:g} s (does it hang at import?)"
+
+
 def _killed_with_parent() -> None:
     """In the child, before exec: SIGKILL when the caller dies, killed outright while the child
     hangs (Linux ``PR_SET_PDEATHSIG``; elsewhere, nothing)."""
@@ -136,7 +169,7 @@ def _refusal(specs: list[str], reports: dict[str, dict], code: int | None, timed
         report = reports.get(spec)
         if report is None:
             if timed_out:
-                return {spec: f"{spec} did not finish loading within {timeout_s:g} s (does it hang at import?)"}
+                return {spec: _hang_text(spec, timeout_s)}
             return {spec: f"{spec} ended the process loading it (exit code {code}) before it was loaded"}
         if report.get("error") is not None:
             return {spec: str(report["error"])}

@@ -225,6 +225,15 @@ def test_a_spec_that_hangs_at_import_is_refused_after_the_load_timeout():
                           "2 s (does it hang at import?)\n")
 
 
+def test_a_spec_that_sleeps_at_import_only_outside_the_probe_is_refused_within_the_bound():
+    """The checker loads the declaration again itself, bounded as the child was."""
+    out = check(str(FIXTURES / "spec_sleeps.toml"), "--load-timeout", "3", timeout=90)
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr == (f"genomz check: {FIXTURES / 'spec_sleeps.toml'}:{marked_line('spec_sleeps.toml', 'spec')}: "
+                          "component.demo.spec: ../components/sleeps_outside_the_probe.py did not finish loading "
+                          "within 3 s (does it hang at import?)\n")
+
+
 def test_launch_refuses_a_spec_that_exits_at_import_and_starts_nothing(tmp_path):
     out = subprocess.run([sys.executable, "-m", "genomz.cli", "launch", str(FIXTURES / "spec_exits.toml"),
                           "--run-dir", str(tmp_path / "run")], cwd=ROOT, capture_output=True, text=True, timeout=60)
