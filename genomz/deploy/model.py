@@ -119,7 +119,7 @@ def _validate(raw: dict, r: Reader, file: Path, text: str, load_timeout_s: float
     components = read_components(raw, r, file.parent, max_payload_bytes, load_timeout_s)
     processes = read_processes(raw, r, components)
     mission = read_mission(raw, r, components)
-    record = read_record(raw, r)
+    record = read_record(raw, r, ns)
     foxglove = read_foxglove(raw, r)
     return Deployment(file, redact(text, list(zenoh.users.values())), ns, clock, rate, pace, zenoh, processes,
                       components, mission, record, read_report(raw, r), priority,

@@ -13,6 +13,7 @@ from genomz.deploy.specs import (RECORD_MODES, RESTART_POLICIES, ComponentSpec, 
                                  ProcessSpec, ProgressSpec, RecordSpec, ZenohSpec)
 from genomz.model import Component, DeclarationError
 from genomz.runtime.drivers import driver_choices
+from genomz.record.filters import FilterError, record_filter
 from genomz.runtime.loader import LoadTimeout, describe_load_error, load_component_within, probe_components
 from genomz.runtime.lockstep import STUCK_AFTER_S
 from genomz.runtime.scheduling import check_priority
@@ -79,6 +80,11 @@ def _core_list(table: dict, path: list[str], key: str, count: int, r: Reader) ->
     return tuple(sorted(set(cores)))
 
 
+MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 100_000.0
+"""The lockstep tick rates a deployment may ask for: a tick of at most 1 s of simulated time
+(1e-300 Hz would be ticks of 1e300 s, every task's period rounded up to one), of at least 10 µs."""
+
+
 def read_clock(raw: dict, r: Reader) -> tuple[str, float | None, float | None, int | None, int | None, float]:
     c = r.get(raw, [], "clock", dict, {"mode": "realtime"})
     r.known(c, ["clock"], ("mode", "rate_hz", "pace", "priority", "cpu_latency_us", "stuck_after_s"))
@@ -86,8 +92,8 @@ def read_clock(raw: dict, r: Reader) -> tuple[str, float | None, float | None, i
     if mode not in ("realtime", "lockstep"):
         raise r.fail(["clock", "mode"], f"expected realtime or lockstep, got {mode!r}")
     rate = r.get(c, ["clock"], "rate_hz", float, 200.0 if mode == "lockstep" else None)
-    if mode == "lockstep" and not (rate and 0 < rate <= 100_000):
-        raise r.fail(["clock", "rate_hz"], f"expected a rate in (0, 100000] Hz, got {rate}")
+    if mode == "lockstep" and not (rate and MIN_RATE_HZ <= rate <= MAX_RATE_HZ):
+        raise r.fail(["clock", "rate_hz"], f"expected a rate in [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}] Hz, got {rate}")
     pace = r.positive(c, ["clock"], "pace", None)
     priority = r.get(c, ["clock"], "priority", int, None)
     if priority is not None and mode != "realtime":
@@ -218,6 +224,9 @@ def read_processes(raw: dict, r: Reader, components: dict[str, ComponentSpec]) -
             if a not in names:
                 raise r.fail(["process", i, "after"], f"unknown process {excerpt(a)!r}")
     _check_acyclic(r, out)
+    for i, p in enumerate(out):
+        if not p.components:
+            raise r.fail(["process", i, "components"], f"process {p.name!r} hosts no component (name at least one)")
     return out
 
 
@@ -405,7 +414,8 @@ def _module_name(table: dict, path: list[str], key: str, r: Reader) -> str:
     return module
 
 
-def read_record(raw: dict, r: Reader) -> RecordSpec | None:
+def read_record(raw: dict, r: Reader, ns: str) -> RecordSpec | None:
+    """``[record]``; its topics read as the launcher reads them, in namespace ``ns``."""
     rec = r.get(raw, [], "record", dict, None)
     if rec is None:
         return None
@@ -419,6 +429,9 @@ def read_record(raw: dict, r: Reader) -> RecordSpec | None:
         raise r.fail(path + ["path"], f"expected a file name ending in .mcap, written in the run folder "
                                       f"(no folder, no ..), got {excerpt(file)!r}")
     topics = r.texts(rec, path, "topics", [])
-    if not all(topics):
-        raise r.fail(path + ["topics"], "expected key expressions, got an empty one")
+    for i, topic in enumerate(topics):
+        try:
+            record_filter(topic, ns)
+        except FilterError as e:
+            raise r.fail(path + ["topics", i], str(e)) from None
     return RecordSpec(r.get(rec, path, "enabled", bool, True), file, topics, mode)

@@ -1,5 +1,6 @@
 """genomz check: every refusal names the file, the line and the key; --set overrides."""
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -7,6 +8,7 @@ import sys
 import pytest
 
 from genomz.deploy.model import DeploymentError, load
+from genomz.deploy.specs import ProcessSpec
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 from tests.support import ROOT
 
@@ -24,7 +26,7 @@ CASES = [
     ("unknown_spec.toml", "component.demo.spec", "nowhere", "unknown spec"),
     ("duplicate_process.toml", "process.1.name", None, "duplicate process name 'p'"),
     ("duplicate_placement.toml", "process.1.components", None, "component 'demo' is already in process 'p'"),
-    ("bad_rate.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got 0.0"),
+    ("bad_rate.toml", "clock.rate_hz", "rate_hz", "expected a rate in [1, 100000] Hz, got 0.0"),
     ("bad_priority.toml", "clock.priority", "priority", "expected a SCHED_FIFO priority in [1, 99], got 100"),
     ("bad_cpu_latency.toml", "clock.cpu_latency_us", "cpu_latency_us", "expected a wake-up latency in [0, 2000000000] µs, got -1"),
     ("bad_record_mode.toml", "record.mode", "mode", "expected taps or subscriber, got 'tap'"),
@@ -130,13 +132,17 @@ components = ["demo"]
 after = ["a", "b"]
 [[process]]
 name = "b"
-components = []
+components = ["arm"]
 after = ["a"]
 [[process]]
 name = "a"
-components = []
+components = ["locomotion"]
 [component.demo]
 spec = "components/demo.py"
+[component.arm]
+spec = "components/arm.py"
+[component.locomotion]
+spec = "components/locomotion.py"
 """)
     assert [p.name for p in load(f).start_order()] == ["a", "b", "c"]
 
@@ -161,7 +167,11 @@ HOSTILE = [
     ("mission_timeout_inf.toml", "mission.timeout_s", "timeout_s", "expected a positive finite number, got inf"),
     ("pace_nan.toml", "clock.pace", "pace = nan", "expected a positive finite number, got nan"),
     ("stuck_after_zero.toml", "clock.stuck_after_s", "stuck_after_s = 0", "expected a positive finite number, got 0.0"),
-    ("rate_inf.toml", "clock.rate_hz", "rate_hz", "expected a rate in (0, 100000] Hz, got inf"),
+    ("rate_inf.toml", "clock.rate_hz", "rate_hz", "expected a rate in [1, 100000] Hz, got inf"),
+    ("rate_tiny.toml", "clock.rate_hz", "rate_hz", "expected a rate in [1, 100000] Hz, got 1e-300"),
+    ("record_topic_empty_chunk.toml", "record.topics.1", "topics",
+     "a//b: not a filter (give comp/port, comp/*, */port, or a key expression)"),
+    ("process_hosts_nothing.toml", "process.1.components", "components = []", "process 'idle' hosts no component"),
     ("password_newline.toml", "zenoh.users.operator", "operator", "control character '\\n' refused"),
     ("password_cr.toml", "zenoh.users.operator", "operator", "control character '\\r' refused"),
     ("password_nul.toml", "zenoh.users.operator", "operator", "control character '\\x00' refused"),
@@ -209,6 +219,9 @@ def check(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     ("spec_exits.toml", "component.exits.spec", "spec"),
     ("spec_os_exits.toml", "component.osexits.spec", "spec"),
     ("long_blank_line.toml", "record.mode", "mode ="),
+    ("rate_tiny.toml", "clock.rate_hz", "rate_hz"),
+    ("record_topic_empty_chunk.toml", "record.topics.1", "topics"),
+    ("process_hosts_nothing.toml", "process.1.components", "components = []"),
 ])
 def test_check_refuses_a_hostile_file_in_one_line_with_exit_code_2(fixture, key, marker):
     out = check(str(FIXTURES / fixture))
@@ -242,7 +255,10 @@ def test_launch_refuses_a_spec_that_exits_at_import_and_starts_nothing(tmp_path)
 
 
 def test_a_long_after_chain_without_its_cycle_starts_in_order():
-    d = load(FIXTURES / "long_after_chain.toml", ["process.p0.after=[]"])
+    with pytest.raises(DeploymentError, match="process 'p1' hosts no component"):  # read whole, no cycle
+        load(FIXTURES / "long_after_chain.toml", ["process.p0.after=[]"])
+    chain = [ProcessSpec(f"p{i}", ["demo"], after=[f"p{i - 1}"] if i else []) for i in reversed(range(1500))]
+    d = dataclasses.replace(load(ROOT / "deploy" / "demo.toml"), processes=chain)
     assert [p.name for p in d.start_order()] == [f"p{i}" for i in range(1500)]
 
 
