@@ -44,8 +44,10 @@ from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.scheduling import CpuLatencyRequest
 from genomz.signals import forward_signals, ignore
 
-__all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_LAUNCH_FAILED"]
+__all__ = ["Launcher", "LaunchError", "EXIT_OK", "EXIT_MISSION_FAILED", "EXIT_RECORDING_FAILED", "EXIT_LAUNCH_FAILED"]
 
+EXIT_RECORDING_FAILED = 1
+"""A run that went well but whose recording is not whole (as a failed mission: damage)."""
 EXIT_LAUNCH_FAILED = 3
 EXIT_INTERRUPTED = 130
 ALIVE_TIMEOUT_S = 30.0
@@ -82,6 +84,8 @@ class Launcher:
         self._stop = threading.Event()
         self._shutting_down = False
         self._ran = False
+        self._recording_failed = False
+        """Whether the run went well but for its recording (exit 1, said in the last line)."""
         """Whether the deployment came up and its mission (or its wait for Ctrl-C) began."""
         self._ctrl_c = 0
         self._interrupted = False
@@ -104,6 +108,9 @@ class Launcher:
     def run(self) -> int:
         started = time.monotonic()
         code = self._run()
+        if code == EXIT_OK and self.recording.failure:
+            code, self._recording_failed = EXIT_RECORDING_FAILED, True
+            self._write_summary(code)  # launch.json said 0 before the merge ended
         self.timings_s["all"] = time.monotonic() - started
         if self._ran:
             print_outcome(self._say, self.running, self._ending(code))
@@ -180,16 +187,23 @@ class Launcher:
     def _ending(self, code: int) -> str:
         """The run's last line: its exit code, the time of each phase, the run folder."""
         phases = ", ".join(f"{name} {self.timings_s[name]:.1f} s" for name in PHASES if name in self.timings_s)
-        meaning = EXIT_MEANINGS.get(code, "")
+        meaning = self._meaning(code) or ""
         return (f"exit {code}{f' ({meaning})' if meaning else ''} after {self.timings_s['all']:.1f} s "
                 f"({phases}); results in {self.run_dir}")
+
+    def _meaning(self, code: int) -> str | None:
+        """What exit ``code`` says of this run; a run that went well but for its recording says why."""
+        if self._recording_failed:
+            return f"the recording failed: {self.recording.failure}"
+        return EXIT_MEANINGS.get(code)
 
     def result(self, code: int) -> dict:
         """The run in one object, for ``launch --json``."""
         stats = self.recording.stats
         return {
             "deployment": str(self.d.file), "namespace": self.d.namespace, "run_dir": str(self.run_dir),
-            "exit_code": code, "outcome": EXIT_MEANINGS.get(code), "error": self.failure,
+            "exit_code": code, "outcome": self._meaning(code), "error": self.failure,
+            "recording_failure": self.recording.failure,
             "mission": self.mission_outcome,
             "timings_s": {name: round(s, 3) for name, s in self.timings_s.items()},
             "after_mission_cpu_s": None if self.after_mission_cpu_s is None else round(self.after_mission_cpu_s, 3),

@@ -55,6 +55,9 @@ class Recording:
         self._taps: list[Path] = []
         """The taps being merged."""
         self._merge: MergeJob | None = None
+        self.failure: str | None = None
+        """Why the recording asked for is not whole (a disk error stopped a writer, the recorder
+        ended early, the merge failed), in a few words; None while it is."""
 
     def start(self, env: dict[str, str], preexec: Callable[[], None], timeout_s: float) -> None:
         """Through taps, merged at the end; or in a process of its own that subscribes (in the
@@ -113,6 +116,7 @@ class Recording:
         if first:
             rec = self.d.record
             assert rec is not None
+            self._failed(f"{stopped.reason}: {stopped.file} stopped")
             first_of = f"; {stopped.file} stopped first" if stopped.file != Path(rec.path).name else ""
             self._say(f"{stopped.line(rec.path)}{first_of}, the mission goes on")
 
@@ -133,6 +137,8 @@ class Recording:
             return
         if self.recorder.poll() is None:
             time.sleep(RECORDER_DRAIN_S)
+        else:
+            self._failed(f"the recorder ended early (exit code {self.recorder.returncode})")
         stop_processes([self.recorder], [(signal.SIGINT, RECORDER_STOP_S), (signal.SIGKILL, 0.0)])
         with contextlib.suppress(OSError):
             self.recorder_log.close()
@@ -191,7 +197,13 @@ class Recording:
         for damage in stats.damage:
             self._say(f"recording: {damage}: merged what came before")
 
+    def _failed(self, why: str) -> None:
+        """The first reason the recording is not whole is the one kept."""
+        with self._lock:
+            self.failure = self.failure or why
+
     def _merge_failed(self, reason: str) -> None:
         assert self.d.record is not None
+        self._failed(f"merging failed: {reason}")
         self._say(f"recording: merging the taps into {self.run_dir / self.d.record.path} failed ({reason}); they stay "
                   f"in {self.run_dir} (genomz merge {self.run_dir} once there is room)")

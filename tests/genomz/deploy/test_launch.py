@@ -640,7 +640,11 @@ def test_a_full_run_folder_stops_the_recording_once_and_plainly_never_the_missio
             lines.append(stop_launch(proc))
         said = "".join(lines)
         logs = "".join(p.read_text(errors="replace") for p in run.glob("*.log"))
-        assert proc.returncode == 0 and "mission: done" in said, said
+        assert proc.returncode == 1 and "mission: done" in said, said  # the mission went well, its recording not
+        last = said.strip().splitlines()[-1]
+        assert re.match(r"exit 1 \(the recording failed: [^()]*no space left on device[^()]*\) after ", last), last
+        if room_again:  # else launch.json could not be written either
+            assert summary(run)["exit_code"] == 1
         assert "Traceback" not in said + logs, said + logs
         stopped = [line for line in said.splitlines() if line.startswith("recording stopped:")]
         assert len(stopped) == 1, said
