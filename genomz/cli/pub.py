@@ -19,7 +19,7 @@ second sample on (its first sample is of unknown age), and stops when pub ends.
 Under an access-control list, ``pub`` needs the call right (``connect_port``: a denied call is
 said to be one) and the write right (its samples: the router drops them silently otherwise).
 Its liveliness token and queryables are not granted by those rights: there, the in port takes
-its writer for alive (no news of it) and nothing lists it.
+its writer for alive (no news of it), nothing lists it, and a killed pub's lease never ends.
 """
 
 from __future__ import annotations
