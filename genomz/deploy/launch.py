@@ -84,9 +84,9 @@ class Launcher:
         self._stop = threading.Event()
         self._shutting_down = False
         self._ran = False
+        """Whether the deployment came up and its mission (or its wait for Ctrl-C) began."""
         self._recording_failed = False
         """Whether the run went well but for its recording (exit 1, said in the last line)."""
-        """Whether the deployment came up and its mission (or its wait for Ctrl-C) began."""
         self._ctrl_c = 0
         self._interrupted = False
         """Whether a Ctrl-C interrupted the run (the main thread's KeyboardInterrupt)."""
