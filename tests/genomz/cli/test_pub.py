@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -98,6 +99,34 @@ def test_a_killed_pub_gives_the_in_port_back_to_its_source(probe):
     probe.Write(x=9.0)
     assert wait_for(lambda: probe.Read()["x"] == 9.0, 15)  # it follows its source again
     assert source_of(probe, "In", "probe/Out") == "probe/Out"
+
+
+def test_a_killed_pub_leaves_a_port_without_source_reading_nowhere_with_the_last_value():
+    with hosted(PROBE, "probe", unique_ns("test_pub_nowhere")) as (client, proxy, proc):
+        pub = start_pub("probe/In", "2.5", "--rate", "20", "--ns", client.ns)
+        try:
+            assert wait_for(lambda: proxy.Read()["x"] == 2.5, 20)
+        finally:
+            end(pub, signal.SIGKILL)
+        said = line_with(proc, "went away", 15)  # the component says it
+        assert said.strip() == f"[probe] in port In: its writer pub-{pub.pid}/In went away; reading nowhere again"
+        assert proxy.Read()["x"] == 2.5  # what it read last
+        assert source_of(proxy, "In", "probe/Out") is None  # no longer the dead writer
+
+
+def line_with(proc: subprocess.Popen, text: str, timeout_s: float) -> str:
+    """The first line of ``proc``'s output holding ``text`` (empty if none within ``timeout_s``)."""
+    found: list[str] = []
+
+    def read() -> None:
+        for line in proc.stdout:
+            if text in line:
+                found.append(line)
+                return
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    reader.join(timeout_s)
+    return found[0] if found else ""
 
 
 @pytest.mark.parametrize("args, message", [
