@@ -500,8 +500,14 @@ def test_multi_host_through_the_router_on_three_loopback_addresses(tmp_path):
         assert wait_for(lambda: (tmp_path / "run" / "zenoh.json").exists(), 30)
         endpoint = json.loads((tmp_path / "run" / "zenoh.json").read_text())["router"]
         env = dict(os.environ, GENOMZ_ZENOH_CONNECT=f"{endpoint}#bind=127.0.0.5:0")
-        script = ("import genomz\nwith genomz.connect(ns='multihost') as g:\n"
-                  "    g.component('source', timeout=30)\n"
+        # Each component waited for, then the one-shot liveliness query repeated until it sees all
+        # three: through a router, a query made as the last token arrives can still miss it.
+        script = ("import time\nimport genomz\nwith genomz.connect(ns='multihost') as g:\n"
+                  "    for name in ('source', 'probe', 'demo'):\n"
+                  "        g.component(name, timeout=30)\n"
+                  "    end = time.monotonic() + 30\n"
+                  "    while sorted(g.components()) != ['demo', 'probe', 'source'] and time.monotonic() < end:\n"
+                  "        time.sleep(0.2)\n"
                   "    print(sorted(g.components()), g.component('demo').GotoPosition(position=0.05).wait(10))\n")
         out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
         assert out.stdout.strip() == "['demo', 'probe', 'source'] {'position': 0.05}", out.stderr
