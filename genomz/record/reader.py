@@ -25,13 +25,17 @@ import os
 import struct
 import zlib
 from dataclasses import dataclass
-from typing import BinaryIO, Iterator
+from typing import BinaryIO, Callable, Iterator
 
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 
 from genomz.record.layout import META_RECORDING, KeyInfo, classify_key
+from genomz.record.records import (
+    MESSAGE_HEADER, ChunkHead, Damage, Fields, check_attachment, check_extent, check_message_index, parse_channel,
+    parse_metadata, parse_schema,
+)
 from genomz.excerpt import excerpt
 
 __all__ = ["RecordingReader", "RecordedMessage", "RecordingDamaged", "RecordingContents", "recorded_ns",
@@ -42,10 +46,14 @@ MAX_CHUNK_BYTES = 256 * 2**20
 """The most a chunk may hold once decompressed. genomz writes 1 MiB chunks (one message more at
 most); a chunk that claims more is refused before anything is allocated for it."""
 _RECORD_HEADER = struct.Struct("<BQ")
-_MESSAGE_HEADER = struct.Struct("<HIQQ")
 _CHUNK_TIMES = struct.Struct("<QQ")
 _FOOTER = struct.Struct("<QQI")
 _FOOTER_RECORD_BYTES = _RECORD_HEADER.size + _FOOTER.size
+_CHUNK_INDEX_PLACE = struct.Struct("<16xQQ")
+"""A chunk index's chunk start offset and chunk length (after the chunk's two times)."""
+_STATISTICS_MESSAGES = struct.Struct("<Q")
+_STATISTICS_CHUNKS = struct.Struct("<22xI")
+"""The statistics' chunk count (after the message count and the other counts)."""
 _IN_CHUNK = frozenset({Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE})
 _IN_DATA = frozenset({Opcode.CHUNK, Opcode.MESSAGE_INDEX, Opcode.METADATA, Opcode.ATTACHMENT,
                       Opcode.DATA_END, Opcode.FOOTER})
@@ -65,14 +73,6 @@ class RecordingDamaged(McapError):
     def __init__(self, path: str, what: str, offset: int, messages: int = 0):
         self.path, self.what, self.offset, self.messages = path, what, offset, messages
         super().__init__(f"{path}: {what} at offset {offset} (after {messages} messages)")
-
-
-class _Damage(Exception):
-    """Damage found while parsing, before the reader names the file and counts the messages."""
-
-    def __init__(self, what: str, offset: int):
-        super().__init__(what)
-        self.what, self.offset = what, offset
 
 
 @dataclass(frozen=True)
@@ -120,61 +120,72 @@ class RecordingReader:
                     self.closed = True
                 else:
                     self._take(offset, opcode, memoryview(body))
-        except _Damage as e:
+        except Damage as e:
             raise RecordingDamaged(self.path, e.what, e.offset, self.messages_read) from None
         self.cut_at = scan.cut_at
 
     def _chunk_messages(self, offset: int, body: bytes) -> Iterator[RecordedMessage]:
-        data = _chunk_records(offset, body)
+        head = ChunkHead(memoryview(body), offset)
+        data = _chunk_records(head)
         view = memoryview(data)
         pos = 0
         while pos < len(data):
             where = f"(byte {pos} of its records)"  # the damage is the chunk's, at ``offset``
             if pos + _RECORD_HEADER.size > len(data):
-                raise _Damage(f"chunk's last record cut short {where}", offset)
+                raise Damage(f"chunk's last record cut short {where}", offset)
             opcode, length = _RECORD_HEADER.unpack_from(view, pos)
             pos += _RECORD_HEADER.size
             if length > len(data) - pos:
-                raise _Damage(f"chunk's record of {length} bytes overruns it {where}", offset)
+                raise Damage(f"chunk's record of {length} bytes overruns it {where}", offset)
             if opcode not in _IN_CHUNK:
-                raise _Damage(f"chunk holds a record of opcode 0x{opcode:02x} {where}", offset)
+                raise Damage(f"chunk holds a record of opcode 0x{opcode:02x} {where}", offset)
             record = view[pos:pos + length]
             pos += length
             if opcode == Opcode.MESSAGE:
-                yield self._message(offset, record)
+                message = self._message(offset, record)
+                if not head.start_ns <= message.message.log_time <= head.end_ns:
+                    raise Damage(f"chunk's message logged at {message.message.log_time} ns, outside the chunk's "
+                                 f"{head.start_ns}..{head.end_ns} ns {where}", offset)
+                yield message
             else:
+                check_extent(opcode, length, lambda at, n: record[at:at + n], length, offset)
                 self._take(offset, opcode, record)
 
     def _message(self, offset: int, record: memoryview) -> RecordedMessage:
-        if len(record) < _MESSAGE_HEADER.size:
-            raise _Damage(f"message record of {len(record)} bytes (the header alone takes "
-                          f"{_MESSAGE_HEADER.size})", offset)
-        channel_id, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(record)
+        if len(record) < MESSAGE_HEADER.size:
+            raise Damage(f"message record of {len(record)} bytes (the header alone takes {MESSAGE_HEADER.size})",
+                         offset)
+        channel_id, sequence, log_time, publish_time = MESSAGE_HEADER.unpack_from(record)
         channel = self.channels.get(channel_id)
         if channel is None:
-            raise _Damage(f"message on channel {channel_id}, which no channel record declared", offset)
-        message = Message(channel_id=channel_id, log_time=log_time, data=bytes(record[_MESSAGE_HEADER.size:]),
+            raise Damage(f"message on channel {channel_id}, which no channel record declared", offset)
+        message = Message(channel_id=channel_id, log_time=log_time, data=bytes(record[MESSAGE_HEADER.size:]),
                           publish_time=publish_time, sequence=sequence)
         return RecordedMessage(channel.topic, self._infos[channel_id],
                                self.schemas.get(channel.schema_id), channel, message)
 
     def _take(self, offset: int, opcode: int, body: memoryview) -> None:
-        """Keep a schema, channel or metadata record; skip the others (indexes, statistics).
+        """Keep a schema, channel or metadata record, check the statistics' message count; skip
+        the others (indexes).
         A schema or a channel declared again must be the same."""
         if opcode == Opcode.SCHEMA:
-            schema = _parse_schema(_Fields(body, offset, "schema"))
+            schema = parse_schema(Fields(body, offset, "schema"))
             if self.schemas.setdefault(schema.id, schema) != schema:
-                raise _Damage(f"schema {schema.id} declared again, differently", offset)
+                raise Damage(f"schema {schema.id} declared again, differently", offset)
         elif opcode == Opcode.CHANNEL:
-            channel = _parse_channel(_Fields(body, offset, "channel"))
+            channel = parse_channel(Fields(body, offset, "channel"))
             if channel.schema_id and channel.schema_id not in self.schemas:
-                raise _Damage(f"channel {excerpt(channel.topic)} on schema {channel.schema_id}, which no "
+                raise Damage(f"channel {excerpt(channel.topic)} on schema {channel.schema_id}, which no "
                               f"schema record declared", offset)
             if self.channels.setdefault(channel.id, channel) != channel:
-                raise _Damage(f"channel {channel.id} declared again, differently", offset)
+                raise Damage(f"channel {channel.id} declared again, differently", offset)
             self._infos[channel.id] = classify_key(channel.topic)
         elif opcode == Opcode.METADATA:
-            self.metadata.append(_parse_metadata(_Fields(body, offset, "metadata")))
+            self.metadata.append(parse_metadata(Fields(body, offset, "metadata")))
+        elif opcode == Opcode.STATISTICS:
+            (count,) = _STATISTICS_MESSAGES.unpack_from(body)
+            if count != self.messages_read:
+                raise Damage(f"statistics count {count} messages, the chunks hold {self.messages_read}", offset)
 
 
 # -- the file's records ------------------------------------------------------------------------
@@ -191,6 +202,11 @@ class _Scan:
         self._in_summary = False
         self._chunked = False
         self._previous = Opcode.HEADER
+        self._chunk: ChunkHead | None = None
+        """The last chunk: the message indexes after it point into it."""
+        self._chunk_lengths: dict[int, int] = {}
+        """Every chunk's record length, by offset: what the summary's chunk indexes must say."""
+        self._summary_start = 0
 
     def records(self) -> Iterator[tuple[int, int, bytes]]:
         """``(offset, opcode, body)`` up to the footer, or up to the first record that the end
@@ -209,12 +225,18 @@ class _Scan:
                 header = _read_exactly(f, _RECORD_HEADER.size)
                 opcode, length = _RECORD_HEADER.unpack(header)
                 self._check_opcode(opcode, offset)
-                if length > size - offset - _RECORD_HEADER.size:
+                left = size - offset - _RECORD_HEADER.size
+                if length > left:
                     self._cut(offset, size, ends_closed, f"a record of {length} bytes")
+                    # cut short inside this record, unless its fields disagree with its length
+                    check_extent(opcode, length, _file_bytes(f, offset + _RECORD_HEADER.size), left, offset)
                     return
                 body = _read_exactly(f, length)
+                check_extent(opcode, length, lambda pos, n: body[pos:pos + n], length, offset)
                 self._check_crcs(opcode, header, body, offset)
-                if not self._in_summary:
+                if self._in_summary:
+                    self._check_summary_record(opcode, body, offset)
+                else:
                     self._check_data_record(opcode, body, offset)
                 yield offset, opcode, body
                 offset += _RECORD_HEADER.size + length
@@ -225,17 +247,17 @@ class _Scan:
     def _starts_with_magic(self, f: BinaryIO, size: int) -> bool:
         """True if the file starts with the magic; False if it is cut short inside it."""
         if size == 0:
-            raise _Damage("empty file (0 bytes): nothing was recorded", 0)
+            raise Damage("empty file (0 bytes): nothing was recorded", 0)
         magic = f.read(len(MAGIC))
         if magic != MAGIC[:len(magic)]:
-            raise _Damage("not an MCAP file (no MCAP magic)", 0)
+            raise Damage("not an MCAP file (no MCAP magic)", 0)
         return len(magic) == len(MAGIC)
 
     def _check_opcode(self, opcode: int, offset: int) -> None:
         """The record may be here: a header first, then what its section holds."""
         if offset == len(MAGIC):
             if opcode != Opcode.HEADER:
-                raise _Damage(f"first record is opcode 0x{opcode:02x}, not a header", offset)
+                raise Damage(f"first record is opcode 0x{opcode:02x}, not a header", offset)
             return
         if self._in_summary:
             allowed = _IN_SUMMARY
@@ -244,34 +266,51 @@ class _Scan:
             self._chunked |= opcode == Opcode.CHUNK
         if opcode not in allowed:
             where = "the summary" if self._in_summary else "the data section" + (" after a chunk" if self._chunked else "")
-            raise _Damage(f"record of opcode 0x{opcode:02x} in {where}", offset)
+            raise Damage(f"record of opcode 0x{opcode:02x} in {where}", offset)
 
     def _check_data_record(self, opcode: int, body: bytes, offset: int) -> None:
         """A record the readers skip must still be whole and where it may be: a chunk whose
         opcode a flipped bit made a message index (or an attachment, metadata, a data end)
         would otherwise vanish, and the next chunk's messages follow as if nothing were
         missing; the data section's CRC would tell only at its end."""
-        if opcode == Opcode.MESSAGE_INDEX:
+        if opcode == Opcode.CHUNK:
+            self._chunk = ChunkHead(memoryview(body), offset)
+            self._chunk_lengths[offset] = len(body)
+        elif opcode == Opcode.MESSAGE_INDEX:
             if self._previous not in (Opcode.CHUNK, Opcode.MESSAGE_INDEX):
-                raise _Damage(f"message index after a record of opcode 0x{self._previous:02x}, not a chunk", offset)
-            _check_message_index(body, offset)
+                raise Damage(f"message index after a record of opcode 0x{self._previous:02x}, not a chunk", offset)
+            check_message_index(body, offset, self._chunk)
         elif opcode == Opcode.ATTACHMENT:
-            _check_attachment(_Fields(memoryview(body), offset, "attachment"))
+            check_attachment(Fields(memoryview(body), offset, "attachment"))
         elif opcode == Opcode.METADATA:
-            _parse_metadata(_Fields(memoryview(body), offset, "metadata"))
+            parse_metadata(Fields(memoryview(body), offset, "metadata"))
         self._previous = opcode
+
+    def _check_summary_record(self, opcode: int, body: bytes, offset: int) -> None:
+        """The summary's chunk indexes and statistics agree with the chunks the file holds."""
+        if opcode == Opcode.CHUNK_INDEX:
+            chunk_offset, chunk_bytes = _CHUNK_INDEX_PLACE.unpack_from(body)
+            if self._chunk_lengths.get(chunk_offset, -1) + _RECORD_HEADER.size != chunk_bytes:
+                raise Damage(f"chunk index of a {chunk_bytes}-byte chunk at offset {chunk_offset}, which the "
+                             f"data section does not hold", offset)
+        elif opcode == Opcode.STATISTICS:
+            (chunks,) = _STATISTICS_CHUNKS.unpack_from(body)
+            if chunks != len(self._chunk_lengths):
+                raise Damage(f"statistics count {chunks} chunks, the data section holds {len(self._chunk_lengths)}",
+                             offset)
 
     def _cut(self, offset: int, size: int, ends_closed: bool, what: str) -> None:
         """The file ends inside a record: a file cut short, or (for a file that ends as a closed
         one does) a corrupted length."""
         if ends_closed:
-            raise _Damage(f"{what} runs past the end of the file ({size} bytes)", offset)
+            raise Damage(f"{what} runs past the end of the file ({size} bytes)", offset)
         self.cut_at = offset
 
     def _check_crcs(self, opcode: int, header: bytes, body: bytes, offset: int) -> None:
         if opcode == Opcode.DATA_END:
             self._check_data_end(body, offset)
             self._in_summary = True
+            self._summary_start = offset + _RECORD_HEADER.size + len(body)
         elif opcode == Opcode.FOOTER:
             self._check_footer(header, body, offset)
         elif self._in_summary:
@@ -280,40 +319,45 @@ class _Scan:
             self._data_crc = zlib.crc32(body, zlib.crc32(header, self._data_crc))
 
     def _check_data_end(self, body: bytes, offset: int) -> None:
-        if len(body) != 4:
-            raise _Damage(f"data end record of {len(body)} bytes (it holds 4)", offset)
         if self._in_summary:
-            raise _Damage("a second data end record", offset)
+            raise Damage("a second data end record", offset)
         (stored,) = struct.unpack_from("<I", body)
         if stored and stored != self._data_crc:
-            raise _Damage(f"data section CRC mismatch (stored {stored:08x}, computed {self._data_crc:08x})", offset)
+            raise Damage(f"data section CRC mismatch (stored {stored:08x}, computed {self._data_crc:08x})", offset)
 
     def _check_footer(self, header: bytes, body: bytes, offset: int) -> None:
-        if len(body) < _FOOTER.size:
-            raise _Damage(f"footer record of {len(body)} bytes (needs {_FOOTER.size})", offset)
-        summary_start, summary_offset_start, stored = _FOOTER.unpack_from(body)
+        summary_start, _, stored = _FOOTER.unpack_from(body)
+        if summary_start not in (0, self._summary_start):
+            raise Damage(f"footer says the summary starts at offset {summary_start}, not "
+                         f"{self._summary_start}", offset)
         computed = zlib.crc32(body[:16], zlib.crc32(header, self._summary_crc))
         if stored and stored != computed:
-            raise _Damage(f"summary CRC mismatch (stored {stored:08x}, computed {computed:08x})", offset)
+            raise Damage(f"summary CRC mismatch (stored {stored:08x}, computed {computed:08x})", offset)
 
     def _check_closing_magic(self, f: BinaryIO, offset: int, size: int) -> None:
         closing = f.read(len(MAGIC))
         if closing != MAGIC:
-            raise _Damage("no MCAP magic after the footer", offset)
+            raise Damage("no MCAP magic after the footer", offset)
         if size > offset + len(MAGIC):
-            raise _Damage(f"{size - offset - len(MAGIC)} bytes after the closing magic", offset + len(MAGIC))
+            raise Damage(f"{size - offset - len(MAGIC)} bytes after the closing magic", offset + len(MAGIC))
 
 
 def _ends_like_a_closed_file(f: BinaryIO, size: int) -> bool:
-    """Whether the file ends with a footer record and the closing magic (then a record that
-    runs past the end is a corrupted length, not a file cut short)."""
+    """Whether the file ends with a footer record's header or the closing magic, where a closed
+    file has them (a file cut short ends with neither, a flipped bit spoils one at most): a
+    record that runs past its end is then a corrupted length, not a file cut short."""
     if size < len(MAGIC) * 2 + _FOOTER_RECORD_BYTES:
         return False
     f.seek(size - len(MAGIC) - _FOOTER_RECORD_BYTES)
     tail = f.read(len(MAGIC) + _FOOTER_RECORD_BYTES)
     f.seek(0)
     opcode, length = _RECORD_HEADER.unpack_from(tail)
-    return tail.endswith(MAGIC) and opcode == Opcode.FOOTER and length == _FOOTER.size
+    return tail.endswith(MAGIC) or (opcode == Opcode.FOOTER and length == _FOOTER.size)
+
+
+def _file_bytes(f: BinaryIO, start: int) -> Callable[[int, int], bytes]:
+    """``read(pos, n)``: the ``n`` bytes at ``start + pos`` (what the file holds of them)."""
+    return lambda pos, n: os.pread(f.fileno(), n, start + pos)
 
 
 def _read_exactly(f: BinaryIO, length: int) -> bytes:
@@ -328,23 +372,19 @@ def _read_exactly(f: BinaryIO, length: int) -> bytes:
             left -= len(part)
         data = b"".join(parts)
     if len(data) != length:
-        raise _Damage(f"the file shrank while it was read ({len(data)} of {length} bytes)", f.tell())
+        raise Damage(f"the file shrank while it was read ({len(data)} of {length} bytes)", f.tell())
     return data
 
 
 # -- chunks ----------------------------------------------------------------------------------
-def _chunk_records(offset: int, body: bytes) -> bytes:
+def _chunk_records(head: ChunkHead) -> bytes:
     """The records a chunk holds, decompressed within its declared size, CRC checked."""
-    fields = _Fields(memoryview(body), offset, "chunk")
-    fields.u64(), fields.u64()  # message start and end times
-    uncompressed_size, crc = fields.u64(), fields.u32()
-    compression = fields.string()
-    compressed = fields.sized_bytes(fields.u64())
-    if uncompressed_size > MAX_CHUNK_BYTES:
-        raise _Damage(f"chunk claims {uncompressed_size} bytes uncompressed (at most {MAX_CHUNK_BYTES})", offset)
-    data = _decompress(compression, compressed, uncompressed_size, offset)
-    if crc and zlib.crc32(data) != crc:
-        raise _Damage("chunk CRC mismatch", offset)
+    if head.uncompressed_size > MAX_CHUNK_BYTES:
+        raise Damage(f"chunk claims {head.uncompressed_size} bytes uncompressed (at most {MAX_CHUNK_BYTES})",
+                     head.offset)
+    data = _decompress(head.compression, head.compressed, head.uncompressed_size, head.offset)
+    if head.crc and zlib.crc32(data) != head.crc:
+        raise Damage("chunk CRC mismatch", head.offset)
     return data
 
 
@@ -357,9 +397,9 @@ def _decompress(compression: str, data: memoryview, size: int, offset: int) -> b
     elif compression == "lz4":
         out = _lz4_at_most(data, size + 1, offset)
     else:
-        raise _Damage(f"chunk compressed with {excerpt(compression)}, which genomz does not read", offset)
+        raise Damage(f"chunk compressed with {excerpt(compression)}, which genomz does not read", offset)
     if len(out) != size:
-        raise _Damage(f"chunk holds {'more than ' if len(out) > size else ''}{min(len(out), size)} bytes "
+        raise Damage(f"chunk holds {'more than ' if len(out) > size else ''}{min(len(out), size)} bytes "
                       f"uncompressed, not the {size} it claims", offset)
     return out
 
@@ -375,7 +415,7 @@ def _zstd_at_most(data: memoryview, limit: int, offset: int) -> bytes:
             left -= len(part)
         return b"".join(parts)
     except zstandard.ZstdError as e:
-        raise _Damage(f"chunk's zstd data is corrupt ({e})", offset) from None
+        raise Damage(f"chunk's zstd data is corrupt ({e})", offset) from None
 
 
 def _lz4_at_most(data: memoryview, limit: int, offset: int) -> bytes:
@@ -384,111 +424,7 @@ def _lz4_at_most(data: memoryview, limit: int, offset: int) -> bytes:
     try:
         return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=limit)
     except RuntimeError as e:
-        raise _Damage(f"chunk's lz4 data is corrupt ({e})", offset) from None
-
-
-# -- fields ----------------------------------------------------------------------------------
-class _Fields:
-    """A record's fields, read in order, each bounded by what is left of the record."""
-
-    def __init__(self, body: memoryview, offset: int, kind: str):
-        self._body, self._pos, self._offset, self._kind = body, 0, offset, kind
-
-    def _take(self, length: int, what: str) -> memoryview:
-        if length > len(self._body) - self._pos:
-            raise _Damage(f"{self._kind} record: {what} of {length} bytes runs past the record's end", self._offset)
-        part = self._body[self._pos:self._pos + length]
-        self._pos += length
-        return part
-
-    def u16(self) -> int:
-        return int.from_bytes(self._take(2, "a field"), "little")
-
-    def u32(self) -> int:
-        return int.from_bytes(self._take(4, "a field"), "little")
-
-    def u64(self) -> int:
-        return int.from_bytes(self._take(8, "a field"), "little")
-
-    def sized_bytes(self, length: int) -> memoryview:
-        return self._take(length, "a byte string")
-
-    def string(self) -> str:
-        raw = self._take(self.u32(), "a string")
-        try:
-            return str(raw, "utf-8")
-        except UnicodeDecodeError:
-            raise _Damage(f"{self._kind} record: a string that is not UTF-8", self._offset) from None
-
-    def string_map(self) -> dict[str, str]:
-        inner = _Fields(self._take(self.u32(), "a map"), self._offset, self._kind)
-        pairs = {}
-        while not inner.done:
-            key = inner.string()
-            pairs[key] = inner.string()
-        return pairs
-
-    @property
-    def done(self) -> bool:
-        return self._pos >= len(self._body)
-
-    @property
-    def offset(self) -> int:
-        return self._offset
-
-    def consumed(self) -> memoryview:
-        """The bytes read so far."""
-        return self._body[:self._pos]
-
-    def end(self) -> None:
-        """The record holds nothing after its last field."""
-        if not self.done:
-            raise _Damage(f"{self._kind} record: {len(self._body) - self._pos} bytes after its last field", self._offset)
-
-
-def _parse_schema(fields: _Fields) -> Schema:
-    schema_id, name, encoding = fields.u16(), fields.string(), fields.string()
-    return Schema(id=schema_id, name=name, encoding=encoding, data=bytes(fields.sized_bytes(fields.u32())))
-
-
-def _parse_channel(fields: _Fields) -> Channel:
-    channel_id, schema_id = fields.u16(), fields.u16()
-    topic, encoding = fields.string(), fields.string()
-    return Channel(id=channel_id, schema_id=schema_id, topic=topic, message_encoding=encoding,
-                   metadata=fields.string_map())
-
-
-def _parse_metadata(fields: _Fields) -> Metadata:
-    name = fields.string()
-    metadata = Metadata(name=name, metadata=fields.string_map())
-    fields.end()
-    return metadata
-
-
-_MESSAGE_INDEX_HEAD = struct.Struct("<HI")
-_MESSAGE_INDEX_ENTRY_BYTES = 16
-"""A message's log time and its offset in the chunk, both u64."""
-
-
-def _check_message_index(body: bytes, offset: int) -> None:
-    """A channel id, then a byte length that is the rest of the record, of whole entries."""
-    if len(body) < _MESSAGE_INDEX_HEAD.size:
-        raise _Damage(f"message index record of {len(body)} bytes", offset)
-    _, entries_bytes = _MESSAGE_INDEX_HEAD.unpack_from(body)
-    if entries_bytes != len(body) - _MESSAGE_INDEX_HEAD.size or entries_bytes % _MESSAGE_INDEX_ENTRY_BYTES:
-        raise _Damage(f"message index record of {len(body)} bytes claims {entries_bytes} bytes of entries", offset)
-
-
-def _check_attachment(fields: _Fields) -> None:
-    """Its fields whole, and its CRC (when the writer stored one) that of what precedes it."""
-    fields.u64(), fields.u64()  # log and create times
-    fields.string(), fields.string()  # name, media type
-    fields.sized_bytes(fields.u64())
-    covered = fields.consumed()
-    stored = fields.u32()
-    fields.end()
-    if stored and zlib.crc32(covered) != stored:
-        raise _Damage("attachment CRC mismatch", fields.offset)
+        raise Damage(f"chunk's lz4 data is corrupt ({e})", offset) from None
 
 
 # -- quick looks -------------------------------------------------------------------------------
@@ -500,12 +436,12 @@ def recorded_ns(path: str | os.PathLike[str]) -> str:
     try:
         for offset, opcode, body in _Scan(path).records():
             if opcode == Opcode.METADATA:
-                metadata = _parse_metadata(_Fields(memoryview(body), offset, "metadata"))
+                metadata = parse_metadata(Fields(memoryview(body), offset, "metadata"))
                 if metadata.name == META_RECORDING:
                     return metadata.metadata.get("ns", "")
             elif opcode == Opcode.CHUNK:
                 break
-    except _Damage as e:
+    except Damage as e:
         raise RecordingDamaged(path, e.what, e.offset) from None
     return ""
 
@@ -519,11 +455,11 @@ def time_range_ns(path: str | os.PathLike[str]) -> tuple[int, int] | None:
         for offset, opcode, body in _Scan(path).records():
             if opcode == Opcode.CHUNK:
                 if len(body) < _CHUNK_TIMES.size:
-                    raise _Damage(f"chunk record of {len(body)} bytes", offset)
+                    raise Damage(f"chunk record of {len(body)} bytes", offset)
                 chunk_start, chunk_end = _CHUNK_TIMES.unpack_from(body)
                 start = chunk_start if start is None else min(start, chunk_start)
                 end = chunk_end if end is None else max(end, chunk_end)
-    except _Damage as e:
+    except Damage as e:
         raise RecordingDamaged(path, e.what, e.offset) from None
     return None if start is None else (start, end)
 
@@ -543,7 +479,7 @@ def recording_contents(path: str | os.PathLike[str]) -> RecordingContents:
     path = os.fspath(path)
     try:
         contents = _closed_file_contents(path)
-    except _Damage:
+    except Damage:
         contents = None
     if contents is not None:
         return contents
@@ -562,9 +498,9 @@ def _closed_file_contents(path: str) -> RecordingContents | None:
     topics, metadata, closed = set(), [], False
     for offset, opcode, body in _Scan(path).records():
         if opcode == Opcode.CHANNEL:
-            topics.add(_parse_channel(_Fields(memoryview(body), offset, "channel")).topic)
+            topics.add(parse_channel(Fields(memoryview(body), offset, "channel")).topic)
         elif opcode == Opcode.METADATA:
-            metadata.append(_parse_metadata(_Fields(memoryview(body), offset, "metadata")))
+            metadata.append(parse_metadata(Fields(memoryview(body), offset, "metadata")))
         elif opcode == Opcode.FOOTER:
             closed = True
     return RecordingContents(sorted(topics), metadata) if closed and topics else None
