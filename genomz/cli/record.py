@@ -320,7 +320,8 @@ def _say_exported(args: argparse.Namespace, stats) -> None:
     if args.json:
         console.print(json.dumps({"output": args.output, **stats.as_json()}))
         return
-    note = "" if stats.source_closed else " (source not closed properly: its complete chunks)"
+    cut_short = not stats.source_closed and stats.damage is None  # damage is said on its own line
+    note = " (source not closed properly: its complete chunks)" if cut_short else ""
     extra = ", ".join(f"{n} {topic}" for topic, n in stats.wellknown.items())
     print(f"exported {stats.messages} messages ({stats.skipped} skipped){' and ' + extra if extra else ''} "
           f"into {args.output}, {stats.time} time{note}", file=console.err, flush=True)

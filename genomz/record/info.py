@@ -112,7 +112,7 @@ def format_summary(s: RecordingSummary) -> str:
         state = "closed properly"
     else:
         state = (f"NOT closed properly (the recorder died, or the file was cut at offset {s.cut_at}): "
-                 f"what its {s.chunks} complete chunks hold")
+                 f"{s.messages} messages read, all that its {s.chunks} complete chunks hold")
     lines = [f"file:      {s.path}", f"state:     {state}",
              f"duration:  {s.duration_s:.3f} s", f"messages:  {s.messages}", "channels:"]
     rows = [("topic", "count", "rate Hz", "gaps", "schema")]

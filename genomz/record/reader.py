@@ -6,16 +6,24 @@ hold whole; :attr:`RecordingReader.closed` then stays False and :attr:`Recording
 says where the file ends.
 
 Every byte of the file is checked before it is trusted: a length is compared with what is left
-of the file (or of its chunk) before anything is read or allocated, a chunk's CRC is checked
-before any of its messages is given out, the data section's and the summary's CRCs (when the
-writer stored them) are checked when the reader reaches them, and every field is parsed with
-bounds. Anything else than a file cut short is damage: :class:`RecordingDamaged`, raised from
+of the file (or of its chunk) before anything is read or allocated, and with what the record's
+own fields take (:func:`~genomz.record.records.check_extent`), a chunk's CRC is checked before
+any of its messages is given out, the data section's and the summary's CRCs (when the writer
+stored them) are checked when the reader reaches them, and every field is parsed with bounds.
+What the records say of each other must agree too: a message index points inside the chunk
+before it, a chunk's messages lie within its time range, the summary's chunk indexes and
+statistics count the chunks and messages the data section holds.
+
+Anything else than a file cut short is damage: :class:`RecordingDamaged`, raised from
 :meth:`RecordingReader.messages` once what came before it was given out, says what and where in
-one line. A record that a closed file does not hold whole is damage too (a corrupted length).
+one line. A file is cut short only where its last record runs past its end with fields that
+agree with its length (a length that a flipped bit made run past the end is damage, even when
+the footer is damaged too), and only if it does not end as a closed file does, with the closing
+magic or a footer record's header; a record that such a file does not hold whole is damage.
 
 Messages are parsed one at a time as they are asked for (a chunk is decompressed when its first
-message is wanted, its records parsed lazily, message indexes checked for shape only), so a caller
-with deadlines, such as replay, decides when the reading happens.
+message is wanted, its records parsed lazily), so a caller with deadlines, such as replay,
+decides when the reading happens.
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from genomz.record.layout import META_RECORDING, KeyInfo, classify_key
 from genomz.record.records import (
     MESSAGE_HEADER, ChunkHead, Damage, Fields, check_attachment, check_extent, check_message_index, parse_channel,
-    parse_metadata, parse_schema,
+    parse_metadata, parse_schema, record_name,
 )
 from genomz.excerpt import excerpt
 
@@ -227,7 +235,7 @@ class _Scan:
                 self._check_opcode(opcode, offset)
                 left = size - offset - _RECORD_HEADER.size
                 if length > left:
-                    self._cut(offset, size, ends_closed, f"a record of {length} bytes")
+                    self._cut(offset, size, ends_closed, f"a {record_name(opcode)} record of {length} bytes")
                     # cut short inside this record, unless its fields disagree with its length
                     check_extent(opcode, length, _file_bytes(f, offset + _RECORD_HEADER.size), left, offset)
                     return
@@ -238,11 +246,13 @@ class _Scan:
                     self._check_summary_record(opcode, body, offset)
                 else:
                     self._check_data_record(opcode, body, offset)
-                yield offset, opcode, body
-                offset += _RECORD_HEADER.size + length
+                end = offset + _RECORD_HEADER.size + length
                 if opcode == Opcode.FOOTER:
-                    self._check_closing_magic(f, offset, size)
+                    if self._closes(f, end, size):
+                        yield offset, opcode, body
                     return
+                yield offset, opcode, body
+                offset = end
 
     def _starts_with_magic(self, f: BinaryIO, size: int) -> bool:
         """True if the file starts with the magic; False if it is cut short inside it."""
@@ -334,12 +344,17 @@ class _Scan:
         if stored and stored != computed:
             raise Damage(f"summary CRC mismatch (stored {stored:08x}, computed {computed:08x})", offset)
 
-    def _check_closing_magic(self, f: BinaryIO, offset: int, size: int) -> None:
+    def _closes(self, f: BinaryIO, offset: int, size: int) -> bool:
+        """True if the closing magic ends the file; False if the file is cut short inside it."""
         closing = f.read(len(MAGIC))
+        if len(closing) < len(MAGIC) and MAGIC.startswith(closing):
+            self.cut_at = offset
+            return False
         if closing != MAGIC:
             raise Damage("no MCAP magic after the footer", offset)
         if size > offset + len(MAGIC):
             raise Damage(f"{size - offset - len(MAGIC)} bytes after the closing magic", offset + len(MAGIC))
+        return True
 
 
 def _ends_like_a_closed_file(f: BinaryIO, size: int) -> bool:

@@ -17,7 +17,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Metadata, Schema
 
 __all__ = ["Damage", "Fields", "parse_schema", "parse_channel", "parse_metadata", "check_message_index",
-           "check_attachment", "check_extent", "ChunkHead", "MESSAGE_HEADER"]
+           "check_attachment", "check_extent", "record_name", "ChunkHead", "MESSAGE_HEADER"]
 
 MESSAGE_HEADER = struct.Struct("<HIQQ")
 """A message's channel id, sequence, log and publish times; its data is the rest of the record."""
@@ -77,8 +77,16 @@ def check_extent(opcode: int, length: int, read: Callable[[int, int], bytes], av
     exact, at_least = _extent(_LAYOUTS[opcode], read, min(length, available))
     if exact is not None and exact != length or at_least > length:
         takes = f"{exact}" if exact is not None else f"at least {at_least}"
-        raise Damage(f"{Opcode(opcode).name.lower().replace('_', ' ')} record claims {length} bytes, its fields "
-                     f"take {takes} (a corrupted length)", offset)
+        raise Damage(f"{record_name(opcode)} record claims {length} bytes, its fields take {takes} "
+                     f"(a corrupted length)", offset)
+
+
+def record_name(opcode: int) -> str:
+    """``chunk``, ``message index``: what a record of ``opcode`` is."""
+    try:
+        return Opcode(opcode).name.lower().replace("_", " ")
+    except ValueError:
+        return f"opcode 0x{opcode:02x}"
 
 
 # -- fields ----------------------------------------------------------------------------------

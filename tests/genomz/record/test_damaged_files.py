@@ -11,8 +11,6 @@ from __future__ import annotations
 import json
 import os
 import struct
-import subprocess
-import sys
 from pathlib import Path
 
 import mcap.writer
@@ -24,25 +22,13 @@ from genomz.record.export import export_json
 from genomz.record.info import summarize
 from genomz.record.reader import MAX_CHUNK_BYTES, RecordingDamaged, recorded_ns, time_range_ns
 from genomz.transport import pack_sample
-from tests.record_support import FLUSH_EVERY, MESSAGES, make_recording, read_everything
-from tests.support import ROOT
+from tests.record_support import (
+    FLUSH_EVERY, MESSAGES, RECORD_HEADER, assert_one_line_error, chunk_offsets, genomz, make_recording,
+    read_everything,
+)
 
 FUZZ = settings(max_examples=int(os.environ.get("GENOMZ_FUZZ_EXAMPLES", "300")), deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-RECORD_HEADER = struct.Struct("<BQ")
-CHUNK, FOOTER = 0x06, 0x02
-
-
-def top_level_records(data: bytes) -> list[tuple[int, int, int]]:
-    """``(offset, opcode, length)`` of a whole file's top-level records."""
-    records, pos = [], 8
-    while pos + RECORD_HEADER.size <= len(data):
-        opcode, length = RECORD_HEADER.unpack_from(data, pos)
-        records.append((pos, opcode, length))
-        pos += RECORD_HEADER.size + length
-        if opcode == FOOTER:
-            break
-    return records
 
 
 class Corpus(tuple):
@@ -133,10 +119,6 @@ def test_a_truncation_sweep_never_ends_otherwise(original, work):
         check_every_reader(path, messages, metadata, work / "sweep.json.mcap")
 
 
-def chunk_offsets(data: bytes) -> list[int]:
-    return [offset for offset, opcode, _ in top_level_records(data) if opcode == CHUNK]
-
-
 def test_a_2_to_the_62_record_length_is_compared_with_the_file_not_allocated(original, work):
     data, _, _ = original
     offset = chunk_offsets(data)[1]
@@ -199,26 +181,12 @@ def test_an_empty_file_is_damage_not_a_recording(work):
 
 
 # -- the verbs, as a user types them -----------------------------------------------------------
-def genomz(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "genomz.cli", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=60)
-
-
 def flipped_in_chunk(data: bytes, path: Path, chunk_index: int) -> Path:
     damaged = bytearray(data)
     offset = chunk_offsets(data)[chunk_index]
     damaged[offset + 60] ^= 0x10  # inside the compressed records
     path.write_bytes(bytes(damaged))
     return path
-
-
-def assert_one_line_error(done: subprocess.CompletedProcess, verb: str, *words: str) -> str:
-    assert done.returncode == 1, done.stdout + done.stderr
-    assert "Traceback" not in done.stderr + done.stdout
-    errors = [line for line in done.stderr.splitlines() if line.startswith(f"genomz {verb}: ")]
-    assert len(errors) == 1, done.stderr
-    assert all(w in errors[0] for w in words), errors[0]
-    return errors[0]
 
 
 def test_info_shows_what_comes_before_the_damage_and_exits_1(original, tmp_path):
