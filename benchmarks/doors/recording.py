@@ -65,13 +65,22 @@ class _Case:
     def __init__(self, name: str):
         self.name, self.held, self.breached, self.crashed = name, 0, 0, 0
         self.seen: dict[str, int] = {}
+        self.lost: list[int] = []
+        """Of each attempt read with messages lost and exit 0, how many."""
 
     def count(self, outcome: str, what: str) -> None:
         setattr(self, outcome, getattr(self, outcome) + 1)
         self.seen[what] = self.seen.get(what, 0) + 1
 
+    def count_lost(self, lost: int, of: int) -> None:
+        self.lost.append(lost)
+        self.count("breached", f"exit 0 with messages lost (of {of})")
+
     def row(self) -> dict:
-        detail = ", ".join(f"{n} {what}" for what, n in sorted(self.seen.items(), key=lambda kv: -kv[1]))
+        seen = sorted(self.seen.items(), key=lambda kv: -kv[1])
+        detail = ", ".join(f"{n} {what}" for what, n in seen)
+        if self.lost:
+            detail += f"; lost {min(self.lost)}..{max(self.lost)} messages"
         return {"family": FAMILY, "case": self.name, "attempts": self.held + self.breached + self.crashed,
                 "held": self.held, "breached": self.breached, "crashed": self.crashed, "detail": detail}
 
@@ -109,8 +118,8 @@ class _Corpus:
         elif codes == {0} and support.read_everything(path)[0] == self.messages:
             case.count("held", "read whole")
         elif 0 in codes:
-            got = len(support.read_everything(path)[0])
-            case.count("breached", f"exit 0 with {len(self.messages) - got} messages lost or changed")
+            case.count_lost(len(self.messages) - _as_recorded(support.read_everything(path)[0], self.messages),
+                            len(self.messages))
         else:
             case.count("crashed", f"exit {sorted(codes)}")
 
@@ -122,9 +131,14 @@ class _Corpus:
         figures = json.loads(info_out)
         got, _, _ = support.read_everything(path)
         if figures["closed"] or figures["messages"] != expected or got != self.messages[:expected]:
-            case.count("breached", f"{figures['messages']} of the {expected} messages before the cut")
+            case.count_lost(expected - figures["messages"], expected)
         else:
             case.count("held", "not closed, every message before the cut")
+
+
+def _as_recorded(got: list[tuple], messages: list[tuple]) -> int:
+    """How many of the messages read first are as recorded."""
+    return next((i for i, (a, b) in enumerate(zip(got, messages)) if a != b), min(len(got), len(messages)))
 
 
 def _flipped(data: bytes, spots: list[int], rng: random.Random) -> bytes:
