@@ -78,6 +78,19 @@ def test_a_damaged_footer_and_a_chunk_length_one_bit_off_are_damage_for_info_and
     assert damage is None and len(exported) == DAMAGED_CHUNK * FLUSH_EVERY
 
 
+def test_replay_and_plot_of_the_two_bit_recording_exit_1(original, tmp_path):
+    data, _ = original
+    path = tmp_path / "s.mcap"
+    path.write_bytes(footer_and_chunk_length_flipped(data, "footer opcode"))
+    chunk = chunk_offsets(data)[DAMAGED_CHUNK]
+    done = genomz("replay", str(path), "--rate", "50", "--ns", f"dmg_two_bits_{tmp_path.name[-8:]}")
+    assert_one_line_error(done, "replay", f"at offset {chunk}", "replayed what came before it")
+    assert f"replayed {DAMAGED_CHUNK * FLUSH_EVERY} messages" in done.stderr
+    done = genomz("plot", str(path), "--fields", "demo/Mobile.position", "-o", str(tmp_path / "p.png"))
+    assert_one_line_error(done, "plot", f"at offset {chunk}", "nothing plotted")
+    assert not (tmp_path / "p.png").exists()
+
+
 @pytest.mark.parametrize("footer", FOOTER_FLIPS)
 @pytest.mark.parametrize("length_bit", [13, 24, 40, 62])
 def test_every_length_bit_past_the_end_with_a_damaged_footer_is_damage_at_the_chunk(original, tmp_path, footer,
