@@ -184,7 +184,7 @@ class RecordingReader:
             channel = parse_channel(Fields(body, offset, "channel"))
             if channel.schema_id and channel.schema_id not in self.schemas:
                 raise Damage(f"channel {excerpt(channel.topic)} on schema {channel.schema_id}, which no "
-                              f"schema record declared", offset)
+                             f"schema record declared", offset)
             if self.channels.setdefault(channel.id, channel) != channel:
                 raise Damage(f"channel {channel.id} declared again, differently", offset)
             self._infos[channel.id] = classify_key(channel.topic)
@@ -415,7 +415,7 @@ def _decompress(compression: str, data: memoryview, size: int, offset: int) -> b
         raise Damage(f"chunk compressed with {excerpt(compression)}, which genomz does not read", offset)
     if len(out) != size:
         raise Damage(f"chunk holds {'more than ' if len(out) > size else ''}{min(len(out), size)} bytes "
-                      f"uncompressed, not the {size} it claims", offset)
+                     f"uncompressed, not the {size} it claims", offset)
     return out
 
 

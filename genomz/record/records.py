@@ -168,7 +168,7 @@ def parse_metadata(fields: Fields) -> Metadata:
 
 
 class ChunkHead:
-    """A chunk's fields before its records: what its records must add up to."""
+    """A chunk's fields (its extent checked): what its records must add up to."""
 
     def __init__(self, body: memoryview, offset: int):
         fields = Fields(body, offset, "chunk")
@@ -177,7 +177,6 @@ class ChunkHead:
         self.uncompressed_size, self.crc = fields.u64(), fields.u32()
         self.compression = fields.string()
         self.compressed = fields.sized_bytes(fields.u64())
-        fields.end()
 
 
 _MESSAGE_INDEX_HEAD = struct.Struct("<HI")
