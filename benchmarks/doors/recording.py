@@ -9,6 +9,7 @@ chunks of 60 messages, closed properly. Cases:
 - ``single bit flip``: one random bit of the file flipped;
 - ``footer + chunk length``: one bit of the footer area (its record or the closing magic) and
   one of a chunk's length field flipped (the pair that once read as a file cut short);
+- ``two random bits``: two bits flipped anywhere;
 - ``truncation``: the file cut at a random offset past its magic.
 
 An attempt is held when both verbs report damage (exit 1; 2 for a file that no longer starts
@@ -152,7 +153,7 @@ def run(quick: bool = False, attempts: int | None = None, seed: int = 26) -> lis
     """Runs every hostile case of the family against the real verbs, and cleans up."""
     n = attempts or (QUICK_ATTEMPTS if quick else ATTEMPTS)
     rng = random.Random(seed)
-    cases = [_Case("single bit flip"), _Case("footer + chunk length"), _Case("truncation")]
+    cases = [_Case("single bit flip"), _Case("footer + chunk length"), _Case("two random bits"), _Case("truncation")]
     with tempfile.TemporaryDirectory(prefix="doors-recording-") as folder:
         corpus = _Corpus(Path(folder))
         data = corpus.data
@@ -160,8 +161,9 @@ def run(quick: bool = False, attempts: int | None = None, seed: int = 26) -> lis
             corpus.judge(_flipped(data, [rng.randrange(len(data))], rng), cases[0])
             spots = [rng.choice(corpus.footer_area), rng.choice(corpus.chunk_lengths)]
             corpus.judge(_flipped(data, spots, rng), cases[1])
+            corpus.judge(_flipped(data, [rng.randrange(len(data)), rng.randrange(len(data))], rng), cases[2])
             cut = rng.randrange(support.MAGIC_BYTES, len(data))
-            corpus.judge(data[:cut], cases[2], cut)
+            corpus.judge(data[:cut], cases[3], cut)
     return [case.row() for case in cases]
 
 
