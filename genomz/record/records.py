@@ -5,6 +5,8 @@ say how many bytes it takes: :func:`check_extent` compares that with the length 
 header. A flipped bit in a length is then seen at the record it lies in, whether or not the
 file holds as many bytes as the length claims (a length that runs past the end of a file that
 was not closed is told apart from a file cut short this way: see :mod:`genomz.record.reader`).
+MCAP lets a later version of the format append fields to a record; genomz reads what its own
+writers (the mcap library's) write, so a record longer than its known fields is damage.
 """
 
 from __future__ import annotations
