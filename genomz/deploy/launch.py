@@ -39,6 +39,7 @@ from genomz.deploy.specs import Deployment
 from genomz.deploy.summary import (import_report_early, print_outcome, print_table, process_outcomes,
                                    report_takes_recorded, run_report, write_status, write_summary)
 from genomz.record.stop_notice import disk_error_text
+from genomz.runtime.clock_auth import new_key
 from genomz.runtime.clock_link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.scheduling import CpuLatencyRequest
@@ -97,7 +98,9 @@ class Launcher:
         self.recording = Recording(d, self.run_dir, self._say)
         self.foxglove = FoxgloveServer(d.foxglove, d.namespace, self.run_dir) if d.foxglove and d.foxglove.port else None
         clock_link = new_link_address() if d.clock == "lockstep" else None
-        self.processes = Processes(d, self.run_dir, self.cpus, clock_link, alive_timeout_s)
+        self.clock_key = new_key() if d.clock == "lockstep" else None
+        """The run's lockstep key: only its own processes can report ticks (genomz.runtime.clock_auth)."""
+        self.processes = Processes(d, self.run_dir, self.cpus, clock_link, alive_timeout_s, self.clock_key)
         self.running = self.processes.running
 
     # -- the whole run ------------------------------------------------------------------
@@ -263,7 +266,8 @@ class Launcher:
         assert self.client is not None and self.d.rate_hz
         self.master = ClockMaster(self.client.session, self.d.namespace, list(self.d.components),
                                   self.d.rate_hz, pace=self.d.pace, log=self._say, link=self.processes.clock_link,
-                                  tap=self.recording.tap, stuck_after_s=self.d.stuck_after_s).start()
+                                  tap=self.recording.tap, stuck_after_s=self.d.stuck_after_s,
+                                  key=self.clock_key).start()
 
     def _raise_if_clock_stuck(self) -> None:
         if self.master is not None and self.master.stuck is not None:

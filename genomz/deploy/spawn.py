@@ -25,6 +25,7 @@ from genomz.deploy.network import member_settings, process_env, write_owner_only
 from genomz.deploy.specs import Deployment, ProcessSpec
 from genomz.procs import die_with_parent, stop_processes
 from genomz.process import ComponentPlan, ProcessPlan
+from genomz.runtime.clock_auth import CLOCK_KEY_ENV
 
 __all__ = ["LaunchError", "Running", "log_tail", "Processes", "Supervisor", "child_set_up", "refuse_a_namespace_in_use"]
 
@@ -99,12 +100,14 @@ class Processes:
     """The deployment's processes, by name, from their plan files to their reaping."""
 
     def __init__(self, d: Deployment, run_dir: Path, cpus: CpuPlacement, clock_link: str | None,
-                 alive_timeout_s: float):
+                 alive_timeout_s: float, clock_key: bytes | None = None):
         self.d = d
         self.run_dir = run_dir
         self.cpus = cpus
         self.clock_link = clock_link
         """Where the clock master and the processes of the launcher's host exchange ticks."""
+        self.clock_key = clock_key
+        """The run's lockstep key, handed to each process in its environment, never in a file."""
         self.alive_timeout_s = alive_timeout_s
         self.running: dict[str, Running] = {}
 
@@ -139,9 +142,15 @@ class Processes:
         r.log = open(r.log_file, "a", buffering=1)
         r.proc = subprocess.Popen([sys.executable, "-m", "genomz.process", str(r.plan_file)],
                                   stdout=r.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                  env=process_env(self.d), preexec_fn=child_set_up(self.cpus.of(r.spec.name)))
+                                  env=self._env(), preexec_fn=child_set_up(self.cpus.of(r.spec.name)))
         r.pids.append(r.proc.pid)
         r.status = "running"
+
+    def _env(self) -> dict[str, str]:
+        env = {k: v for k, v in process_env(self.d).items() if k != CLOCK_KEY_ENV}
+        if self.clock_key is not None:
+            env[CLOCK_KEY_ENV] = self.clock_key.hex()
+        return env
 
     def _wait_alive(self, spec: ProcessSpec, client: Client) -> None:
         deadline = time.monotonic() + self.alive_timeout_s

@@ -22,6 +22,14 @@ A participant says hello (its component name) until the master answers, and agai
 has heard nothing for ``HELLO_EVERY_S``: the master, which may start after it, learns where to
 send ticks, and sends the tick it waits on again to one that missed it. Addresses are Linux
 abstract socket names: no file to clean up, gone with the socket.
+
+Anyone on the machine may send to these sockets (their names are listed in ``/proc/net/unix``).
+A datagram's source is the name its sender's socket holds, set by the kernel: a participant takes
+only what comes from the master's address (which the master holds), and the master takes a
+participant's reports only from the socket that said hello as it. With the run's key
+(:mod:`genomz.runtime.clock_auth`), hellos and reports are also sealed with a tag of it, so that
+only the run's own processes can say hello: the master drops and counts (:attr:`MasterLink.refused`)
+every datagram that fails either check.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import time
 import uuid
 from typing import Callable, Sequence
 
+from genomz.runtime.clock_auth import TAG_BYTES, is_tag_of, seal
 from genomz.transport import pack_sample
 from genomz.packing import max_packed_bytes
 from genomz.types import Type, decode, encode
@@ -89,6 +98,11 @@ def _abstract(name: str) -> str:
     return "\0" + name
 
 
+def _source(name: str) -> bytes:
+    """The source address ``recvfrom`` gives for a datagram sent from a socket bound to ``name``."""
+    return _abstract(name).encode()
+
+
 def _set_kernel_timeouts(sock: socket.socket, receive_s: float, send_s: float) -> None:
     """Bound a blocking socket's waits in the kernel itself. A Python timeout would make the socket
     non-blocking, and a send to a master whose queue is full (the kernel queues 10 datagrams) then
@@ -100,15 +114,24 @@ def _set_kernel_timeouts(sock: socket.socket, receive_s: float, send_s: float) -
 
 
 class ParticipantLink:
-    """One component's end: receives ticks, sends hellos and reports."""
+    """One component's end: receives ticks (from the master's address only), sends hellos and
+    reports, sealed with ``key`` when given."""
 
-    def __init__(self, address: str, comp: str):
+    authentic = True
+    """What :meth:`recv` and :meth:`poll` return came from the master (its source is the master's)."""
+
+    def __init__(self, address: str, comp: str, key: bytes | None = None):
         self.comp = comp
+        self._key = key
         self._master = _abstract(address)
+        self._master_source = _source(address)
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self._sock.bind(_abstract(f"{address}/{comp}/{os.getpid()}-{uuid.uuid4().hex[:6]}"))
+        self._own_source = self._sock.getsockname()
         _set_kernel_timeouts(self._sock, receive_s=HELLO_EVERY_S, send_s=SEND_TIMEOUT_S)
-        self._hello = encode({"comp": comp, "hello": True})
+        self._hello = seal(key, comp, encode({"comp": comp, "hello": True}))
+        self.refused = 0
+        """Datagrams dropped because they came from another socket than the master's."""
         self._send(self._hello)
 
     def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes], next_s: float | None = None) -> None:
@@ -117,25 +140,38 @@ class ParticipantLink:
         body = {"comp": self.comp, "tick": tick, "seqs": seqs, "samples": samples}
         if next_s is not None:
             body["next_s"] = next_s
-        self._send(encode(body))
+        self._send(seal(self._key, self.comp, encode(body)))
 
     def recv(self) -> bytes | None:
         """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,
         None once closed."""
         while True:
             try:
-                return self._sock.recv(MAX_DATAGRAM)
+                data, source = self._sock.recvfrom(MAX_DATAGRAM)
             except BlockingIOError:  # HELLO_EVERY_S without a message
                 self._send(self._hello)  # the master may not be listening yet, or missed us
+                continue
             except OSError:
                 return None
+            if self._from_master(data, source):
+                return data
 
     def poll(self) -> bytes | None:
         """The master's next message if one is there, else None (never waits)."""
-        try:
-            return self._sock.recv(MAX_DATAGRAM, socket.MSG_DONTWAIT)
-        except OSError:  # nothing there (BlockingIOError), or closed
-            return None
+        while True:
+            try:
+                data, source = self._sock.recvfrom(MAX_DATAGRAM, socket.MSG_DONTWAIT)
+            except OSError:  # nothing there (BlockingIOError), or closed
+                return None
+            if self._from_master(data, source):
+                return data
+
+    def _from_master(self, data: bytes, source: bytes | None) -> bool:
+        """Whether a datagram is the master's, or our own wake-up; the others are counted."""
+        if source == self._master_source or (source == self._own_source and not data):
+            return True
+        self.refused += 1
+        return False
 
     def wake(self) -> None:
         """Make a blocked :meth:`recv` return ``b""``."""
@@ -156,11 +192,16 @@ class ParticipantLink:
 
 class MasterLink:
     """The master's end: learns participants from their hellos, sends them ticks, hands every
-    hello and report to ``on_message(comp, body)`` from a thread of its own."""
+    hello and report to ``on_message(comp, body)`` from a thread of its own. With ``key``, only
+    hellos and reports sealed with it are taken."""
 
-    def __init__(self, address: str, on_message: Callable[[str, dict], None]):
+    def __init__(self, address: str, on_message: Callable[[str, dict], None], key: bytes | None = None):
         self.address = address
         self._on_message = on_message
+        self._key = key
+        self.refused = 0
+        """Datagrams dropped: not a hello or a report, not sealed with the key, or a report from
+        another socket than the one that said hello as its component."""
         self._peers: dict[str, bytes | str] = {}
         self._lock = threading.Lock()
         self._closed = False
@@ -215,12 +256,28 @@ class MasterLink:
                 return
             if not data:  # the wake-up
                 continue
-            try:
-                body = decode(data)
-                comp = str(body["comp"])
-            except (ValueError, KeyError, TypeError):  # not ours
-                continue
+            body = self._checked(data, peer)
+            if body is None:
+                self.refused += 1
+            else:
+                self._on_message(body["comp"], body)
+
+    def _checked(self, data: bytes, peer: bytes | None) -> dict | None:
+        """The hello or report ``data`` holds, checked (None: not the protocol's, or forged); a
+        hello's sender is from now on the socket of its participant."""
+        payload = data[TAG_BYTES:] if self._key is not None else data
+        try:
+            body = decode(payload)
+            comp = body["comp"]
+        except (ValueError, KeyError, TypeError):
+            return None
+        if type(comp) is not str or peer is None:
+            return None
+        if self._key is not None and not is_tag_of(self._key, comp, payload, data[:TAG_BYTES]):
+            return None
+        with self._lock:
             if body.get("hello"):
-                with self._lock:
-                    self._peers[comp] = peer
-            self._on_message(comp, body)
+                self._peers[comp] = peer
+            elif self._peers.get(comp) != peer:
+                return None
+        return body

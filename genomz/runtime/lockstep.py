@@ -65,6 +65,7 @@ from typing import Callable, Mapping, Protocol
 
 import zenoh
 
+from genomz.runtime.clock_auth import TICK_SCOPE, is_tag_of, tag
 from genomz.runtime.clock_link import MasterLink, tick_datagrams
 from genomz.runtime.ports import is_seq
 from genomz.runtime.sink import Sink
@@ -130,7 +131,9 @@ class ClockMaster:
     ``tap``: where the ticks are recorded (a :class:`~genomz.runtime.sink.Sink`). ``stuck_after_s``: how long
     a tick may wait without a single report before the master gives up (:attr:`stuck`).
     ``observer``: told when each tick begins, goes out, and each report arrives (:class:`TickObserver`;
-    :attr:`observer` may also be set while it ticks).
+    :attr:`observer` may also be set while it ticks). ``key``: the run's key
+    (:mod:`genomz.runtime.clock_auth`): ticks go out tagged with it, and reports without its tag
+    are dropped and counted (:attr:`refused`); None takes every report (participants all trusted).
     """
 
     RESEND_AFTER_S = 0.5
@@ -138,7 +141,7 @@ class ClockMaster:
     def __init__(self, session: zenoh.Session, ns: str, participants: list[str], rate_hz: float,
                  pace: float | None = None, log: Callable[[str], None] | None = None,
                  link: str | None = None, tap: Sink | None = None, stuck_after_s: float = STUCK_AFTER_S,
-                 observer: TickObserver | None = None):
+                 observer: TickObserver | None = None, key: bytes | None = None):
         if rate_hz <= 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         if not stuck_after_s > 0:
@@ -153,6 +156,8 @@ class ClockMaster:
         """Why the master gave up (``tick N stuck 30 s waiting for NAME``), or None."""
         self.period_s = 1.0 / rate_hz
         self._pace = pace
+        self._key = key
+        self._refused_reports = 0
         self._log = log or (lambda msg: None)
         self._cond = threading.Condition()
         self._reports: dict[int, dict[str, tuple[dict, dict, float | None]]] = {}
@@ -183,7 +188,7 @@ class ClockMaster:
         """The tick published and not yet reported by all awaited, its body, its link datagrams by
         the last tick their receivers took, and those each participant was sent (for late hellos
         and resends)."""
-        self._link = MasterLink(link, self._on_link_message) if link else None
+        self._link = MasterLink(link, self._on_link_message, key) if link else None
         self._tap = tap
         self.observer = observer
         self.lost: list[str] = []
@@ -233,15 +238,30 @@ class ClockMaster:
     def t_s(self) -> float:
         return self.tick * self.period_s
 
+    @property
+    def refused(self) -> int:
+        """Reports and hellos dropped as forged: through Zenoh without the run's tag, on the link
+        unsealed or from another socket than their participant's (:class:`MasterLink`)."""
+        return self._refused_reports + (self._link.refused if self._link else 0)
+
     def _wait_participants(self) -> bool:
+        """Wait for every participant's liveliness token; False once stopped, or when none more
+        came for :attr:`stuck_after_s` (the master gives up, naming who it waited for)."""
         alive: set[str] = set()
+        progress_at = time.monotonic()
         while not self._stop.is_set():
             for name in self.participants:
                 if name not in alive:
                     if any(r.ok is not None for r in self._session.liveliness().get(alive_key(self._ns, name), timeout=0.5)):
                         alive.add(name)
+                        progress_at = time.monotonic()
             if alive >= set(self.participants):
                 return True
+            if time.monotonic() - progress_at >= self.stuck_after_s:
+                with self._cond:
+                    self._give_up("the start", sorted(set(self.participants) - alive))
+                self._log(f"lockstep: {self.stuck}; stopping")
+                return False
             time.sleep(0.05)
         return False
 
@@ -305,7 +325,7 @@ class ClockMaster:
                 if len(got) != progress[0] or self.participants is not progress[1]:
                     progress, progress_at = (len(got), self.participants), time.monotonic()
                 if time.monotonic() - progress_at >= self.stuck_after_s:
-                    self._give_up(tick, self._missing(got))
+                    self._give_up(f"tick {tick}", self._missing(got))
                     break
                 if self._cond.wait(self.RESEND_AFTER_S):
                     continue
@@ -353,9 +373,9 @@ class ClockMaster:
             self._last_taken[comp] = tick
         return sent[comp]
 
-    def _give_up(self, tick: int, missing: list[str]) -> None:
+    def _give_up(self, what: str, missing: list[str]) -> None:
         """Stop ticking for good, saying why (under ``_cond``): wait_tick returns at once."""
-        self.stuck = f"tick {tick} stuck {self.stuck_after_s:g} s waiting for {', '.join(missing)}"
+        self.stuck = f"{what} stuck {self.stuck_after_s:g} s waiting for {', '.join(missing)}"
         self._stop.set()
         self._cond.notify_all()
 
@@ -369,7 +389,7 @@ class ClockMaster:
             with self._cond:
                 datagrams_of = [(c, self._link_datagrams(c)) for c in to]
             self._link.send_each(datagrams_of)
-        self._pub.put(data)
+        self._pub.put(data, attachment=None if self._key is None else tag(self._key, TICK_SCOPE, data))
         if self._tap:
             self._tap.sample(self._clock_key, data)
 
@@ -405,11 +425,28 @@ class ClockMaster:
             self._log(f"lockstep: {name} is gone (liveliness lost at tick {tick}); ticking on without it")
 
     def _on_done(self, sample: zenoh.Sample) -> None:
+        comp = str(sample.key_expr).rsplit("/", 1)[1]
+        data = sample.payload.to_bytes()
+        if self._key is not None and not self._is_authentic(comp, data, sample.attachment):
+            return
         try:
-            body = decode(sample.payload.to_bytes())
+            body = decode(data)
         except (ValueError, TypeError):
             return
-        self._take_report(str(sample.key_expr).rsplit("/", 1)[1], body)
+        self._take_report(comp, body)
+
+    def _is_authentic(self, comp: str, data: bytes, attachment: zenoh.ZBytes | None) -> bool:
+        """Whether a report through Zenoh carries the run's tag for ``comp``; one that does not is
+        counted, and the first one said."""
+        if is_tag_of(self._key, comp, data, None if attachment is None else attachment.to_bytes()):
+            return True
+        with self._cond:
+            self._refused_reports += 1
+            first = self._refused_reports == 1
+        if first:
+            self._log(f"lockstep: a report for {comp[:40]!r} without the run's tag was dropped "
+                      "(the others are only counted)")
+        return False
 
     def _on_link_message(self, comp: str, body: dict) -> None:
         """A hello (a participant joined the link, or heard nothing for a while: send it the

@@ -19,6 +19,7 @@ from typing import Callable, Mapping
 import zenoh
 
 from genomz.runtime.clock import OutSamples
+from genomz.runtime.clock_auth import TICK_SCOPE, is_tag_of, key_from_env, tag
 from genomz.runtime.clock_link import ParticipantLink, relayed
 from genomz.runtime.lockstep import checked_samples, checked_seqs, done_key
 from genomz.runtime.ports import is_seq
@@ -75,21 +76,24 @@ class PinnedPorts:
         return all(self._caught_up(n, seq) for n, seq in targets.items())
 
     def _caught_up(self, name: str, target: int) -> bool:
+        """A writer's seqs begin at 1: a target of 0 or less waits for nothing (a forged sample of
+        seq -1 is no reason to). A sample of the followed epoch once received stays received,
+        whatever epochs forged samples began since (``before`` is the highest they ended)."""
         port = self.ports[name]
-        if not port.writer_alive():
+        if target <= 0 or not port.writer_alive():
             return True
         epochs, latest, before = port.progress()
         followed = self._follow(name, port, epochs)
         restarted = followed.target is not None and target < followed.target  # its seqs began again
-        if epochs == followed.epoch:
-            if not restarted:
-                return latest >= target
-            now = time.monotonic()
-            if followed.asked_at is None or now - followed.asked_at >= ASK_AGAIN_S:
-                port.ask_writer()  # its first samples may have been relayed to nobody
-                followed.asked_at = now
-            return target <= 0  # wait for its new epoch, if it wrote anything since it restarted
-        return latest >= target or (not restarted and before >= target)
+        if not restarted:
+            return latest >= target or (epochs != followed.epoch and before >= target)
+        if epochs != followed.epoch and latest >= target:
+            return True
+        now = time.monotonic()  # wait for its new epoch, asking it for its last sample
+        if followed.asked_at is None or now - followed.asked_at >= ASK_AGAIN_S:
+            port.ask_writer()  # its first samples may have been relayed to nobody, or forged ones came after
+            followed.asked_at = now
+        return False
 
     def _follow(self, name: str, port: object, epochs: int) -> _Followed:
         followed = self._followed.get(name)
@@ -127,10 +131,18 @@ class PinnedPorts:
 
 class ZenohTicks:
     """A participant's end of the clock through Zenoh: the twin of
-    :class:`~genomz.runtime.clock_link.ParticipantLink`, for participants off the master's host."""
+    :class:`~genomz.runtime.clock_link.ParticipantLink`, for participants off the master's host.
+    With the run's ``key`` (:mod:`genomz.runtime.clock_auth`), reports carry their tag as the
+    sample's attachment, and ticks are taken only with the master's (the payloads stay as they were)."""
 
-    def __init__(self, session: zenoh.Session, ns: str, comp: str):
+    def __init__(self, session: zenoh.Session, ns: str, comp: str, key: bytes | None = None):
         self._session = session
+        self._comp = comp
+        self._key = key
+        self.authentic = key is not None
+        """What :meth:`recv` and :meth:`poll` return is the master's (its tag was checked)."""
+        self.refused = 0
+        """Clock messages dropped for want of the master's tag."""
         self._clock_key = clock_key(ns)
         self._done_pub = session.declare_publisher(done_key(ns, comp), congestion_control=RELIABLE, express=True)
         self._ticks = session.declare_subscriber(self._clock_key, zenoh.handlers.RingChannel(TICKS_KEPT))
@@ -140,23 +152,44 @@ class ZenohTicks:
         body = {"tick": tick, "seqs": seqs}
         if next_s is not None:
             body["next_s"] = next_s
-        self._done_pub.put(encode(body))
+        data = encode(body)
+        self._done_pub.put(data, attachment=None if self._key is None else tag(self._key, self._comp, data))
 
     def recv(self) -> bytes | None:
         """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,
         None once closed."""
-        try:
-            return self._ticks.recv().payload.to_bytes()
-        except Exception:  # the subscriber was undeclared
-            return None
+        while True:
+            try:
+                sample = self._ticks.recv()
+            except Exception:  # the subscriber was undeclared
+                return None
+            data = self._checked(sample)
+            if data is not None:
+                return data
 
     def poll(self) -> bytes | None:
         """The master's next message if one is there, else None (never waits)."""
-        try:
-            sample = self._ticks.try_recv()
-        except Exception:  # the subscriber was undeclared
-            return None
-        return None if sample is None else sample.payload.to_bytes()
+        while True:
+            try:
+                sample = self._ticks.try_recv()
+            except Exception:  # the subscriber was undeclared
+                return None
+            if sample is None:
+                return None
+            data = self._checked(sample)
+            if data is not None:
+                return data
+
+    def _checked(self, sample: zenoh.Sample) -> bytes | None:
+        """The sample's payload, if the master's (or the empty wake-up); None, counted, if not."""
+        data = sample.payload.to_bytes()
+        if self._key is None or not data:
+            return data
+        given = sample.attachment
+        if is_tag_of(self._key, TICK_SCOPE, data, None if given is None else given.to_bytes()):
+            return data
+        self.refused += 1
+        return None
 
     def wake(self) -> None:
         """Make a blocked :meth:`recv` return ``b""``."""
@@ -172,8 +205,11 @@ class LockstepClock:
 
     may_drop_samples = False
 
-    def __init__(self, session: zenoh.Session, ns: str, comp: str, link: str | None = None):
-        """``link``: the master's link address (same machine), else ticks come through Zenoh."""
+    def __init__(self, session: zenoh.Session, ns: str, comp: str, link: str | None = None,
+                 key: bytes | None = None):
+        """``link``: the master's link address (same machine), else ticks come through Zenoh.
+        ``key``: the run's key (:mod:`genomz.runtime.clock_auth`), by default the one the
+        launcher put in the environment, if any."""
         self._comp = comp
         self._cond = threading.Condition()
         self._tick = -1
@@ -191,7 +227,9 @@ class LockstepClock:
         self._sent_seqs: dict[str, int] = {}
         self._report: tuple[int, dict[str, int], dict[str, bytes], float | None] | None = None
         """The last report sent, for a resend: the samples it carries are in no other."""
-        self._ticks: ParticipantLink | ZenohTicks = ParticipantLink(link, comp) if link else ZenohTicks(session, ns, comp)
+        key = key if key is not None else key_from_env()
+        self._ticks: ParticipantLink | ZenohTicks = (ParticipantLink(link, comp, key) if link
+                                                     else ZenohTicks(session, ns, comp, key))
         self._receiving = False
 
     def attach(self, periodic_tasks: list[str], ports: Mapping[str, object], out_samples: OutSamples) -> None:
@@ -351,6 +389,6 @@ class LockstepClock:
             if tick == self._tick and self._reported:  # the master missed our report: resend
                 self._resend_report()
             return
-        if self._tick >= 0 and tick > self._tick + 1 and not self._may_skip_to(t_s):
+        if self._tick >= 0 and tick > self._tick + 1 and not (self._ticks.authentic or self._may_skip_to(t_s)):
             return  # the master skips only ticks at which nothing of ours is due: not its
         self._pending = (tick, t_s, seqs)

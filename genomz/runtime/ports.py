@@ -165,7 +165,8 @@ class InPort:
         self.epochs = 0
         """Times a writer's seq went back (a restart, or a forged sample): new epochs begun."""
         self._epoch_before_last_seq = 0
-        """The last seq of the epoch before the current one (0: none)."""
+        """The highest last seq of the epochs before the current one (0: none): forged samples
+        beginning epochs one after the other must not hide what the writer's own epoch reached."""
 
     def connect(self, remote: str) -> None:
         """Read ``COMPONENT/PORT`` from now on (``COMPONENT`` alone: its port of our name)."""
@@ -237,7 +238,7 @@ class InPort:
 
     def progress(self) -> tuple[int, int, int]:
         """Where the writer is, as lockstep needs it: the epochs begun, the latest seq of the
-        current epoch (0: none) and the last seq of the epoch before it (0: none)."""
+        current epoch (0: none) and the highest last seq of the epochs before it (0: none)."""
         with self._lock:
             self._drain()
             return self.epochs, self._history[-1].seq if self._history else 0, self._epoch_before_last_seq
@@ -316,7 +317,7 @@ class InPort:
             if sample.seq == latest:
                 return
             if sample.seq < latest:
-                self._epoch_before_last_seq = latest
+                self._epoch_before_last_seq = max(self._epoch_before_last_seq, latest)
                 self.epochs += 1
                 history.clear()
         history.append(sample)
