@@ -30,16 +30,26 @@ the others tick on without it, and its in-port readers see its ports go stale. W
 comes back (the launcher restarted it), it is a participant again from the tick under way: it
 takes that tick as its first, its in ports pin on the current seqs, and its out ports' seqs,
 begun again, are a new epoch for their readers (below). A tick that makes no progress for
-``stuck_after_s`` of wall time ends the run: the master stops and says which tick waited for
-whom (:attr:`ClockMaster.stuck`).
+``stuck_after_s`` of wall time ends the run, and so does waiting that long for a participant's
+liveliness before the census: the master stops and says which tick waited for whom
+(:attr:`ClockMaster.stuck`).
 
 A writer's seqs going back is a new epoch of it (:class:`~genomz.runtime.ports.InPort`): when the
 master's target for a port goes back (its writer restarted), the reader waits for the new
-epoch's samples; when a sample went back on its own (forged, or a restart not yet reported), the
-seq its earlier epoch reached still counts as received until a tick finds the current epoch at
-its target. Neither ever makes a tick wait for a sample that will not come. Ticks and reports
-are checked as samples are (their seqs 64-bit integers, a tick's time finite); a participant
-takes the ticks one after the other, and one that skips ahead is not the master's.
+epoch's samples, asking the writer for its last one; when a sample went back on its own (forged,
+or a restart not yet reported), the highest seq the earlier epochs reached still counts as
+received until a tick finds the current epoch at its target. A target of 0 or less (the writer
+wrote nothing) waits for nothing, whatever was forged. None of it ever makes a tick wait for a
+sample that will not come. Ticks and reports are checked as samples are (their seqs 64-bit
+integers, a tick's time finite).
+
+Only the run's processes can tick it: with the run's key (:mod:`genomz.runtime.clock_auth`, the
+launcher's for each run), reports and ticks through Zenoh carry a tag of it as their attachment,
+hellos and reports on the link are sealed with one, and a participant takes link datagrams only
+from the master's socket; the master drops and counts (:attr:`ClockMaster.refused`) the reports
+that fail, so a forged report never moves the clock nor sets a target. A participant takes an
+authentic tick even when it skips ahead (the master's: nothing of it was due, or it was dropped
+and is back); without the key, one that skips past its ``next_s`` is not the master's.
 
 Between the launcher and the processes of its host, ticks and reports travel over the clock link
 (:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
