@@ -26,7 +26,7 @@ from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, done_key
 from genomz.runtime.lockstep_clock import LockstepClock
 from genomz.transport import clock_key, pack_sample
 from genomz.types import encode
-from tests.support import ROOT, unique_ns
+from tests.support import ROOT, unique_ns, wait_for
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
 SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
@@ -232,3 +232,17 @@ def test_a_master_whose_participant_never_comes_alive_gives_up_saying_whom_it_wa
             assert said == ["lockstep: the start stuck 1 s waiting for ghost; stopping"]
         finally:
             master.stop()
+
+
+@pytest.mark.parametrize("transport", ["zenoh", "link"])
+def test_a_participant_stopped_past_its_liveliness_lease_is_dropped_and_rejoins_once_continued(tmp_path, transport):
+    """Stopped longer than the Zenoh lease, the sink is dropped and the source ticks on alone;
+    continued, its token comes back: it takes the tick under way, far ahead of its own."""
+    with chain(tmp_path, "long_stop", transport, new_key()) as (g, ns, procs, master, _):
+        assert master.wait_tick(20, timeout_s=30)
+        with stopped(procs[1]):
+            assert wait_for(lambda: master.lost == ["sink"], 60), "the stopped sink was never dropped"
+            assert_ticks_go_on(master, "the sink dropped")
+        assert wait_for(lambda: master.rejoined == ["sink"], 60), "the continued sink never came back"
+        assert_ticks_go_on(master, "the sink back")
+        assert master.participants == ["sink", "source"]
