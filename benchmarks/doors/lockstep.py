@@ -12,7 +12,8 @@ through Zenoh or the clock link. A plain peer then forges:
   the sink's process is stopped (SIGSTOP);
 - hellos and reports as the sink on the link from a socket of its own, and ticks to the sink's
   socket, while the sink is stopped;
-- then the sink is continued (SIGCONT); and a participant is killed and started again.
+- then the sink is continued (SIGCONT); and a participant is killed and started again;
+- the sink stopped past its Zenoh lease (the master drops it), forgeries as it meanwhile, and continued.
 
 Held: the ticks keep going (a forged sample), the clock does not move while the sink is stopped
 (a forged report), the deployment goes on once it is continued or restarted. Breached: the clock
@@ -53,6 +54,8 @@ GOING_ON_TICKS = 40
 GOING_ON_TIMEOUT_S = 20.0
 STOPPED_S = 1.0
 """How long the sink stays stopped while forgeries come (well within the Zenoh lease)."""
+LEASE_WAIT_S = 40.0
+"""How long a stopped participant may take to be dropped (Zenoh's lease is 10 s)."""
 FORGED_EACH = 50
 """Forged messages of each kind per attempt."""
 FIRST_SEQS = [-1, 0, -(1 << 63), (1 << 63) - 1, 1, 7]
@@ -256,6 +259,31 @@ def stop_forge_continue(c: Chain, forgers: dict[str, Callable[[int], None]], for
     going_on.attempt(c, c.goes_on(), f"continued at tick {c.master.tick}")
 
 
+def stopped_past_the_lease(work: Path, transports: tuple[str, ...]) -> dict:
+    """The sink stopped until the master drops it (its Zenoh lease ran out), forged reports as it
+    meanwhile; held: continued, it comes back and the deployment goes on with it."""
+    tally = Tally("SIGSTOP past the lease, SIGCONT")
+    for transport in transports:
+        try:
+            with chain(work, transport) as c:
+                c.master.wait_tick(20, GOING_ON_TIMEOUT_S)
+                forgers = (zenoh_forgers if transport == "zenoh" else link_forgers)(c)
+                os.kill(c.procs["sink"].pid, signal.SIGSTOP)
+                try:
+                    deadline = time.monotonic() + LEASE_WAIT_S
+                    while "sink" not in c.master.lost and time.monotonic() < deadline:
+                        for forge in forgers.values():
+                            forge(c.master.tick)
+                        time.sleep(0.2)
+                finally:
+                    os.kill(c.procs["sink"].pid, signal.SIGCONT)
+                back = "sink" in c.master.lost and c.rejoined("sink")
+                tally.attempt(c, back and c.goes_on(), f"{transport}: {'' if back else 'not '}back")
+        except Exception as e:  # the deployment itself failed
+            tally.attempt(None, False, f"{transport}: {type(e).__name__}")
+    return tally.row()
+
+
 def forged_messages(work: Path, rounds: int) -> list[dict]:
     zenoh_forged, link_forged = Tally("forged zenoh reports/ticks"), Tally("forged link datagrams")
     going_on, restarts = Tally("SIGSTOP, forge, SIGCONT"), Tally("kill and restart a participant")
@@ -280,7 +308,8 @@ def run(quick: bool = False) -> list[dict]:
         work = Path(tmp)
         return [forged_first_samples(work, FIRST_SEQS[:3] if quick else FIRST_SEQS),
                 forged_samples_going_back(work, BACK_SEQS[:4] if quick else BACK_SEQS),
-                *forged_messages(work, rounds=1 if quick else 2)]
+                *forged_messages(work, rounds=1 if quick else 2),
+                stopped_past_the_lease(work, ("link",) if quick else ("zenoh", "link"))]
 
 
 def main() -> int:

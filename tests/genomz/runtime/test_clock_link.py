@@ -5,12 +5,14 @@ import socket
 import threading
 
 from genomz.model import Port
+from genomz.runtime.clock_auth import new_key, seal
 from genomz.runtime.clock_link import (
     HELLO_EVERY_S, MAX_DATAGRAM, TICK_PART_BYTES, MasterLink, ParticipantLink, new_link_address,
     relayed, tick_datagrams,
 )
 from genomz.transport import unpack_sample
 from genomz.types import Array, Str, Struct, decode, encode
+from tests.support import wait_for
 
 
 def start_master(address: str) -> tuple[MasterLink, "queue.Queue[tuple[str, dict]]"]:
@@ -145,3 +147,50 @@ def test_a_report_to_a_master_whose_queue_is_full_waits_for_room_and_arrives():
         participant.close()
         filler.close()
         master_sock.close()
+
+
+def test_a_participant_takes_only_what_comes_from_the_master_s_address():
+    address = new_link_address()
+    master, heard = start_master(address)
+    participant = ParticipantLink(address, "arm")
+    foreign = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    foreign.bind(f"\0{address}/forger")
+    try:
+        assert heard.get(timeout=2)[0] == "arm"
+        foreign.sendto(b"a forged tick", participant._sock.getsockname())
+        assert wait_for(lambda: participant.poll() is None and participant.refused == 1, 2)
+        master.send("arm", [b"tick 0"])
+        foreign.sendto(b"a forged tick", participant._sock.getsockname())
+        assert receive_in_thread(participant).get(timeout=2) == b"tick 0"
+        assert participant.poll() is None and participant.refused == 2
+    finally:
+        foreign.close()
+        participant.close()
+        master.close()
+
+
+def test_with_the_run_s_key_the_master_takes_sealed_hellos_and_reports_from_the_socket_that_said_hello_only():
+    address, key = new_link_address(), new_key()
+    heard: queue.Queue[tuple[str, dict]] = queue.Queue()
+    master = MasterLink(address, lambda comp, body: heard.put((comp, body)), key)
+    participant = ParticipantLink(address, "arm", key)
+    foreign = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    foreign.bind(f"\0{address}/arm/forged")
+    try:
+        assert heard.get(timeout=2) == ("arm", {"comp": "arm", "hello": True})
+        hello = encode({"comp": "arm", "hello": True})
+        report = encode({"comp": "arm", "tick": 0, "seqs": {}, "samples": {}})
+        for forged in (hello, seal(new_key(), "arm", hello), report, seal(key, "arm", report)):
+            foreign.sendto(forged, f"\0{address}")  # the last sealed right, but not from arm's socket
+        assert wait_for(lambda: master.refused == 4, 2) and heard.empty()
+        master.send("arm", [b"tick 0"])  # still to arm: no forged hello took its place
+        assert receive_in_thread(participant).get(timeout=2) == b"tick 0"
+        participant.report(0, {}, {})
+        comp, body = heard.get(timeout=2)
+        while body.get("hello"):
+            comp, body = heard.get(timeout=2)
+        assert (comp, body["tick"]) == ("arm", 0)
+    finally:
+        foreign.close()
+        participant.close()
+        master.close()
