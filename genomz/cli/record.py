@@ -90,7 +90,12 @@ def _add_replay(sub: argparse._SubParsersAction) -> None:
                    help="skip the first S seconds of the recording (not past its end)")
     p.add_argument("--clock", action="store_true", help="also publish the recorded <ns>/@clock")
     p.add_argument("--requests", action="store_true",
-                   help="re-issue the recorded requests (trace channels) as real requests")
+                   help="re-issue the recorded requests (trace channels), only into a namespace where none of their "
+                        "components is alive, never to one that comes alive meanwhile, never to a standard service "
+                        "(kill, abort_activity, connect_port) unless named by --requests-include; one line per request")
+    p.add_argument("--requests-include", nargs="+", default=[], metavar="SERVICE",
+                   help="with --requests, re-issue these standard services' requests too: kill (every component's) "
+                        "or demo.kill")
     p.add_argument("--json", action="store_true", help=JSON_HELP + ": the final statistics")
     p.set_defaults(func=_replay)
 
@@ -254,11 +259,11 @@ def _replay(args: argparse.Namespace) -> int:
         return code
     options = ReplayOptions(rate=args.rate, loop=args.loop, topics=args.topics,
                             start_offset_s=args.start_offset, clock=args.clock, requests=args.requests,
-                            ns=_ns(args), progress=sys.stderr.isatty() and not args.json,
-                            say=lambda text: console.error("replay", text),
-                            started=lambda served: _say(args, f"replaying {args.file} ({source_ns or '?'} -> "
-                                                              f"{_ns(args)}) at rate {args.rate:g}, serving "
-                                                              f"{_components(served)}"))
+                            requests_include=args.requests_include, ns=_ns(args),
+                            progress=sys.stderr.isatty() and not args.json,
+                            told=lambda report: _say(args, report.line()),
+                            started=lambda served, commanded: _say(args, _replay_started(args, source_ns, served,
+                                                                                         commanded)))
     try:
         stats, code = _or_say_why("replay", lambda: replay(args.file, options, stop=_stop_on_signals()), console)
     except ReplayRefused as e:
@@ -266,16 +271,22 @@ def _replay(args: argparse.Namespace) -> int:
     if stats is None:
         return code
     p50_ms, p99_ms = stats.lateness_quantile_s(0.5) * 1e3, stats.lateness_quantile_s(0.99) * 1e3
-    _say(args, f"replayed {stats.published} messages, {stats.requests} requests ({stats.request_errors} failed); "
-               f"lateness p99 {p99_ms:.2f} ms (median {p50_ms:.3f} ms)")
+    requests = f", {stats.requests.summary()}" if args.requests else ""
+    _say(args, f"replayed {stats.published} messages{requests}; lateness p99 {p99_ms:.2f} ms (median {p50_ms:.3f} ms)")
     if args.json:
         console.print(json.dumps({"file": args.file, "ns": options.ns, "published": stats.published,
-                                  "requests": stats.requests, "request_errors": stats.request_errors,
-                                  "loops": stats.loops, "lateness_p50_ms": p50_ms, "lateness_p99_ms": p99_ms,
-                                  "damage": str(stats.damage) if stats.damage else None}))
+                                  **stats.requests.to_json(), "loops": stats.loops, "lateness_p50_ms": p50_ms,
+                                  "lateness_p99_ms": p99_ms, "damage": str(stats.damage) if stats.damage else None}))
     if stats.damage is not None:
         return _fail("replay", f"{stats.damage}; replayed what came before it", 1, console)
-    return 1 if stats.request_errors else 0
+    return 1 if stats.requests.failed else 0
+
+
+def _replay_started(args: argparse.Namespace, source_ns: str, served: list[str], commanded: list[str]) -> str:
+    """``replaying F (a -> b) at rate 1, serving 1 component (b/demo)``, and where requests go."""
+    requests = f", re-issuing requests to {', '.join(commanded)} (not served)" if commanded else ""
+    return (f"replaying {args.file} ({source_ns or '?'} -> {_ns(args)}) at rate {args.rate:g}, serving "
+            f"{_components(served)}{requests}")
 
 
 def _export(args: argparse.Namespace) -> int:

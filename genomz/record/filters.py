@@ -7,6 +7,11 @@ namespace (``demo/port/Mobile``, ``demo/trace/GotoPosition``, ``@clock``) and it
 ``comp/port/P`` / ``comp/trace/S``, all within the namespace, checked against the live
 interfaces at start; and, as before, key expressions that start with the namespace (or with
 none of those forms), unchecked. A filter that selects nothing is a :class:`FilterError`.
+
+Of the recorded requests ``genomz replay --requests`` selects, those to a standard service
+(``kill``, ``abort_activity``, ``connect_port``: what stops or rewires a component) are held
+unless ``--requests-include`` names the service (``kill``, or ``demo.kill``) exactly: a glob
+never includes one (:func:`request_held`).
 """
 
 from __future__ import annotations
@@ -16,11 +21,12 @@ from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 from genomz.excerpt import excerpt
+from genomz.model import STANDARD_SERVICES
 from genomz.record.layout import KeyInfo, KeyKind, classify_key, remap_ns
 from genomz.suggest import closest
 
 __all__ = ["FilterError", "RecordFilter", "record_filter", "check_record_filters", "channel_matches",
-           "replayed_kind", "check_replay_topics"]
+           "replayed_kind", "check_replay_topics", "is_name", "is_namespace", "request_held", "check_requests_include"]
 
 _NAMES_SHOWN = 8
 """How many of the names a filter could have matched its error lists."""
@@ -62,8 +68,9 @@ def replayed_kind(info: KeyInfo, clock: bool, requests: bool) -> bool:
 
 
 def check_replay_topics(globs: Sequence[str], topics: Iterable[str], from_ns: str, *, clock: bool,
-                        requests: bool) -> None:
-    """:class:`FilterError` naming the first glob that selects no channel the replay sends."""
+                        requests: bool, include: Sequence[str] = ()) -> None:
+    """:class:`FilterError` naming the first glob that selects no channel the replay sends
+    (a standard service's requests, held unless ``include`` names it, are not sent)."""
     infos = [classify_key(t) for t in topics]
     for glob in globs:
         matched = [i for i in infos if channel_matches(i, from_ns, [glob])]
@@ -76,6 +83,46 @@ def check_replay_topics(globs: Sequence[str], topics: Iterable[str], from_ns: st
             flag = "--clock" if matched[0].kind is KeyKind.CLOCK else "--requests"
             raise FilterError(f"--topics {excerpt(glob)}: matches only {_shown_name(matched[0], from_ns)}"
                               f"{' and more' if len(matched) > 1 else ''}, replayed with {flag} only")
+        if all(i.kind is KeyKind.TRACE and request_held(i, include) for i in matched):
+            raise FilterError(f"--topics {excerpt(glob)}: matches only {_shown_name(matched[0], from_ns)}"
+                              f"{' and more' if len(matched) > 1 else ''}: {request_held(matched[0], include)}")
+
+
+def is_name(name: object) -> bool:
+    """A genomz name (letters, digits, ``_``; not a digit first): safe in a key."""
+    return isinstance(name, str) and bool(name) and name.replace("_", "a").isalnum() \
+        and name.isascii() and not name[0].isdigit()
+
+
+def is_namespace(ns: object) -> bool:
+    """A namespace of plain chunks (no wildcard, no ``@``): safe as a key's start."""
+    return isinstance(ns, str) and all(c and c[0] != "@" and not set(c) & set("*$?#") for c in ns.split("/"))
+
+
+def _names_service(given: str, info: KeyInfo) -> bool:
+    return given in (info.name, f"{info.component}.{info.name}")
+
+
+def request_held(info: KeyInfo, include: Sequence[str]) -> str | None:
+    """Why a replay does not re-issue the recorded requests of trace channel ``info``, None if
+    it does: a name that is not a genomz name (a key with wildcards would reach every service
+    it matches), or a standard service that ``include`` does not name."""
+    if not (is_name(info.component) and is_name(info.name) and (not info.ns or is_namespace(info.ns))):
+        return f"{excerpt(info.key)} is not a service's key"
+    if info.name in STANDARD_SERVICES and not any(_names_service(given, info) for given in include):
+        return f"a standard service (re-issued only if named: --requests-include {info.name})"
+    return None
+
+
+def check_requests_include(include: Sequence[str], topics: Iterable[str]) -> None:
+    """:class:`FilterError` for a ``--requests-include`` name that names no recorded service."""
+    traces = [i for i in map(classify_key, topics) if i.kind is KeyKind.TRACE]
+    for given in include:
+        if not any(_names_service(given, i) for i in traces):
+            names = sorted({i.name for i in traces} | {f"{i.component}.{i.name}" for i in traces})
+            hint = closest(given, names)
+            raise FilterError(f"--requests-include {excerpt(given)}: no recorded request to such a service"
+                              + (f" (did you mean {hint}?)" if hint else "") + f"; the recording holds {_some(names) if names else 'no request'}")
 
 
 def _some(names: Sequence[str]) -> str:

@@ -6,20 +6,20 @@ errors never accumulate. The sender sleeps until just before each deadline, then
 reads the file itself, one message at a time, ahead of time and only while the next deadline
 is far enough (a reader thread would take the GIL at the wrong moments: decompressing a chunk
 holds it). Port data (and undeclared keys) are republished byte for byte; the clock only with
-``clock``; recorded requests (trace channels) only with ``requests``, and then re-issued as real
-requests through the client, in order, on their own thread.
+``clock``; recorded requests (trace channels) only with ``requests``, and then re-issued in
+order, on their own thread, never to a live component (:mod:`genomz.record.reissue`).
 
 While it runs, the replay also serves what the tools need to see the recorded components as
-live ones (:mod:`genomz.record.served`): their liveliness, interfaces and ports' last samples.
-It refuses to start (:class:`ReplayRefused`) into a namespace where one of them is alive, on a
-``--topics`` filter that selects nothing (:mod:`genomz.record.filters`), or from an offset past
-the recording's end.
+live ones (:mod:`genomz.record.served`): their liveliness, interfaces and ports' last samples,
+and for their services a refusal; not the components it re-issues requests to. It refuses to
+start (:class:`ReplayRefused`) into a namespace where a component whose channels it sends (its
+ports, or requests to it) is alive, on a ``--topics`` filter that selects nothing
+(:mod:`genomz.record.filters`), or from an offset past the recording's end.
 """
 
 from __future__ import annotations
 
 import os
-import queue
 import sys
 import threading
 import time
@@ -29,16 +29,18 @@ from typing import Callable, Iterator, Sequence
 
 import zenoh
 
-from genomz.client import Client, ComponentProxy, NoAnswer, RemoteError
-from genomz.record.filters import FilterError, channel_matches, check_replay_topics, replayed_kind
+from genomz.client import Client
+from genomz.record.filters import (
+    FilterError, channel_matches, check_replay_topics, check_requests_include, is_name, is_namespace, replayed_kind,
+)
 from genomz.record.layout import KeyInfo, KeyKind, classify_key, remap_ns
 from genomz.record.reader import (
     RecordedMessage, RecordingContents, RecordingDamaged, RecordingReader, recorded_ns, recording_contents,
     time_range_ns,
 )
-from genomz.record.served import ServedComponents, ServedPort, alive_already, recorded_interfaces, served_ns
+from genomz.record.reissue import RequestCounts, Requester, RequestReport, is_request, request_targets
+from genomz.record.served import AliveWatch, ServedComponents, ServedPort, recorded_interfaces, served_ns
 from genomz.transport import ZenohSettings
-from genomz.types import decode
 
 __all__ = ["ReplayOptions", "ReplayStats", "ReplayRefused", "replay"]
 
@@ -58,10 +60,9 @@ READ_SLACK_S = 0.002
 chunk's decompression takes about a millisecond per MiB)."""
 LATENESS_KEPT = 100_000
 PROGRESS_PERIOD_S = 0.25
-COMPONENT_TIMEOUT_S = 5.0
 ALIVE_CHECK_S = 1.0
-"""How long the replay watches, before its first message, for live components of the names it
-is about to serve."""
+"""How long the replay watches, before its first message, for live components of the names
+whose channels it is about to send."""
 
 
 class ReplayRefused(Exception):
@@ -78,20 +79,22 @@ class ReplayOptions:
     start_offset_s: float = 0.0
     clock: bool = False
     requests: bool = False
+    requests_include: Sequence[str] = ()
+    """Standard services (``kill``, ``demo.kill``) whose requests are re-issued too (with ``requests``)."""
     ns: str | None = None
     """Namespace to replay into (default: the recorded one)."""
     progress: bool = False
-    say: Callable[[str], None] = lambda text: print(f"genomz replay: {text}", file=sys.stderr, flush=True)
-    """Where a re-issued request's failure is told, one line each."""
-    started: Callable[[list[str]], None] = lambda components: None
-    """Called once the checks passed, with the components served (``ns/comp``), before the first message."""
+    told: Callable[[RequestReport], None] = lambda report: print(report.line(), file=sys.stderr, flush=True)
+    """Where what became of each recorded request (sent, held) is told."""
+    started: Callable[[list[str], list[str]], None] = lambda served, commanded: None
+    """Called once the checks passed, with the components served and those requests may be sent
+    to (``ns/comp``), before the first message."""
 
 
 @dataclass
 class ReplayStats:
     published: int = 0
-    requests: int = 0
-    request_errors: int = 0
+    requests: RequestCounts = field(default_factory=RequestCounts)
     loops: int = 0
     lateness_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENESS_KEPT))
     """Per message sent (the last LATENESS_KEPT), how late it went out against its deadline."""
@@ -116,9 +119,6 @@ class _Item:
     """Declared ahead of time; None for a request."""
 
 
-_END = object()
-
-
 def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(), *,
            settings: ZenohSettings | None = None, stop: threading.Event | None = None) -> ReplayStats:
     """Replay ``path`` until its end (forever with ``loop``) or until ``stop`` is set, serving
@@ -130,24 +130,31 @@ def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(
     from_ns = recorded_ns(path)
     contents = recording_contents(path)
     _check_selection(path, options, contents, from_ns)
-    client = Client(options.ns or from_ns or None, settings)
-    served = None
+    to_ns = options.ns or from_ns
+    targets = request_targets(contents.topics, from_ns, to_ns, options.topics, options.requests_include) \
+        if options.requests else set()
+    client = Client(to_ns or None, settings)
+    watch = served = None
     try:
-        served = _serve_components(path, options, contents, from_ns, client)
-        options.started(served.names)
-        return _replay_served(path, options, client, served, stop or threading.Event())
+        watch = _watch_for_live(client, _sent_components(contents, from_ns, to_ns, options) | targets)
+        served = _serve_components(path, options, contents, from_ns, client, targets)
+        options.started(served.names, [f"{ns}/{comp}" for ns, comp in sorted(targets)])
+        stats = ReplayStats()
+        requester = Requester(client.session, watch, from_ns, to_ns, options.requests_include, stats.requests,
+                              options.told)
+        return _replay_served(path, options, client, served, requester, stats, stop or threading.Event())
     finally:
         if served is not None:
             served.close()
+        if watch is not None:
+            watch.close()
         client.close()
 
 
 def _replay_served(path: str, options: ReplayOptions, client: Client, served: ServedComponents,
-                   stop: threading.Event) -> ReplayStats:
+                   requester: Requester, stats: ReplayStats, stop: threading.Event) -> ReplayStats:
     """The replay proper; at its end, the components are withdrawn before their ports."""
-    stats = ReplayStats()
     schedule = _Schedule(path, options, client.session)
-    requester = _Requester(client, stats, options.say)
     progress = _Progress(path, options) if options.progress else None
     try:
         _send_all(schedule, options.rate, _Waiter(stop), requester, stats, progress)
@@ -163,8 +170,12 @@ def _replay_served(path: str, options: ReplayOptions, client: Client, served: Se
 
 def _check_selection(path: str, options: ReplayOptions, contents: RecordingContents, from_ns: str) -> None:
     """:class:`ReplayRefused` for a filter that selects nothing, or an offset past the end."""
+    if options.requests_include and not options.requests:
+        raise ReplayRefused("--requests-include names requests to re-issue: give --requests too")
     try:
-        check_replay_topics(options.topics, contents.topics, from_ns, clock=options.clock, requests=options.requests)
+        check_replay_topics(options.topics, contents.topics, from_ns, clock=options.clock, requests=options.requests,
+                            include=options.requests_include)
+        check_requests_include(options.requests_include, contents.topics)
     except FilterError as e:
         raise ReplayRefused(str(e)) from None
     if options.start_offset_s < 0:
@@ -179,23 +190,40 @@ def _check_selection(path: str, options: ReplayOptions, contents: RecordingConte
                             f"(the recording lasts {lasts_s:.3f} s)")
 
 
+def _sent_components(contents: RecordingContents, from_ns: str, to_ns: str,
+                     options: ReplayOptions) -> set[tuple[str, str]]:
+    """The components (``(ns, comp)`` in ``to_ns``) whose ports the replay sends."""
+    return {(served_ns(i.ns, from_ns, to_ns), i.component) for i in map(classify_key, contents.topics)
+            if i.kind is KeyKind.PORT and is_name(i.component) and channel_matches(i, from_ns, options.topics)
+            and is_namespace(served_ns(i.ns, from_ns, to_ns))}
+
+
+def _watch_for_live(client: Client, components: set[tuple[str, str]]) -> AliveWatch:
+    """A watch on ``components``' liveliness, once it saw none of them alive for ALIVE_CHECK_S (a
+    fresh session learns of the others' tokens over a while); else :class:`ReplayRefused`."""
+    watch = AliveWatch(client.session, components)
+    time.sleep(ALIVE_CHECK_S if components else 0.0)
+    alive = watch.alive()
+    if alive:
+        watch.close()
+        raise ReplayRefused(f"{', '.join(alive)} {'is' if len(alive) == 1 else 'are'} alive: a replay would "
+                            f"pose as {'it' if len(alive) == 1 else 'them'} (replay into another --ns)")
+    return watch
+
+
 def _serve_components(path: str, options: ReplayOptions, contents: RecordingContents, from_ns: str,
-                      client: Client) -> ServedComponents:
-    """The recorded components whose ports the replay sends, served in the client's namespace;
-    :class:`ReplayRefused` if one of them is alive there."""
+                      client: Client, targets: set[tuple[str, str]]) -> ServedComponents:
+    """The recorded components whose ports the replay sends, served in the client's namespace,
+    but for the ``targets`` of its requests."""
     replayed = {(i.ns, i.component) for i in map(classify_key, contents.topics)
                 if i.kind is KeyKind.PORT and channel_matches(i, from_ns, options.topics)}
     to_ns = options.ns or from_ns
-    interfaces = [i for i in recorded_interfaces(contents.metadata) if (i.ns, i.component) in replayed]
-    alive = alive_already(client.session, [(served_ns(i.ns, from_ns, to_ns), i.component) for i in interfaces],
-                          ALIVE_CHECK_S)
-    if alive:
-        raise ReplayRefused(f"{', '.join(alive)} {'is' if len(alive) == 1 else 'are'} alive: a replay would "
-                            f"pose as {'it' if len(alive) == 1 else 'them'} (replay into another --ns)")
+    interfaces = [i for i in recorded_interfaces(contents.metadata) if (i.ns, i.component) in replayed
+                  and (served_ns(i.ns, from_ns, to_ns), i.component) not in targets]
     return ServedComponents(client.session, interfaces, from_ns, to_ns, path)
 
 
-def _send_all(schedule: "_Schedule", rate: float, waiter: "_Waiter", requester: "_Requester",
+def _send_all(schedule: "_Schedule", rate: float, waiter: "_Waiter", requester: Requester,
               stats: ReplayStats, progress: "_Progress | None") -> None:
     prefill_until_s = time.perf_counter() + PREFILL_S
     schedule.read_ahead(lambda: time.perf_counter() < prefill_until_s)
@@ -206,7 +234,7 @@ def _send_all(schedule: "_Schedule", rate: float, waiter: "_Waiter", requester: 
         if not waiter.wait_until(deadline_s):
             return
         if item.publisher is None:
-            requester.submit(item)
+            requester.submit(item.info, item.data, item.offset_ns / 1e9)
         else:
             item.publisher.put(item.data)
             stats.published += 1
@@ -302,7 +330,7 @@ class _Schedule:
                 start_ns = m.message.log_time + round(self.options.start_offset_s * 1e9)
             if m.message.log_time < start_ns or not self._is_wanted(m):
                 continue
-            if m.info.kind is KeyKind.TRACE and not _is_request(m.message.data):
+            if m.info.kind is KeyKind.TRACE and not is_request(m.message.data):
                 continue
             publisher = None if m.info.kind is KeyKind.TRACE else self._publisher(m.info)
             yield _Item(base_ns + m.message.log_time - start_ns, m.message.data, m.info, loop, publisher)
@@ -322,58 +350,6 @@ class _Schedule:
 
 def _wanted(m: RecordedMessage, from_ns: str, options: ReplayOptions) -> bool:
     return replayed_kind(m.info, options.clock, options.requests) and channel_matches(m.info, from_ns, options.topics)
-
-
-def _is_request(data: bytes) -> bool:
-    try:
-        _, _, event = decode(data)
-    except (ValueError, TypeError):
-        return False
-    return isinstance(event, dict) and event.get("event") == "request"
-
-
-# -- re-issued requests ----------------------------------------------------------------------
-class _Requester:
-    """Re-issues recorded requests in order on its own thread, so a slow reply does not hold up
-    the data. Activities are started, not waited for."""
-
-    def __init__(self, client: Client, stats: ReplayStats, say: Callable[[str], None]):
-        self._client = client
-        self._say = say
-        self._stats = stats
-        self._proxies: dict[str, ComponentProxy] = {}
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread: threading.Thread | None = None
-
-    def submit(self, item: _Item) -> None:
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._run, name="replay-requests", daemon=True)
-            self._thread.start()
-        self._queue.put(item)
-
-    def close(self) -> None:
-        if self._thread is not None:
-            self._queue.put(_END)
-            self._thread.join()
-
-    def _run(self) -> None:
-        for item in iter(self._queue.get, _END):
-            self._issue(item)
-
-    def _issue(self, item: _Item) -> None:
-        _, _, event = decode(item.data)
-        service, inputs = item.info.name, event.get("input") or {}
-        try:
-            self._proxy(item.info.component).call(service, wait=False, **inputs)
-            self._stats.requests += 1
-        except (RemoteError, NoAnswer, TypeError) as e:
-            self._stats.request_errors += 1
-            self._say(f"{item.info.component}.{service}: {type(e).__name__}: {e}")
-
-    def _proxy(self, component: str) -> ComponentProxy:
-        if component not in self._proxies:
-            self._proxies[component] = self._client.component(component, timeout=COMPONENT_TIMEOUT_S)
-        return self._proxies[component]
 
 
 # -- progress bar ----------------------------------------------------------------------------

@@ -11,6 +11,7 @@ not identifiers, is left out (its samples are still replayed).
 from __future__ import annotations
 
 import json
+import threading
 import time
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -18,11 +19,12 @@ from typing import Iterable, Sequence
 import zenoh
 from mcap.records import Metadata
 
+from genomz.record.filters import is_name, is_namespace
 from genomz.record.layout import META_INTERFACE, remap_ns
 from genomz.transport import RELIABLE, alive_key, alive_prefix, interface_key, request_key
 from genomz.types import encode
 
-__all__ = ["RecordedInterface", "recorded_interfaces", "ServedPort", "ServedComponents", "alive_already",
+__all__ = ["RecordedInterface", "recorded_interfaces", "ServedPort", "ServedComponents", "AliveWatch", "alive_already",
            "REPLAY_EXCEPTION"]
 
 REPLAY_EXCEPTION = "genomz::replay"
@@ -38,17 +40,6 @@ class RecordedInterface:
     services: tuple[str, ...]
 
 
-def _is_identifier(name: object) -> bool:
-    """A genomz name (letters, digits, ``_``; not a digit first): safe in a key."""
-    return isinstance(name, str) and bool(name) and name.replace("_", "a").isalnum() \
-        and name.isascii() and not name[0].isdigit()
-
-
-def _is_namespace(ns: object) -> bool:
-    """A namespace of plain chunks (no wildcard, no ``@``): safe as a key's start."""
-    return isinstance(ns, str) and all(c and c[0] != "@" and not set(c) & set("*$?#") for c in ns.split("/"))
-
-
 def recorded_interfaces(metadata: Iterable[Metadata]) -> list[RecordedInterface]:
     """The components' interfaces among ``metadata``, the last of each component's."""
     found: dict[tuple[str, str], RecordedInterface] = {}
@@ -60,11 +51,11 @@ def recorded_interfaces(metadata: Iterable[Metadata]) -> list[RecordedInterface]
             interface = json.loads(text)
         except ValueError:
             continue
-        if not (isinstance(interface, dict) and _is_identifier(comp) and interface.get("name") == comp
-                and _is_namespace(ns) and isinstance(interface.get("services"), list)):
+        if not (isinstance(interface, dict) and is_name(comp) and interface.get("name") == comp
+                and is_namespace(ns) and isinstance(interface.get("services"), list)):
             continue
         services = interface["services"]
-        names = tuple(s["name"] for s in services if isinstance(s, dict) and _is_identifier(s.get("name")))
+        names = tuple(s["name"] for s in services if isinstance(s, dict) and is_name(s.get("name")))
         found[(ns, comp)] = RecordedInterface(ns, comp, text.encode(), names)
     return list(found.values())
 
@@ -153,26 +144,47 @@ def served_ns(recorded_ns: str, from_ns: str, to_ns: str) -> str:
     return remap_ns(recorded_ns + "/", from_ns, to_ns)[:-1] if recorded_ns else recorded_ns
 
 
+class AliveWatch:
+    """Which of ``names`` (``(ns, component)``) are alive, as ``ns/component``, kept up to date
+    by liveliness subscribers until :meth:`close`: a token that appears, or goes, is seen as
+    soon as it reaches this session. Zenoh tells one token per key (the first that appears, the
+    last that goes): a token this session declares itself for a name hides another's."""
+
+    def __init__(self, session: zenoh.Session, names: Iterable[tuple[str, str]]):
+        names = list(names)
+        self._wanted = {alive_key(ns, comp): f"{ns}/{comp}" for ns, comp in names}
+        self._alive: set[str] = set()
+        self._lock = threading.Lock()
+        self._subscribers = [session.liveliness().declare_subscriber(alive_prefix(ns) + "*", self._seen, history=True)
+                             for ns in sorted({ns for ns, _ in names})] if self._wanted else []
+
+    def _seen(self, sample: zenoh.Sample) -> None:
+        name = self._wanted.get(str(sample.key_expr))
+        if name is not None:
+            with self._lock:
+                (self._alive.add if sample.kind == zenoh.SampleKind.PUT else self._alive.discard)(name)
+
+    def alive(self) -> list[str]:
+        with self._lock:
+            return sorted(self._alive)
+
+    def is_alive(self, ns: str, component: str) -> bool:
+        with self._lock:
+            return f"{ns}/{component}" in self._alive
+
+    def close(self) -> None:
+        for s in self._subscribers:
+            s.undeclare()
+        self._subscribers.clear()
+
+
 def alive_already(session: zenoh.Session, names: Iterable[tuple[str, str]], wait_s: float) -> list[str]:
     """Which of ``names`` (``(ns, component)``) are alive, as ``ns/component``: the liveliness
     tokens seen within ``wait_s`` (a fresh session learns of the other peers' tokens as it
     connects to them, so a query at once could miss some)."""
-    wanted = set(names)
-    alive: set[str] = set()
-
-    def seen(sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        for ns, comp in wanted:
-            if key == alive_key(ns, comp) and sample.kind == zenoh.SampleKind.PUT:
-                alive.add(f"{ns}/{comp}")
-
-    if not wanted:
-        return []
-    subscribers = [session.liveliness().declare_subscriber(alive_prefix(ns) + "*", seen, history=True)
-                   for ns in sorted({ns for ns, _ in wanted})]
+    watch = AliveWatch(session, list(names))
     try:
         time.sleep(wait_s)
+        return watch.alive()
     finally:
-        for s in subscribers:
-            s.undeclare()
-    return sorted(alive)
+        watch.close()

@@ -386,18 +386,14 @@ def test_replay_loop_starts_again(session):
     assert len(seqs) >= 3 * len(FAKE_SEQS) and seqs[:2 * len(FAKE_SEQS)] == FAKE_SEQS * 2
 
 
-def test_replay_requests_reissues_them_in_order(session):
+def test_replay_requests_reissues_them_in_order_where_no_component_is_alive(session):
+    # into a live demo they are refused (tests/genomz/record/test_replay_requests.py)
     ns = unique_ns("rec_rq")
-    with hosted(DEMO, "demo", ns) as (client, demo, _):
-        done = run_verb("replay", str(session.path), "--ns", ns, "--rate", "4", "--requests",
-                        "--topics", "demo/trace/*")
-        assert done.returncode == 0, done.stderr
-        assert "2 requests (0 failed)" in done.stderr
-        assert demo.GetSpeed() == {"speed": SPEED_M_S}
-        deadline = time.monotonic() + 5
-        while demo.port("Mobile").read().value["position"] != MOTION_M and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert demo.port("Mobile").read().value["position"] == MOTION_M
+    done = run_verb("replay", str(session.path), "--ns", ns, "--rate", "4", "--requests", "--topics", "demo/trace/*")
+    assert done.returncode == 0, done.stderr
+    sent = [line.split()[1] for line in done.stderr.splitlines() if line.startswith("sent ")]
+    assert sent == [f"{ns}/demo.SetSpeed", f"{ns}/demo.GotoPosition"], done.stderr
+    assert "2 requests sent (0 answered, 2 no answer, 0 failed), 0 held" in done.stderr
 
 
 def test_replay_of_traces_without_requests_is_refused_and_sends_none(session):
