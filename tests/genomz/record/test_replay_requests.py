@@ -1,6 +1,6 @@
 """A replay never commands a live component: ``--requests`` into a namespace where a recorded
-component is alive is refused, whatever the filters and whether or not the recording holds
-the interfaces (a launcher's does not); into an empty namespace the recorded requests go out,
+component is alive is refused, whatever the filters (requests only: no port served) and
+whether or not the recording holds the interfaces (nothing served then); into an empty namespace the recorded requests go out,
 said one line each, but not ``kill`` unless named; a component that comes alive during the
 replay gets none; a served component's services, the standard ones included, only refuse.
 
@@ -41,7 +41,7 @@ class KillRecording:
     path: Path
     """Recorded by the recorder: the interfaces as metadata."""
     bare: Path
-    """The same messages without the interfaces, as a launcher's merged taps are."""
+    """The same messages without the interfaces: the replay serves no component of it."""
     ns: str
 
 
