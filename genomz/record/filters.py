@@ -121,8 +121,9 @@ def check_requests_include(include: Sequence[str], topics: Iterable[str]) -> Non
         if not any(_names_service(given, i) for i in traces):
             names = sorted({i.name for i in traces} | {f"{i.component}.{i.name}" for i in traces})
             hint = closest(given, names)
+            held = _some(names) if names else "no request"
             raise FilterError(f"--requests-include {excerpt(given)}: no recorded request to such a service"
-                              + (f" (did you mean {hint}?)" if hint else "") + f"; the recording holds {_some(names) if names else 'no request'}")
+                              + (f" (did you mean {hint}?)" if hint else "") + f"; the recording holds {held}")
 
 
 def _some(names: Sequence[str]) -> str:

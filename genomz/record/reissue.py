@@ -7,8 +7,9 @@ not pose as those components itself (no token, no ``@interface``, no refusals): 
 its own requests, and its token would hide theirs (zenoh tells one token per key). While it
 runs, every request to a component that came alive since (started after the check) is held,
 and so are all later ones to it: before each send, the replay looks at a liveliness watch and
-asks for the component's ``@interface`` (a host answers it from before it declares its token). Requests to a standard service (``kill``,
-``abort_activity``, ``connect_port``) are held unless named (:func:`genomz.record.filters.request_held`).
+asks for the component's ``@interface`` (a host answers it from before it declares its token).
+Requests to a standard service (``kill``, ``abort_activity``, ``connect_port``) are held unless
+named (:func:`genomz.record.filters.request_held`).
 
 Each request is a query on its exact key with the recorded input, its first reply awaited at
 most REQUEST_TIMEOUT_S (an activity is started, not waited for); what became of it is a

@@ -1,8 +1,9 @@
 """A replay never commands a live component: ``--requests`` into a namespace where a recorded
 component is alive is refused, whatever the filters (requests only: no port served) and
-whether or not the recording holds the interfaces (nothing served then); into an empty namespace the recorded requests go out,
-said one line each, but not ``kill`` unless named; a component that comes alive during the
-replay gets none; a served component's services, the standard ones included, only refuse.
+whether or not the recording holds the interfaces (nothing served then); into an empty
+namespace the recorded requests go out, said one line each, but not ``kill`` unless named, nor
+a forged key's; a component that comes alive during the replay gets none; a served component's
+services, the standard ones included, only refuse.
 
 The recording: the demo hosted in its own process, recorded by the project's recorder while it
 is set, moved and killed; replays run as ``genomz replay`` subprocesses.
@@ -24,7 +25,7 @@ import genomz
 from genomz.procs import stop_processes
 from genomz.record.reader import RecordingReader
 from genomz.record.writer import Recorder, SessionWriter
-from genomz.transport import request_key
+from genomz.transport import pack_sample, request_key
 from genomz.types import decode, encode
 from tests.genomz.record.test_record import genomz_cmd, run_verb
 from tests.support import DEMO, ROOT, hosted, start_host, stop_host, unique_ns, wait_for
@@ -128,6 +129,14 @@ def test_requests_into_a_namespace_with_the_live_demo_are_refused_and_the_demo_l
         assert demo.port("Mobile").read().value["position"] == 0.0
 
 
+def test_port_data_into_a_namespace_with_the_live_demo_is_refused_without_interfaces_too(recording):
+    ns = unique_ns("rrq_port")
+    with hosted(DEMO, "demo", ns) as (client, demo, proc):
+        done = run_verb("replay", str(recording.bare), "--ns", ns, "--topics", "demo/Mobile")
+        assert done.returncode == 2, done.stderr
+        assert f"{ns}/demo is alive: a replay would pose as it" in done.stderr
+
+
 # -- into an empty namespace -------------------------------------------------------------------------
 def test_requests_into_an_empty_namespace_go_out_and_say_so_but_not_kill(recording):
     ns = unique_ns("rrq_empty")
@@ -172,6 +181,30 @@ def test_with_nothing_there_requests_go_unanswered_without_failing(recording):
     assert [(r["service"], r["outcome"]) for r in stats["request_reports"]] == \
         [("SetSpeed", "no answer"), ("GotoPosition", "no answer"), ("kill", "held")]
     assert stats["requests_unanswered"] == 2
+
+
+def test_requests_on_forged_keys_are_held_and_nothing_reaches_their_keys(tmp_path):
+    ns, to_ns = unique_ns("rrq_forged_src"), unique_ns("rrq_forged")
+    keys = [f"{ns}/*/trace/SetSpeed", f"{ns}/demo/trace/**", f"{ns}/$*/trace/SetSpeed", f"{ns}/demo/trace/kill"]
+    path = tmp_path / "forged.mcap"
+    writer = SessionWriter(path, ns, [f"{ns}/**"])
+    for i, key in enumerate(keys):
+        writer.write(key, pack_sample(i * 0.01, 1, {"event": "request", "input": {"speed": 0.9}}),
+                     1_000_000_000 + i * 10_000_000)
+    writer.finish()
+    asked = []
+    with genomz.connect(ns=to_ns) as client:
+        everything = client.session.declare_queryable(f"{to_ns}/**", lambda q: (asked.append(str(q.key_expr)), q.drop()))
+        try:
+            done = replay_requests(path, to_ns, "--json")
+        finally:
+            everything.undeclare()
+    assert done.returncode == 0, done.stderr
+    reports = json.loads(done.stdout)["request_reports"]
+    assert [r["outcome"] for r in reports] == ["held"] * len(keys)
+    assert [r["why"] for r in reports[:3]] == [f"{k} is not a service's key" for k in keys[:3]]
+    assert reports[3]["why"].startswith("a standard service")
+    assert asked == []
 
 
 @pytest.mark.parametrize("args, says", [
