@@ -136,7 +136,7 @@ def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(
     client = Client(to_ns or None, settings)
     watch = served = None
     try:
-        watch = _watch_for_live(client, _sent_components(contents, from_ns, to_ns, options) | targets)
+        watch = _watch_for_live(client, _sent_components(contents, from_ns, to_ns, options), targets)
         served = _serve_components(path, options, contents, from_ns, client, targets)
         options.started(served.names, [f"{ns}/{comp}" for ns, comp in sorted(targets)])
         stats = ReplayStats()
@@ -198,16 +198,20 @@ def _sent_components(contents: RecordingContents, from_ns: str, to_ns: str,
             and is_namespace(served_ns(i.ns, from_ns, to_ns))}
 
 
-def _watch_for_live(client: Client, components: set[tuple[str, str]]) -> AliveWatch:
-    """A watch on ``components``' liveliness, once it saw none of them alive for ALIVE_CHECK_S (a
-    fresh session learns of the others' tokens over a while); else :class:`ReplayRefused`."""
-    watch = AliveWatch(client.session, components)
-    time.sleep(ALIVE_CHECK_S if components else 0.0)
+def _watch_for_live(client: Client, sent: set[tuple[str, str]], targets: set[tuple[str, str]]) -> AliveWatch:
+    """A watch on the liveliness of the components whose ports are ``sent`` and of the
+    ``targets`` of requests, once it saw none of them alive for ALIVE_CHECK_S (a fresh session
+    learns of the others' tokens over a while); else :class:`ReplayRefused`."""
+    watch = AliveWatch(client.session, sent | targets)
+    time.sleep(ALIVE_CHECK_S if sent | targets else 0.0)
     alive = watch.alive()
     if alive:
         watch.close()
-        raise ReplayRefused(f"{', '.join(alive)} {'is' if len(alive) == 1 else 'are'} alive: a replay would "
-                            f"pose as {'it' if len(alive) == 1 else 'them'} (replay into another --ns)")
+        commanded = {f"{ns}/{comp}" for ns, comp in targets} & set(alive)
+        why = "a replay never commands a live component" if commanded else \
+            f"a replay would pose as {'it' if len(alive) == 1 else 'them'}"
+        raise ReplayRefused(f"{', '.join(alive)} {'is' if len(alive) == 1 else 'are'} alive: {why} "
+                            f"(replay into another --ns)")
     return watch
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
@@ -24,7 +23,7 @@ from genomz.record.layout import META_INTERFACE, remap_ns
 from genomz.transport import RELIABLE, alive_key, alive_prefix, interface_key, request_key
 from genomz.types import encode
 
-__all__ = ["RecordedInterface", "recorded_interfaces", "ServedPort", "ServedComponents", "AliveWatch", "alive_already",
+__all__ = ["RecordedInterface", "recorded_interfaces", "ServedPort", "ServedComponents", "AliveWatch",
            "REPLAY_EXCEPTION"]
 
 REPLAY_EXCEPTION = "genomz::replay"
@@ -177,14 +176,3 @@ class AliveWatch:
             s.undeclare()
         self._subscribers.clear()
 
-
-def alive_already(session: zenoh.Session, names: Iterable[tuple[str, str]], wait_s: float) -> list[str]:
-    """Which of ``names`` (``(ns, component)``) are alive, as ``ns/component``: the liveliness
-    tokens seen within ``wait_s`` (a fresh session learns of the other peers' tokens as it
-    connects to them, so a query at once could miss some)."""
-    watch = AliveWatch(session, list(names))
-    try:
-        time.sleep(wait_s)
-        return watch.alive()
-    finally:
-        watch.close()

@@ -121,7 +121,8 @@ def test_requests_into_a_namespace_with_the_live_demo_are_refused_and_the_demo_l
     with hosted(DEMO, "demo", ns) as (client, demo, proc):
         done = replay_requests(getattr(recording, which), ns, *args)
         assert done.returncode == 2, done.stderr
-        assert f"{ns}/demo is alive" in done.stderr and "another --ns" in done.stderr
+        assert f"{ns}/demo is alive: a replay never commands a live component (replay into another --ns)" \
+            in done.stderr
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
         time.sleep(0.5)
         assert proc.poll() is None
