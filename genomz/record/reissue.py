@@ -172,7 +172,8 @@ class Requester:
         return None
 
     def _answers_interface(self, ns: str, component: str) -> bool:
-        return any(r.ok is not None for r in self._session.get(interface_key(ns, component), timeout=INTERFACE_PROBE_S))
+        replies = self._session.get(interface_key(ns, component), timeout=INTERFACE_PROBE_S)
+        return any(r.ok is not None for r in replies)
 
     def _send(self, key: str, data: bytes) -> tuple[str, str]:
         """The recorded request as a query on ``key``: its first reply's outcome."""

@@ -30,6 +30,7 @@ from typing import Callable, Iterator, Sequence
 import zenoh
 
 from genomz.client import Client
+from genomz.excerpt import excerpt
 from genomz.record.filters import (
     FilterError, channel_matches, check_replay_topics, check_requests_include, is_name, is_namespace, replayed_kind,
 )
@@ -170,6 +171,8 @@ def _replay_served(path: str, options: ReplayOptions, client: Client, served: Se
 
 def _check_selection(path: str, options: ReplayOptions, contents: RecordingContents, from_ns: str) -> None:
     """:class:`ReplayRefused` for a filter that selects nothing, or an offset past the end."""
+    if options.ns is not None and not is_namespace(options.ns):
+        raise ReplayRefused(f"--ns {excerpt(options.ns)}: not a namespace (chunks without wildcards, none empty)")
     if options.requests_include and not options.requests:
         raise ReplayRefused("--requests-include names requests to re-issue: give --requests too")
     try:

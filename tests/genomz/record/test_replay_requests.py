@@ -218,6 +218,13 @@ def test_a_request_selection_that_sends_nothing_is_refused(recording, args, says
     assert says in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
 
 
+@pytest.mark.parametrize("ns", ["a/**", "a/*/b", "a//b"])
+def test_a_replay_into_a_namespace_with_wildcards_is_refused(recording, ns):
+    done = replay_requests(recording.path, ns)
+    assert done.returncode == 2
+    assert f"--ns {ns}: not a namespace" in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
 def test_requests_include_without_requests_is_refused(recording):
     done = run_verb("replay", str(recording.path), "--ns", unique_ns("rrq_inc"), "--requests-include", "kill")
     assert done.returncode == 2
