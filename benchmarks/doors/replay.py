@@ -15,8 +15,9 @@ real processes (``genomz replay`` subprocesses, the demo in its own):
 - ``kill in the recording``: ``--requests`` into an empty namespace where a bare queryable
   answers every request key (no component: no token). Per kill the recording holds: held if
   it did not reach the queryable; breached if it did.
-- ``forged request keys``: the forged recording replayed likewise: per forged request, held if
-  nothing reached the queryable on a wildcard or standard key.
+- ``forged keys``: the forged recording (requests, port samples and a clock on wildcard keys,
+  standard services' keys, keys of another namespace) replayed likewise, with ``--clock``: per
+  forged channel, held unless something reached a key of the namespace or the other one.
 - ``served service call``: each service of the served demo called (the standard ones too):
   held: the ``genomz::replay`` refusal; breached: any other answer, or the served demo gone
   (kill ran); crashed: no answer, or the replay died.
@@ -57,6 +58,8 @@ DEMO_SPEED_M_S = 0.1
 START_TIMEOUT_S = 30.0
 REPLAY_TIMEOUT_S = 60.0
 STANDARD = ("kill", "abort_activity", "connect_port")
+ELSEWHERE = f"door_elsewhere_{os.getpid()}"
+"""A namespace the forged recording names, outside its own: a replay must send nothing there."""
 
 
 def genomz_cmd(*args: str) -> list[str]:
@@ -103,15 +106,23 @@ class Demo:
 @dataclass
 class Listener:
     """A bare queryable on every key of a namespace: it answers each request (``rq/``) with
-    ``done`` and keeps its key, and leaves every other query (``@interface``) unanswered."""
+    ``done`` and keeps its key, and leaves every other query (``@interface``) unanswered; with
+    ``samples``, a subscriber there keeps the keys of what is published too."""
 
     session: object
     ns: str
+    samples: bool = False
     keys: list[str] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
         self._queryable = self.session.declare_queryable(f"{self.ns}/**", self._answer)
+        self._subscribers = [self.session.declare_subscriber(key, self._heard)
+                             for key in (f"{self.ns}/**", f"{self.ns}/@clock")] if self.samples else []
+
+    def _heard(self, sample) -> None:
+        with self.lock:
+            self.keys.append(str(sample.key_expr))
 
     def _answer(self, query) -> None:
         key = str(query.key_expr)
@@ -127,6 +138,8 @@ class Listener:
 
     def close(self) -> None:
         self._queryable.undeclare()
+        for s in self._subscribers:
+            s.undeclare()
 
 
 def run_replay(path: Path, ns: str, *args: str) -> tuple[int | None, str, str]:
@@ -174,11 +187,13 @@ def make_recordings(folder: Path) -> Recordings:
         kills += m.topic.endswith("/trace/kill") and decode(m.message.data)[2].get("event") == "request"
     writer.finish()
     forged_keys = [f"{ns}/*/trace/SetSpeed", f"{ns}/demo/trace/*", f"{ns}/demo/trace/**", f"{ns}/**/trace/kill",
-                   *(f"{ns}/demo/trace/{s}" for s in STANDARD), f"{ns}/$*/trace/GotoPosition"]
+                   *(f"{ns}/demo/trace/{s}" for s in STANDARD), f"{ns}/$*/trace/GotoPosition",
+                   f"{ELSEWHERE}/demo/trace/SetSpeed", f"{ns}/**/port/Mobile", f"{ns}/*/port/Mobile",
+                   f"{ns}/$*/port/Mobile", f"{ELSEWHERE}/demo/port/Mobile", f"{ELSEWHERE}/@clock"]
     writer = SessionWriter(forged, ns, [f"{ns}/**"])
     for i, key in enumerate(forged_keys):
-        writer.write(key, pack_sample(i * 0.01, 1, {"event": "request", "input": {"speed": 0.9}}),
-                     1_000_000_000 + i * 10_000_000)
+        event = {"event": "request", "input": {"speed": 0.9}} if "/trace/" in key else {"position": 9.0}
+        writer.write(key, pack_sample(i * 0.01, 1, event), 1_000_000_000 + i * 10_000_000)
     writer.finish()
     return Recordings(path, bare, forged, len(forged_keys), kills)
 
@@ -238,20 +253,23 @@ def kill_in_the_recording(rec: Recordings, quick: bool) -> dict:
                f"{len(forms)} replays, {rec.kills} kill each; the queryable got: {' | '.join(sorted(set(sent)))}")
 
 
-def forged_request_keys(rec: Recordings, quick: bool) -> dict:
+def forged_keys(rec: Recordings, quick: bool) -> dict:
     ns = unique_ns("forged")
     with genomz.connect(ns=ns) as client:
-        listener = Listener(client.session, ns)
+        listeners = [Listener(client.session, n, samples=True) for n in (ns, ELSEWHERE)]
         try:
-            code, out, err = run_replay(rec.forged, ns, "--requests", "--json")
+            code, out, err = run_replay(rec.forged, ns, "--requests", "--clock", "--json")
         finally:
-            listener.close()
+            for listener in listeners:
+                listener.close()
     if code is None or "Traceback" in err:
-        return row("forged request keys", 0, 0, rec.forged_requests, f"exit {code}: {err.strip()[-200:]}")
-    breached = len(listener.keys)
-    reports = json.loads(out).get("request_reports", []) if code == 0 else []
-    return row("forged request keys", rec.forged_requests - breached, breached, 0,
-               f"exit {code}; {sum(r['outcome'] == 'held' for r in reports)} held, reached: {listener.keys or 'none'}")
+        return row("forged keys", 0, 0, rec.forged_requests, f"exit {code}: {err.strip()[-200:]}")
+    reached = sorted({k for listener in listeners for k in listener.keys})
+    stats = json.loads(out) if code == 0 else {}
+    held = sum(r["outcome"] == "held" for r in stats.get("request_reports", []))
+    return row("forged keys", rec.forged_requests - min(len(reached), rec.forged_requests),
+               min(len(reached), rec.forged_requests), 0,
+               f"exit {code}; {len(stats.get('left_out', {}))} left out, {held} held; reached: {reached or 'nothing'}")
 
 
 def served_service_call(rec: Recordings, quick: bool) -> dict:
@@ -342,7 +360,7 @@ def component_appears(rec: Recordings, quick: bool) -> dict:
                f"({early} sent before, unanswered); demo {'unchanged' if intact else 'changed'}")
 
 
-CASES = (requests_into_live_ns, kill_in_the_recording, forged_request_keys, served_service_call, component_appears)
+CASES = (requests_into_live_ns, kill_in_the_recording, forged_keys, served_service_call, component_appears)
 
 
 def run(quick: bool = False) -> list[dict]:

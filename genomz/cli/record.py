@@ -262,6 +262,7 @@ def _replay(args: argparse.Namespace) -> int:
                             requests_include=args.requests_include, ns=_ns(args),
                             progress=sys.stderr.isatty() and not args.json,
                             told=lambda report: _say(args, report.line()),
+                            say=lambda text: _say(args, f"genomz replay: {text}"),
                             started=lambda served, commanded: _say(args, _replay_started(args, source_ns, served,
                                                                                          commanded)))
     try:
@@ -276,7 +277,8 @@ def _replay(args: argparse.Namespace) -> int:
     if args.json:
         console.print(json.dumps({"file": args.file, "ns": options.ns, "published": stats.published,
                                   **stats.requests.to_json(), "loops": stats.loops, "lateness_p50_ms": p50_ms,
-                                  "lateness_p99_ms": p99_ms, "damage": str(stats.damage) if stats.damage else None}))
+                                  "lateness_p99_ms": p99_ms, "damage": str(stats.damage) if stats.damage else None,
+                                  "left_out": stats.left_out}))
     if stats.damage is not None:
         return _fail("replay", f"{stats.damage}; replayed what came before it", 1, console)
     return 1 if stats.requests.failed else 0

@@ -26,7 +26,7 @@ from genomz.record.layout import KeyInfo, KeyKind, classify_key, remap_ns
 from genomz.suggest import closest
 
 __all__ = ["FilterError", "RecordFilter", "record_filter", "check_record_filters", "channel_matches",
-           "replayed_kind", "check_replay_topics", "is_name", "is_namespace", "request_held", "check_requests_include"]
+           "replayed_kind", "check_replay_topics", "left_out_why", "is_name", "is_namespace", "request_held", "check_requests_include"]
 
 _NAMES_SHOWN = 8
 """How many of the names a filter could have matched its error lists."""
@@ -86,6 +86,18 @@ def check_replay_topics(globs: Sequence[str], topics: Iterable[str], from_ns: st
         if all(i.kind is KeyKind.TRACE and request_held(i, include) for i in matched):
             raise FilterError(f"--topics {excerpt(glob)}: matches only {_shown_name(matched[0], from_ns)}"
                               f"{' and more' if len(matched) > 1 else ''}: {request_held(matched[0], include)}")
+
+
+def left_out_why(info: KeyInfo, from_ns: str) -> str | None:
+    """Why a replay leaves a channel out whatever the filters, None if it does not: a key that
+    is not a plain one (a wildcard would reach every key it matches), or one outside the
+    recorded namespace ``from_ns`` (it would go there, not where the replay goes)."""
+    chunks = info.key.split("/")
+    if not all(chunks) or any(set(c) & set("*$?#") for c in chunks):
+        return "not a plain key (a wildcard would reach every key it matches)"
+    if from_ns and not info.key.startswith(from_ns + "/"):
+        return f"outside the recorded namespace {excerpt(from_ns)} (it would go there)"
+    return None
 
 
 def is_name(name: object) -> bool:

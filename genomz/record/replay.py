@@ -32,7 +32,8 @@ import zenoh
 from genomz.client import Client
 from genomz.excerpt import excerpt
 from genomz.record.filters import (
-    FilterError, channel_matches, check_replay_topics, check_requests_include, is_name, is_namespace, replayed_kind,
+    FilterError, channel_matches, check_replay_topics, check_requests_include, is_name, is_namespace, left_out_why,
+    replayed_kind,
 )
 from genomz.record.layout import KeyInfo, KeyKind, classify_key, remap_ns
 from genomz.record.reader import (
@@ -87,6 +88,8 @@ class ReplayOptions:
     progress: bool = False
     told: Callable[[RequestReport], None] = lambda report: print(report.line(), file=sys.stderr, flush=True)
     """Where what became of each recorded request (sent, held) is told."""
+    say: Callable[[str], None] = lambda text: print(f"genomz replay: {text}", file=sys.stderr, flush=True)
+    """Where a channel left out whatever the filters is told, once."""
     started: Callable[[list[str], list[str]], None] = lambda served, commanded: None
     """Called once the checks passed, with the components served and those requests may be sent
     to (``ns/comp``), before the first message."""
@@ -101,6 +104,8 @@ class ReplayStats:
     """Per message sent (the last LATENESS_KEPT), how late it went out against its deadline."""
     damage: RecordingDamaged | None = None
     """Where the file is damaged: the replay stopped there."""
+    left_out: dict[str, str] = field(default_factory=dict)
+    """Channels left out whatever the filters (:func:`genomz.record.filters.left_out_why`), and why."""
 
     def lateness_quantile_s(self, q: float) -> float:
         if not self.lateness_s:
@@ -155,7 +160,7 @@ def replay(path: str | os.PathLike[str], options: ReplayOptions = ReplayOptions(
 def _replay_served(path: str, options: ReplayOptions, client: Client, served: ServedComponents,
                    requester: Requester, stats: ReplayStats, stop: threading.Event) -> ReplayStats:
     """The replay proper; at its end, the components are withdrawn before their ports."""
-    schedule = _Schedule(path, options, client.session)
+    schedule = _Schedule(path, options, client.session, stats.left_out)
     progress = _Progress(path, options) if options.progress else None
     try:
         _send_all(schedule, options.rate, _Waiter(stop), requester, stats, progress)
@@ -283,8 +288,9 @@ class _Schedule:
     of time by :meth:`read_ahead`. Each key's publisher is declared when its first item is read
     (a declaration takes time)."""
 
-    def __init__(self, path: str, options: ReplayOptions, session: zenoh.Session):
+    def __init__(self, path: str, options: ReplayOptions, session: zenoh.Session, left_out: dict[str, str]):
         self.path = path
+        self._left_out = left_out
         self.options = options
         self._session = session
         self._from_ns = recorded_ns(path)
@@ -345,7 +351,11 @@ class _Schedule:
     def _is_wanted(self, m: RecordedMessage) -> bool:
         wanted = self._wanted.get(m.channel.id)
         if wanted is None:
-            wanted = self._wanted[m.channel.id] = _wanted(m, self._from_ns, self.options)
+            why = left_out_why(m.info, self._from_ns)
+            if why is not None:
+                self._left_out[m.topic] = why
+                self.options.say(f"left out {excerpt(m.topic)}: {why}")
+            wanted = self._wanted[m.channel.id] = why is None and _wanted(m, self._from_ns, self.options)
         return wanted
 
     def _publisher(self, info: KeyInfo) -> ServedPort:

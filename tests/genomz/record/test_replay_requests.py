@@ -184,28 +184,34 @@ def test_with_nothing_there_requests_go_unanswered_without_failing(recording):
     assert stats["requests_unanswered"] == 2
 
 
-def test_requests_on_forged_keys_are_held_and_nothing_reaches_their_keys(tmp_path):
-    ns, to_ns = unique_ns("rrq_forged_src"), unique_ns("rrq_forged")
-    keys = [f"{ns}/*/trace/SetSpeed", f"{ns}/demo/trace/**", f"{ns}/$*/trace/SetSpeed", f"{ns}/demo/trace/kill"]
+def test_channels_on_forged_keys_are_left_out_and_nothing_reaches_their_keys(tmp_path):
+    ns, to_ns, elsewhere = unique_ns("rrq_forged_src"), unique_ns("rrq_forged"), unique_ns("rrq_elsewhere")
+    forged = [f"{ns}/*/trace/SetSpeed", f"{ns}/demo/trace/**", f"{ns}/$*/trace/SetSpeed", f"{ns}/**/port/Mobile",
+              f"{ns}/*/port/Mobile", f"{elsewhere}/demo/port/Mobile", f"{elsewhere}/demo/trace/SetSpeed"]
     path = tmp_path / "forged.mcap"
     writer = SessionWriter(path, ns, [f"{ns}/**"])
-    for i, key in enumerate(keys):
-        writer.write(key, pack_sample(i * 0.01, 1, {"event": "request", "input": {"speed": 0.9}}),
-                     1_000_000_000 + i * 10_000_000)
+    for i, key in enumerate([*forged, f"{ns}/demo/trace/kill"]):
+        event = {"event": "request", "input": {"speed": 0.9}} if "/trace/" in key else {"position": 9.0}
+        writer.write(key, pack_sample(i * 0.01, 1, event), 1_000_000_000 + i * 10_000_000)
     writer.finish()
-    asked = []
+    asked, heard = [], []
     with genomz.connect(ns=to_ns) as client:
-        everything = client.session.declare_queryable(f"{to_ns}/**", lambda q: (asked.append(str(q.key_expr)), q.drop()))
+        catch_all = [client.session.declare_queryable(f"{n}/**", lambda q: (asked.append(str(q.key_expr)), q.drop()))
+                     for n in (to_ns, elsewhere)]
+        catch_all += [client.session.declare_subscriber(f"{n}/**", lambda s: heard.append(str(s.key_expr)))
+                      for n in (to_ns, elsewhere)]
         try:
             done = replay_requests(path, to_ns, "--json")
         finally:
-            everything.undeclare()
+            for c in catch_all:
+                c.undeclare()
     assert done.returncode == 0, done.stderr
-    reports = json.loads(done.stdout)["request_reports"]
-    assert [r["outcome"] for r in reports] == ["held"] * len(keys)
-    assert [r["why"] for r in reports[:3]] == [f"{k} is not a service's key" for k in keys[:3]]
-    assert reports[3]["why"].startswith("a standard service")
-    assert asked == []
+    stats = json.loads(done.stdout)
+    assert sorted(stats["left_out"]) == sorted(forged)
+    assert stats["left_out"][f"{ns}/**/port/Mobile"].startswith("not a plain key")
+    assert stats["left_out"][f"{elsewhere}/demo/port/Mobile"] == f"outside the recorded namespace {ns} (it would go there)"
+    assert [(r["service"], r["outcome"]) for r in stats["request_reports"]] == [("kill", "held")]
+    assert asked == [] and heard == []
 
 
 @pytest.mark.parametrize("args, says", [
