@@ -33,6 +33,15 @@ def add_verbs(sub: argparse._SubParsersAction) -> None:
                         "unless --ns is given")
     p.add_argument("--log-dir", metavar="DIR", help="a run folder: its *.log lines go on /log")
     p.add_argument("--json", action="store_true", help="print the address as one JSON object")
+    p.add_argument("--allow-remote", action="store_true",
+                   help="let --host be an address other hosts reach (refused without: anyone there could connect)")
+    p.add_argument("--origin", action="append", default=[], metavar="ORIGIN",
+                   help="a web origin allowed to connect, besides the Foxglove app's (repeatable)")
+    p.add_argument("--tokens", metavar="FILE",
+                   help="USER TOKEN lines (the file its owner's only): under the deployment's ACL, a client "
+                        "giving ?token=TOKEN gets USER's rights")
+    p.add_argument("--tls-cert", metavar="PEM", help="serve wss:// with this certificate (and --tls-key)")
+    p.add_argument("--tls-key", metavar="PEM", help="the certificate's private key")
     p.set_defaults(func=_foxglove)
 
 
@@ -54,8 +63,10 @@ def _foxglove(args: argparse.Namespace) -> int:
     spec = getattr(deployment, "foxglove", None)
     ns = args.ns if deployment is None or getattr(args, "ns_explicit", True) else deployment.namespace
     log_dir = _log_dir(args.log_dir)
+    host = args.host or getattr(spec, "host", None) or DEFAULT_HOST
+    _refuse_a_remote_host_unless_allowed(host, args.allow_remote or getattr(spec, "allow_remote", False), console)
     server = LiveServer(
-        ns, host=args.host or getattr(spec, "host", None) or DEFAULT_HOST,
+        ns, host=host, access=_access(args, deployment), policy=_policy(spec), tls=_tls(args),
         port=_first(args.port, getattr(spec, "port", None), DEFAULT_PORT),
         view=_view(args.view or getattr(spec, "view", None), deployment), log_dir=log_dir,
         max_payload_bytes=getattr(deployment, "max_payload_bytes", DEFAULT_MAX_PAYLOAD_BYTES),
@@ -74,6 +85,58 @@ def _foxglove(args: argparse.Namespace) -> int:
         restore()
     server.stop()
     return EXIT_OK
+
+
+def _refuse_a_remote_host_unless_allowed(host: str, allowed: bool, console: Any) -> None:
+    from genomz.foxglove.access import is_loopback
+
+    if is_loopback(host):
+        return
+    if not allowed:
+        raise UsageError(f"--host {host} is not a loopback address: other hosts could connect; "
+                         "add --allow-remote ([foxglove] allow_remote = true) if that is meant")
+    console.error("foxglove", f"warning: serving on {host}, which other hosts may reach")
+
+
+def _access(args: argparse.Namespace, deployment: Any) -> Any:
+    """Who gets what: everyone all without an ACL; with one, a token's user its rights."""
+    from genomz.foxglove.access import Access, AccessError, read_tokens
+
+    spec = getattr(deployment, "foxglove", None)
+    origins = tuple(getattr(spec, "origins", ())) + tuple(o.rstrip("/") for o in args.origin)
+    acl = deployment.zenoh.acl if deployment is not None else {}
+    if not acl:
+        return Access(origins=origins)
+    try:
+        tokens = read_tokens(Path(args.tokens)) if args.tokens else {}
+    except AccessError as e:
+        raise UsageError(str(e)) from None
+    strangers = sorted(set(tokens.values()) - set(acl))
+    if strangers:
+        raise UsageError(f"--tokens {args.tokens}: {strangers[0]!r} is not a user of the deployment's ACL")
+    return Access({user: frozenset(rights) for user, rights in acl.items()}, tokens,
+                  frozenset(getattr(spec, "anonymous", ())), origins)
+
+
+def _policy(spec: Any) -> Any:
+    from genomz.foxglove.access import ServicePolicy
+
+    return ServicePolicy(tuple(getattr(spec, "allow_services", ())), tuple(getattr(spec, "deny_services", ())))
+
+
+def _tls(args: argparse.Namespace) -> Any:
+    if not args.tls_cert and not args.tls_key:
+        return None
+    if not (args.tls_cert and args.tls_key):
+        raise UsageError("--tls-cert and --tls-key go together")
+    import ssl
+
+    context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    try:
+        context.load_cert_chain(args.tls_cert, args.tls_key)
+    except (OSError, ssl.SSLError) as e:
+        raise UsageError(f"--tls-cert {args.tls_cert}: {e}") from None
+    return context
 
 
 def _first(*values: Any) -> Any:

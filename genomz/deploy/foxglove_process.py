@@ -1,5 +1,9 @@
 """The Foxglove server a deployment asks for (``[foxglove] port``): ``genomz foxglove`` in a
-process of its own, serving the namespace while the deployment runs, stopped last."""
+process of its own, serving the namespace while the deployment runs, stopped last.
+
+Under an ACL the launcher makes, for the run, a token per user of the ACL (``RUN/foxglove-tokens``,
+its owner's only; the URL it prints carries ``[foxglove] user``'s), and a zenoh account of the
+server's own with ``read`` (and ``call`` if a user of the ACL may call): not the components'."""
 
 from __future__ import annotations
 
@@ -14,38 +18,69 @@ import time
 from pathlib import Path
 from typing import Callable
 
+from genomz.deploy.network import Account, write_owner_only
 from genomz.deploy.spawn import LaunchError, log_tail
-from genomz.deploy.specs import FoxgloveSpec
+from genomz.deploy.specs import Deployment, FoxgloveSpec
+from genomz.foxglove.access import new_token
 from genomz.procs import stop_processes
 
-__all__ = ["FoxgloveServer", "SERVING"]
+__all__ = ["FoxgloveServer", "SERVING", "TOKENS_FILE", "ZENOH_USER"]
 
 SERVING = re.compile(r"^foxglove: serving (ws://\S+)$", re.MULTILINE)
 """The line ``genomz foxglove`` prints once it listens."""
 STOP_S = 10.0
 """Time the server has to stop after SIGINT, before SIGKILL."""
+TOKENS_FILE = "foxglove-tokens"
+ZENOH_USER = "genomz-foxglove"
+"""The server's zenoh account under an ACL (suffixed if the deployment has a user of that name)."""
 
 
 class FoxgloveServer:
     """``genomz --ns NS foxglove --host H --port P --deployment RUN/deployment.toml --log-dir RUN
     [--view MODULE]``, its output in ``RUN/foxglove.log``."""
 
-    def __init__(self, spec: FoxgloveSpec, ns: str, run_dir: Path):
-        assert spec.port is not None
-        self.spec = spec
-        self.ns = ns
+    def __init__(self, d: Deployment, run_dir: Path):
+        assert d.foxglove is not None and d.foxglove.port is not None
+        self.spec: FoxgloveSpec = d.foxglove
+        self.d = d
+        self.ns = d.namespace
         self.run_dir = run_dir
         self.log_file = run_dir / "foxglove.log"
         self.proc: subprocess.Popen | None = None
         self.address: str | None = None
         """``ws://127.0.0.1:8765``, once it serves."""
+        acl = d.zenoh.acl if d.zenoh.router else {}
+        self.tokens = {user: new_token() for user in acl}
+        self.account = Account(_free_name(ZENOH_USER, d.zenoh.users), new_token(),
+                               ("read", "call") if any("call" in r for r in acl.values()) else ("read",)) \
+            if acl else None
+        """The server's own zenoh account, for the router to know."""
+
+    @classmethod
+    def of(cls, d: Deployment, run_dir: Path) -> "FoxgloveServer | None":
+        """The server ``d`` asks for, if any."""
+        return cls(d, run_dir) if d.foxglove and d.foxglove.port else None
 
     def command(self) -> list[str]:
         """The view is given as well: the run folder's copy of the file has not the ``--set`` overrides."""
         view = ["--view", self.spec.view] if self.spec.view else []
+        tokens = ["--tokens", str(self.run_dir / TOKENS_FILE)] if self.tokens else []
+        tls = self.d.zenoh.tls if self.d.zenoh.router else {}
+        secure = ["--tls-cert", str(self.d.base / tls["listen_certificate"]),
+                  "--tls-key", str(self.d.base / tls["listen_private_key"])] \
+            if "listen_certificate" in tls and "listen_private_key" in tls else []
         return [sys.executable, "-m", "genomz.cli", "--ns", self.ns, "foxglove", "--host", self.spec.host,
                 "--port", str(self.spec.port), "--deployment", str(self.run_dir / "deployment.toml"),
-                "--log-dir", str(self.run_dir), *view]
+                "--log-dir", str(self.run_dir), *view, *tokens, *secure]
+
+    def accounts(self) -> tuple[Account, ...]:
+        return (self.account,) if self.account else ()
+
+    def url(self) -> str | None:
+        """Where to open it: the address, with ``[foxglove] user``'s token under an ACL."""
+        if self.address is None or self.spec.user not in self.tokens:
+            return self.address
+        return f"{self.address}/?token={self.tokens[self.spec.user]}"
 
     def refuse_a_port_in_use(self) -> None:
         """Before anything starts: a port another program listens on is said at once (one
@@ -60,7 +95,11 @@ class FoxgloveServer:
                                   f"(choose another with --set foxglove.port=N)") from None
 
     def start(self, env: dict[str, str], preexec: Callable[[], None], timeout_s: float) -> str:
-        """Start it and wait, at most ``timeout_s``, for it to serve: its address."""
+        """Start it and wait, at most ``timeout_s``, for it to serve: where to open it (:meth:`url`)."""
+        if self.tokens:
+            write_owner_only(self.run_dir / TOKENS_FILE, "".join(f"{u} {t}\n" for u, t in self.tokens.items()))
+        if self.account:
+            env = {**env, "GENOMZ_ZENOH_USER": self.account.user, "GENOMZ_ZENOH_PASSWORD": self.account.password}
         with open(self.log_file, "w", buffering=1) as log:
             self.proc = subprocess.Popen(self.command(), stdout=log, stderr=subprocess.STDOUT,
                                          stdin=subprocess.DEVNULL, env=env, preexec_fn=preexec)
@@ -69,7 +108,7 @@ class FoxgloveServer:
             found = SERVING.search(self._log())
             if found:
                 self.address = found.group(1)
-                return self.address
+                return self.url() or self.address
             if self.proc.poll() is not None:
                 raise LaunchError(f"the Foxglove server on {self._where()} exited with {self.proc.returncode} "
                                   f"before serving\n{self._tail()}")
@@ -98,3 +137,10 @@ class FoxgloveServer:
 
     def _tail(self) -> str:
         return log_tail(self.log_file)
+
+
+def _free_name(name: str, taken: dict[str, str]) -> str:
+    n = 1
+    while (candidate := name if n == 1 else f"{name}-{n}") in taken:
+        n += 1
+    return candidate

@@ -95,7 +95,7 @@ class Launcher:
         self.cpu_latency: CpuLatencyRequest | None = None
         self.cpu_account = CpuAccount()
         self.recording = Recording(d, self.run_dir, self._say)
-        self.foxglove = FoxgloveServer(d.foxglove, d.namespace, self.run_dir) if d.foxglove and d.foxglove.port else None
+        self.foxglove = FoxgloveServer.of(d, self.run_dir)
         clock_link = new_link_address() if d.clock == "lockstep" else None
         self.processes = Processes(d, self.run_dir, self.cpus, clock_link, alive_timeout_s)
         self.running = self.processes.running
@@ -227,7 +227,8 @@ class Launcher:
         z = self.d.zenoh
         if z.router:
             self.router_port = free_port()
-            self.router = open_router(self.d, self.router_port, self.run_dir)
+            self.router = open_router(self.d, self.router_port, self.run_dir,
+                                      self.foxglove.accounts() if self.foxglove else ())
             endpoint = router_endpoint(self.d, self.router_port)
             (self.run_dir / "zenoh.json").write_text(json.dumps({"router": endpoint}))
             self._say(f"zenoh router on {endpoint} (clients: GENOMZ_ZENOH_CONNECT={endpoint})")

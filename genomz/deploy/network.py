@@ -10,8 +10,10 @@ user name and password, and with ``acl`` it enforces rights per user (default: d
 - ``call``: send requests (``<ns>/*/rq/**``) and receive their replies;
 - ``write``: publish on ports (``<ns>/*/port/**``), i.e. feed in ports by hand.
 
-The components' own user (``component_user``) may do everything. A denied message is dropped
-by the router: the client sees silence, and says "not running, or access denied".
+The components' own user (``component_user``) may do everything. The launcher may add
+accounts of its own (:class:`Account`: the Foxglove server's, with no more rights than it
+serves). A denied message is dropped by the router: the client sees silence, and says "not
+running, or access denied".
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import contextlib
 import json
 import os
 import socket
+from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
@@ -28,7 +31,7 @@ from genomz.deploy.specs import Deployment
 from genomz.process import PASSWORD_ENV
 from genomz.transport import ZenohSettings, open_session
 
-__all__ = ["free_port", "router_settings", "member_settings", "acl_config", "open_router", "write_owner_only",
+__all__ = ["Account", "free_port", "router_settings", "member_settings", "acl_config", "open_router", "write_owner_only",
            "router_endpoint", "client_env", "process_env", "USERS_FILE"]
 
 USERS_FILE = "zenoh-users.txt"
@@ -36,6 +39,14 @@ USERS_FILE = "zenoh-users.txt"
 
 ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
                 "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
+
+
+@dataclass(frozen=True)
+class Account:
+    """A user the launcher adds to the router's for one run: its password made for the run."""
+    user: str
+    password: str
+    rights: tuple[str, ...]
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -50,7 +61,7 @@ def _verbatim_keys(ns: str) -> list[str]:
             f"{ns}/*/rq/@result/*"]
 
 
-def acl_config(d: Deployment) -> dict:
+def acl_config(d: Deployment, accounts: tuple[Account, ...] = ()) -> dict:
     ns = d.namespace
     everything = ["**"] + _verbatim_keys(ns)
     rules = [
@@ -70,6 +81,7 @@ def acl_config(d: Deployment) -> dict:
          "key_exprs": [f"{ns}/*/port/**"]},
     ]
     users = dict(d.zenoh.acl)
+    users.update({a.user: list(a.rights) for a in accounts})
     users[d.zenoh.component_user or ""] = ["all"]
     subjects, policies = [], []
     for user, rights in users.items():
@@ -84,14 +96,15 @@ def acl_config(d: Deployment) -> dict:
             "policies": policies}
 
 
-def router_settings(d: Deployment, port: int, run_dir: Path) -> ZenohSettings:
+def router_settings(d: Deployment, port: int, run_dir: Path, accounts: tuple[Account, ...] = ()) -> ZenohSettings:
     extra: dict[str, str] = {}
     if d.zenoh.users:
         users_file = run_dir / USERS_FILE
-        write_owner_only(users_file, "".join(f"{u}:{p}\n" for u, p in d.zenoh.users.items()))
+        passwords = {**d.zenoh.users, **{a.user: a.password for a in accounts}}
+        write_owner_only(users_file, "".join(f"{u}:{p}\n" for u, p in passwords.items()))
         extra["transport/auth/usrpwd/dictionary_file"] = json.dumps(str(users_file))
     if d.zenoh.acl:
-        extra["access_control"] = json.dumps(acl_config(d))
+        extra["access_control"] = json.dumps(acl_config(d, accounts))
     scheme = "tls" if d.zenoh.tls else "tcp"
     if d.zenoh.tls:
         for key in ("listen_certificate", "listen_private_key", "root_ca_certificate"):
@@ -100,10 +113,10 @@ def router_settings(d: Deployment, port: int, run_dir: Path) -> ZenohSettings:
     return ZenohSettings(mode="router", listen=[f"{scheme}/127.0.0.1:{port}"], multicast=False, extra=extra)
 
 
-def open_router(d: Deployment, port: int, run_dir: Path) -> zenoh.Session:
+def open_router(d: Deployment, port: int, run_dir: Path, accounts: tuple[Account, ...] = ()) -> zenoh.Session:
     """The deployment's router; its user file (every password) exists only while it opens."""
     try:
-        return open_session(router_settings(d, port, run_dir))
+        return open_session(router_settings(d, port, run_dir, accounts))
     finally:
         with contextlib.suppress(FileNotFoundError):
             (run_dir / USERS_FILE).unlink()

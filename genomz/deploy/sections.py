@@ -17,6 +17,7 @@ from genomz.runtime.loader import describe_load_error, load_component, probe_com
 from genomz.runtime.lockstep import STUCK_AFTER_S
 from genomz.runtime.scheduling import check_priority
 from genomz.excerpt import excerpt
+from genomz.foxglove.access import SERVICE_ENTRY, is_loopback
 from genomz.types import ValidationError, fields_of
 
 __all__ = ["read_clock", "read_components", "read_processes", "read_zenoh", "read_mission", "read_report",
@@ -370,20 +371,66 @@ def read_foxglove(raw: dict, r: Reader) -> FoxgloveSpec | None:
     """``[foxglove]``: the application module that says what the robot looks like (``view``,
     used by the live server and by ``genomz export``), and the port (and host) the launcher
     serves the namespace on while the deployment runs; no ``port``: the launcher serves
-    nothing."""
+    nothing. The rest says who may do what there (docs/deployment.md, "[foxglove]")."""
     fox = r.get(raw, [], "foxglove", dict, None)
     if fox is None:
         return None
     path = ["foxglove"]
-    r.known(fox, path, ("port", "host", "view"))
+    r.known(fox, path, ("port", "host", "view", "allow_remote", "origins", "services", "anonymous", "user"))
     port = r.get(fox, path, "port", int, None)
     if port is not None and not 0 < port < 65536:
         raise r.fail(path + ["port"], f"expected a TCP port in 1..65535, got {port}")
     host = r.get(fox, path, "host", str, "127.0.0.1")
     if not re.fullmatch(r"[A-Za-z0-9.:\-]+", host):
         raise r.fail(path + ["host"], f"expected a host name or address, got {excerpt(host)!r}")
+    allow_remote = r.get(fox, path, "allow_remote", bool, False)
+    if not allow_remote and not is_loopback(host):
+        raise r.fail(path + ["host"], f"{host} is not a loopback address: other hosts could connect; "
+                                      "add allow_remote = true if that is meant")
     view = _module_name(fox, path, "view", r) if "view" in fox else None
-    return FoxgloveSpec(port, host, view)
+    allow, deny = _foxglove_services(fox, r)
+    return FoxgloveSpec(port, host, view, allow_remote, _origins(fox, r), allow, deny,
+                        _anonymous(fox, r), _foxglove_user(raw, fox, r))
+
+
+def _origins(fox: dict, r: Reader) -> tuple[str, ...]:
+    origins = r.texts(fox, ["foxglove"], "origins", [])
+    for i, origin in enumerate(origins):
+        if not re.fullmatch(r"[a-z][a-z0-9+.\-]*://[^\s/]*", origin.rstrip("/")):
+            raise r.fail(["foxglove", "origins", i], f"expected an origin (scheme://host[:port]), got {excerpt(origin)!r}")
+    return tuple(o.rstrip("/") for o in origins)
+
+
+def _foxglove_services(fox: dict, r: Reader) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``services = {allow = [...], deny = [...]}``: entries ``SERVICE`` or ``COMPONENT/SERVICE``."""
+    path = ["foxglove", "services"]
+    services = r.get(fox, ["foxglove"], "services", dict, {})
+    r.known(services, path, ("allow", "deny"))
+    lists = {}
+    for key in ("allow", "deny"):
+        lists[key] = r.texts(services, path, key, [])
+        for i, entry in enumerate(lists[key]):
+            if not SERVICE_ENTRY.fullmatch(entry):
+                raise r.fail(path + [key, i], f"expected SERVICE or COMPONENT/SERVICE, got {excerpt(entry)!r}")
+    both = sorted(set(lists["allow"]) & set(lists["deny"]))
+    if both:
+        raise r.fail(path + ["deny"], f"{both[0]!r} is both allowed and denied")
+    return tuple(lists["allow"]), tuple(lists["deny"])
+
+
+def _anonymous(fox: dict, r: Reader) -> tuple[str, ...]:
+    rights = r.texts(fox, ["foxglove"], "anonymous", [])
+    if any(right != "read" for right in rights):
+        raise r.fail(["foxglove", "anonymous"], "expected [] or [\"read\"]: a client without a token never calls")
+    return tuple(rights)
+
+
+def _foxglove_user(raw: dict, fox: dict, r: Reader) -> str | None:
+    user = r.text(fox, ["foxglove"], "user", None)
+    acl = raw.get("zenoh", {}).get("acl", {}) if isinstance(raw.get("zenoh"), dict) else {}
+    if user is not None and user not in acl:
+        raise r.fail(["foxglove", "user"], f"expected a user of [zenoh.acl], got {excerpt(user)!r}")
+    return user
 
 
 def _module_name(table: dict, path: list[str], key: str, r: Reader) -> str:

@@ -106,10 +106,24 @@ class Cores:
 class FoxgloveSpec:
     """``[foxglove]``: ``view`` names the application module that says what the robot looks like
     (:mod:`genomz.foxglove.view`); with a ``port``, the launcher serves the namespace to
-    Foxglove on ``host:port`` while the deployment runs."""
+    Foxglove on ``host:port`` while the deployment runs. Who may do what there: docs/deployment.md,
+    "[foxglove]"."""
     port: int | None = None
     host: str = "127.0.0.1"
     view: str | None = None
+    allow_remote: bool = False
+    """Whether ``host`` may be an address other hosts reach."""
+    origins: tuple[str, ...] = ()
+    """Web origins allowed to connect besides the Foxglove app's."""
+    allow_services: tuple[str, ...] = ()
+    """``SERVICE`` or ``COMPONENT/SERVICE``: of those not served by default (``kill``,
+    ``connect_port``), the ones served."""
+    deny_services: tuple[str, ...] = ()
+    """Services never served."""
+    anonymous: tuple[str, ...] = ()
+    """Under an ACL, the rights of a client without a token: none, or ``read``."""
+    user: str | None = None
+    """Under an ACL, the user whose token the launcher puts in the URL it prints."""
 
 
 @dataclass

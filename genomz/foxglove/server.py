@@ -12,7 +12,10 @@ official SDK (docs/architecture.md, "Foxglove").
   scene, and the typed messages (``/tf``, ``/scene``, ``/log``) of its input ports' samples.
   ``/robot_description`` and the static scene are sent again to each new subscriber.
 - The processes' log lines (``--log-dir``) go on ``/log`` as ``foxglove.Log``.
-- Services are Foxglove services (:mod:`genomz.foxglove.services`).
+- Services are Foxglove services (:mod:`genomz.foxglove.services`), those the deployment's
+  :class:`~genomz.foxglove.access.ServicePolicy` serves.
+- Clients reach the door (:mod:`genomz.foxglove.door`), which checks their origin and rights
+  and relays to the SDK's server on a private loopback port; the door serves the services.
 
 One thread (the pump) does everything with channels, subscriptions and the view, in the order
 events came: zenoh's and the SDK's callbacks only queue. Samples wait in a bounded queue (the
@@ -22,6 +25,7 @@ that do not decode are refused and counted (:mod:`genomz.foxglove.wire`), never 
 
 from __future__ import annotations
 
+import ssl
 import threading
 import time
 from collections import deque
@@ -36,6 +40,8 @@ from foxglove.messages import Log, LogLevel
 from foxglove.websocket import Capability, ServerListener
 
 from genomz.client import Client
+from genomz.foxglove.access import Access, ServicePolicy
+from genomz.foxglove.door import Door
 from genomz.foxglove.logtail import LogTail
 from genomz.foxglove.ports import port_message, port_schema, port_topic
 from genomz.foxglove.services import foxglove_services
@@ -111,8 +117,10 @@ class _Listener(ServerListener):
 class LiveServer:
     def __init__(self, ns: str, host: str = "127.0.0.1", port: int = 8765, view: RobotView | None = None,
                  log_dir: Path | None = None, max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES,
-                 warn: Callable[[str], None] = lambda text: None):
+                 warn: Callable[[str], None] = lambda text: None, access: Access | None = None,
+                 policy: ServicePolicy | None = None, tls: ssl.SSLContext | None = None):
         self.ns, self.host, self.port = ns, host, port
+        self.access, self.policy, self.tls = access or Access(), policy or ServicePolicy(), tls
         self.view = view
         self.counters = Counters()
         self._inputs = frozenset(view.inputs) if view else frozenset()
@@ -138,6 +146,7 @@ class LiveServer:
         self._context = foxglove.Context()
         self._client: Client | None = None
         self._server: Any = None
+        self._door: Door | None = None
         self._threads: list[threading.Thread] = []
         self._zenoh_handles: list[Any] = []
 
@@ -149,10 +158,14 @@ class LiveServer:
         self._client = Client(self.ns)
         try:
             self._server = foxglove.start_server(
-                name=f"genomz {self.ns}", host=self.host, port=self.port, context=self._context,
+                name=f"genomz {self.ns}", host="127.0.0.1", port=0, context=self._context,
                 capabilities=[Capability.Services, Capability.Time], supported_encodings=["json"],
                 server_listener=_Listener(self._push_control), asset_handler=self._asset)
-        except Exception as e:  # the SDK's own error type: port in use, bad address
+            self._door = Door(self.host, self.port, self._server.port, self.access, self.tls, self._warn)
+            self._door.start()
+        except Exception as e:  # the SDK's own error type, or the door's: port in use, bad address
+            if self._server is not None:
+                self._server.stop()
             self._client.close()
             raise ServerError(f"cannot serve on {self.host}:{self.port}: {e}") from None
         session = self._client.session
@@ -163,7 +176,7 @@ class LiveServer:
         for t in self._threads:
             t.start()
         host = f"[{self.host}]" if ":" in self.host else self.host  # an IPv6 address
-        return f"ws://{host}:{self._server.port}"
+        return f"{'wss' if self.tls else 'ws'}://{host}:{self._door.bound_port}"
 
     def stop(self) -> None:
         """Close every channel and subscription, the server and the session."""
@@ -172,14 +185,17 @@ class LiveServer:
             self._cond.notify_all()
         for t in self._threads:
             t.join(10.0)
-        if self.counters.summary():
-            self._warn(f"stopping: {self.counters.summary()}")
+        summary = ", ".join(filter(None, [self.counters.summary(), self._door.counters.summary() if self._door else ""]))
+        if summary:
+            self._warn(f"stopping: {summary}")
         for handle in self._zenoh_handles:
             handle.undeclare()
         for name in list(self._live):
             self._component_gone(name)
         for channel in self._typed.values():
             channel.close()
+        if self._door is not None:
+            self._door.stop()
         if self._server is not None:
             self._server.stop()
         if self._client is not None:
@@ -330,12 +346,8 @@ class LiveServer:
         self._add_services(live)
 
     def _add_services(self, live: _Live) -> None:
-        try:
-            services = foxglove_services(self._client, live.interface)
-            self._server.add_services(services)
-        except Exception as e:  # the SDK refused them (a name twice, say): the ports stay served
-            self._warn_once(f"services:{live.interface.name}", f"services of {live.interface.name}: {e}")
-            return
+        services = [s for s in foxglove_services(self._client, live.interface) if self.policy.serves(s.comp, s.service)]
+        self._door.add_services(services)
         live.services = [s.name for s in services]
 
     def _component_gone(self, name: str) -> None:
@@ -348,8 +360,8 @@ class LiveServer:
             self._port_of_channel.pop(channel.id(), None)
             self._watchers.pop(channel.id(), None)
             channel.close()
-        if live.services:
-            self._server.remove_services(live.services)
+        if live.services and self._door is not None:
+            self._door.remove_services(live.services)
 
     def _subscribe(self, live: _Live, port: str) -> None:
         if port not in live.subscribers:

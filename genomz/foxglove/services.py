@@ -1,5 +1,6 @@
 """A component's services callable from Foxglove (the WebSocket protocol's services): each is a
-Foxglove service ``/<component>/<service>`` whose request is the service's inputs as a JSON
+Foxglove service ``/<component>/<service>`` (served by :mod:`genomz.foxglove.door`, to the
+clients whose rights allow it) whose request is the service's inputs as a JSON
 object and whose response is ``{"output": ...}`` (an activity's once it ended). A remote
 exception, bad JSON or an activity still running after :data:`ACTIVITY_WAIT_S` fail the call
 with one line, which Foxglove shows."""
@@ -7,16 +8,15 @@ with one line, which Foxglove shows."""
 from __future__ import annotations
 
 import json
-from typing import Any
-
-import foxglove
+from dataclasses import dataclass
+from typing import Any, Callable
 
 from genomz.client import Client, ComponentProxy, NoAnswer, RemoteError, Request
 from genomz.excerpt import excerpt
 from genomz.foxglove.ports import json_safe
 from genomz.foxglove.wire import Interface, ServiceInfo
 
-__all__ = ["foxglove_services", "service_name", "ACTIVITY_WAIT_S", "MAX_REQUEST_BYTES"]
+__all__ = ["Service", "foxglove_services", "service_name", "ACTIVITY_WAIT_S", "MAX_REQUEST_BYTES"]
 
 ACTIVITY_WAIT_S = 60.0
 """How long a call of an activity waits for its end before failing (the activity goes on)."""
@@ -28,27 +28,39 @@ def service_name(comp: str, service: str) -> str:
     return f"/{comp}/{service}"
 
 
-def foxglove_services(client: Client, interface: Interface) -> list[foxglove.Service]:
+@dataclass(frozen=True)
+class Service:
+    """A service as Foxglove sees it: its name, schemas and the call (request bytes in, response
+    bytes out; an exception's text is the failure the client gets)."""
+    name: str
+    comp: str
+    service: str
+    request_schema: dict
+    response_schema: dict
+    call: Callable[[bytes], bytes]
+
+    def advertisement(self, service_id: int) -> dict:
+        """Its entry in the protocol's ``advertiseServices``."""
+        title = f"{self.comp}/{self.service}"
+        return {"id": service_id, "name": self.name, "type": title,
+                "request": _message_schema(f"{title} request", self.request_schema),
+                "response": _message_schema(f"{title} response", self.response_schema)}
+
+
+def foxglove_services(client: Client, interface: Interface) -> list[Service]:
     """One Foxglove service per service of ``interface``, calling it through ``client``."""
     proxy = ComponentProxy(client, interface.name, interface.raw)
     return [_service(proxy, s) for s in interface.services]
 
 
-def _service(proxy: ComponentProxy, s: ServiceInfo) -> foxglove.Service:
-    title = f"{proxy.name}/{s.name}"
-    schema = foxglove.ServiceSchema(
-        title,
-        request=_json_schema(f"{title} request", s.inputs),
-        response=_json_schema(f"{title} response", {
-            "type": "object", "properties": {"output": s.outputs}}),
-    )
-    return foxglove.Service(service_name(proxy.name, s.name), schema=schema,
-                            handler=lambda request: _call(proxy, s.name, request.payload))
+def _service(proxy: ComponentProxy, s: ServiceInfo) -> Service:
+    return Service(service_name(proxy.name, s.name), proxy.name, s.name, s.inputs,
+                   {"type": "object", "properties": {"output": s.outputs}},
+                   lambda payload: _call(proxy, s.name, payload))
 
 
-def _json_schema(name: str, schema: dict) -> foxglove.MessageSchema:
-    return foxglove.MessageSchema(encoding=JSON, schema=foxglove.Schema(
-        name=name, encoding="jsonschema", data=json.dumps(schema).encode()))
+def _message_schema(name: str, schema: dict) -> dict:
+    return {"encoding": JSON, "schemaName": name, "schemaEncoding": "jsonschema", "schema": json.dumps(schema)}
 
 
 def _call(proxy: ComponentProxy, service: str, payload: bytes) -> bytes:

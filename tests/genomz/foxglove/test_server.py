@@ -94,7 +94,7 @@ def test_services_are_callable_from_foxglove_an_activity_answering_when_it_ends(
     with demo_served("fox_services") as (demo, server, fox):
         names = fox.until(lambda: {s["name"] for s in fox.services.values()} >= {"/demo/MoveDistance", "/demo/GetSpeed"}
                           and {s["name"] for s in fox.services.values()})
-        assert {f"/demo/{s['name']}" for s in demo.interface["services"]} == names
+        assert {f"/demo/{s['name']}" for s in demo.interface["services"]} - {"/demo/kill", "/demo/connect_port"} == names
         started = time.monotonic()
         assert fox.call("/demo/MoveDistance", {"distance": 0.05}) == {"output": {"position": pytest.approx(0.05)}}
         assert time.monotonic() - started > 0.3  # 5 cm at 0.1 m/s: it waited for the end
