@@ -73,7 +73,8 @@ class Access:
     """Origins allowed besides :data:`FOXGLOVE_ORIGINS`."""
 
     def origin_allowed(self, origin: str | None) -> bool:
-        return origin is None or origin.rstrip("/") in FOXGLOVE_ORIGINS + self.origins
+        allowed = FOXGLOVE_ORIGINS + self.origins
+        return origin is None or origin in allowed or origin.rstrip("/") in allowed
 
     def rights(self, token: str | None) -> tuple[str | None, frozenset[str]] | None:
         """``(user, rights)`` of a client that gave ``token`` (None: none given); None for a

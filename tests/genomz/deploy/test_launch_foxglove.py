@@ -83,3 +83,79 @@ def test_a_foxglove_server_that_fails_to_start_fails_the_launch_and_stops_what_s
     s = summary(tmp_path / "run")
     assert s["exit_code"] == 3 and set(s["processes"]) == {"first", "second"}
     assert_all_gone(s)  # what had started is stopped
+
+
+SECURED_FOXGLOVE = """
+namespace = "secured"
+[zenoh]
+router = true
+component_user = "robot"
+[zenoh.users]
+robot = "robot-secret"
+operator = "operator-secret"
+viewer = "viewer-secret"
+[zenoh.acl]
+operator = ["read", "call"]
+viewer = ["read"]
+[component.demo]
+spec = "components/demo.py"
+[foxglove]
+port = {port}
+user = "viewer"
+"""
+
+
+def handshake_status(url: str) -> int:
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    try:
+        with connect(url, subprotocols=SUBPROTOCOLS, open_timeout=30):
+            return 101
+    except InvalidStatus as e:
+        return e.response.status_code
+
+
+def environ_of_the_server(run_dir) -> dict[str, str]:
+    """The environment of the Foxglove server the launcher started for ``run_dir``."""
+    for proc in os.listdir("/proc"):
+        try:
+            cmdline = open(f"/proc/{proc}/cmdline", "rb").read().split(b"\0")
+            if b"foxglove" in cmdline and str(run_dir / "foxglove-tokens").encode() in cmdline:
+                return dict(e.split("=", 1) for e in open(f"/proc/{proc}/environ").read().split("\0") if "=" in e)
+        except OSError:
+            continue
+    raise AssertionError("no Foxglove server found")
+
+
+def test_under_an_acl_a_client_gets_its_tokens_user_rights_and_nothing_without_one(tmp_path):
+    pytest.importorskip("websockets")
+    from tests.genomz.foxglove.foxglove_client import FoxgloveClient
+
+    port, run = free_port(), tmp_path / "run"
+    path = tmp_path / "secured.toml"
+    path.write_text(SECURED_FOXGLOVE.replace("{port}", str(port)))
+    proc = start_launch(path, run, "--ns", unique_ns("launch_fox_acl"))
+    url = f"ws://127.0.0.1:{port}"
+    try:
+        assert wait_for((run / "status.json").exists, 90)
+        tokens = dict(line.split() for line in (run / "foxglove-tokens").read_text().splitlines())
+        assert set(tokens) == {"operator", "viewer"} and (run / "foxglove-tokens").stat().st_mode & 0o077 == 0
+        assert environ_of_the_server(run)["GENOMZ_ZENOH_USER"] == "genomz-foxglove"  # not the components' account
+        assert handshake_status(url) == 401  # no token: reads nothing, calls nothing
+        assert handshake_status(f"{url}/?token=not-{tokens['viewer']}") == 401
+        with FoxgloveClient.open(f"{url}/?token={tokens['viewer']}") as viewer:
+            viewer.until(lambda: viewer.channel("/demo/Mobile"), 30)  # it reads
+            assert "services" not in viewer.server_info["capabilities"]
+            forged = viewer.call_by_id(range(1, 40), {"speed": 0.3})  # calls by guessed ids: all refused
+            assert all("not yours to call" in reply["failure"] for reply in forged)
+            assert viewer.services == {}
+        with FoxgloveClient.open(f"{url}/?token={tokens['operator']}") as operator:
+            names = operator.until(lambda: {s["name"] for s in operator.services.values()} >= {"/demo/GetSpeed"}
+                                   and {s["name"] for s in operator.services.values()}, 30)
+            assert "/demo/kill" not in names
+            assert operator.call("/demo/SetSpeed", {"speed": 0.2}) == {"output": None}  # through the router's ACL
+            assert operator.call("/demo/GetSpeed", {}) == {"output": {"speed": 0.2}}
+    finally:
+        out = stop_launch(proc)
+    assert f"foxglove: {url}/?token={tokens['viewer']} (open it in Foxglove" in out

@@ -138,6 +138,17 @@ class FoxgloveClient:
         self.until(lambda: call in self.replies, timeout_s)
         return self.replies[call]
 
+    def call_by_id(self, service_ids: Any, request: dict, timeout_s: float = 30.0) -> list[Any]:
+        """Call each of ``service_ids``, advertised or not (as a hostile client would): the replies."""
+        calls = []
+        for service_id in service_ids:
+            call = self._new_id()
+            calls.append(call)
+            self.ws.send(struct.pack("<BIII", SERVICE_CALL_REQUEST, service_id, call, 4) + b"json"
+                         + json.dumps(request).encode())
+        self.until(lambda: all(c in self.replies for c in calls), timeout_s)
+        return [self.replies[c] for c in calls]
+
     def fetch_asset(self, uri: str) -> tuple[int, str, bytes]:
         """``(status, error, data)`` of asset ``uri``."""
         request = self._new_id()
