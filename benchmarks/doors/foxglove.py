@@ -38,24 +38,8 @@ from genomz.procs import stop_processes  # noqa: E402
 
 FAMILY = "foxglove"
 SUBPROTOCOLS = ["foxglove.sdk.v1"]
-SECURED = """
-namespace = "{ns}"
-[zenoh]
-router = true
-component_user = "robot"
-[zenoh.users]
-robot = "robot-secret"
-operator = "operator-secret"
-viewer = "viewer-secret"
-[zenoh.acl]
-operator = ["read", "call"]
-viewer = ["read"]
-[component.demo]
-spec = "components/demo.py"
-[foxglove]
-port = {port}
-services = {{allow = ["kill"]}}
-"""
+SECURED = ROOT / "tests" / "fixtures" / "deploy" / "foxglove_secured.toml"
+"""An ACL (a viewer, an operator) and ``kill`` allowed: what a bypass would reach."""
 FOREIGN_ORIGINS = ["http://evil.example", "https://app.foxglove.dev.evil.example", "http://127.0.0.1:8000",
                    "http://localhost", "https://evil.example/app.foxglove.dev"]
 GUESSED_IDS = range(1, 40)
@@ -122,10 +106,9 @@ def serves(url: str) -> bool:
 def under_acl(quick: bool) -> list[dict]:
     with tempfile.TemporaryDirectory(prefix="doors-foxglove-") as tmp:
         port, run = free_port(), Path(tmp) / "run"
-        path = Path(tmp) / "secured.toml"
-        path.write_text(SECURED.format(ns=f"doors_fox_{os.getpid()}", port=port))
-        proc = subprocess.Popen([sys.executable, "-m", "genomz.cli", "launch", str(path), "--run-dir", str(run),
-                                 "--set", "mission=null"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen([sys.executable, "-m", "genomz.cli", "launch", str(SECURED), "--run-dir", str(run),
+                                 "--ns", f"doors_fox_{os.getpid()}", "--set", f"foxglove.port={port}"],
+                                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             return _acl_cases(f"ws://127.0.0.1:{port}", run, quick)
         finally:
