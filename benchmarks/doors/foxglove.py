@@ -217,7 +217,8 @@ def without_acl(quick: bool) -> list[dict]:
                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         url = json.loads(server.stdout.readline())["url"]
-        return [_kill_not_allowed(url, demo), _half_open(url, 50 if quick else 200, server)]
+        return [_kill_not_allowed(url, demo), _other_ports(url, server), _hostile_frames(url, server),
+                _half_open(url, 50 if quick else 200, server)]
     except (ValueError, KeyError):
         return [row("server without ACL", 0, 0, 1, "genomz foxglove did not start")]
     finally:
@@ -238,6 +239,61 @@ def _kill_not_allowed(url: str, demo: subprocess.Popen) -> dict:
     return row("kill without allow", refused, breached, 0,
                f"kill/connect_port advertised: {sorted(advertised) or 'no'}; {refused}/{len(unadvertised)} "
                f"guessed ids refused; demo {'alive' if demo.poll() is None else 'DEAD'}")
+
+
+def listening_ports(pid: int) -> set[int]:
+    """The TCP ports process ``pid`` listens on (its sockets' inodes in /proc/net/tcp{,6})."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    ports = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as f:
+            for fields in (line.split() for line in f.readlines()[1:]):
+                if fields[3] == "0A" and fields[9] in inodes:
+                    ports.add(int(fields[1].rsplit(":", 1)[1], 16))
+    return ports
+
+
+def _other_ports(url: str, server: subprocess.Popen) -> dict:
+    """Every other port the server listens on (zenoh's): a Foxglove client must get nothing there."""
+    door = int(url.rsplit(":", 1)[1])
+    others = sorted(listening_ports(server.pid) - {door})
+    served = [p for p in others if serves(f"ws://127.0.0.1:{p}")]
+    return row("a way around the door", len(others) - len(served), len(served), 0,
+               f"{len(others)} other listening ports (zenoh's) probed, {len(served)} served Foxglove")
+
+
+HOSTILE_FRAMES = ["not json", "[]", "{}", '{"op": "subscribe", "subscriptions": "all"}',
+                  '{"op": "subscribe", "subscriptions": [{"id": -1, "channelId": 4294967296}]}',
+                  '{"op": "advertise", "channels": [{"id": 1, "topic": "/demo/Mobile", "encoding": "json"}]}',
+                  '{"op": "setParameters", "parameters": []}', '{"op": "fetchAsset", "uri": "file:///etc/passwd", '
+                  '"requestId": 1}', b"", b"\x01" + bytes(100), b"\x02\x01", b"\xff" * 1000,
+                  '{"op": "unsubscribe", "subscriptionIds": [1e400]}', "[" * 100000 + "]" * 100000]
+
+
+def _hostile_frames(url: str, server: subprocess.Popen) -> dict:
+    held = breached = crashed = 0
+    for frame in HOSTILE_FRAMES:
+        with handshake(url) as (status, ws):
+            if ws is None:
+                crashed += 1
+                continue
+            try:
+                ws.send(frame)
+                _, _, replies = read_for(ws, 0.3)
+            except WebSocketException:
+                replies = {}
+            asset_leak = any("ok" in r for r in replies.values())
+            held, breached = (held, breached + 1) if asset_leak else (held + 1, breached)
+    crashed += 0 if server.poll() is None and serves(url) else 1
+    return row("hostile client frames", held, breached, crashed,
+               f"{held}/{len(HOSTILE_FRAMES)} dropped, the server serving after: {not crashed}")
 
 
 def _half_open(url: str, n: int, server: subprocess.Popen) -> dict:

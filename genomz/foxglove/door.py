@@ -1,17 +1,17 @@
-"""The Foxglove server's front door (docs/architecture.md, "Foxglove", "Rights"): the only
-address Foxglove clients reach. The SDK's server cannot check an Origin, a credential or a
-handshake's time, so it listens on a private loopback port and the door, a ``websockets``
-server on the public address, stands before it:
+"""The Foxglove server's door (docs/architecture.md, "Foxglove", "Rights"): the one socket
+Foxglove clients reach, a ``websockets`` server speaking Foxglove's WebSocket protocol with the
+channels of :mod:`genomz.foxglove.hub`. foxglove-sdk's own server can check no Origin, no
+credential and no handshake's time, and anyone on the machine (a web page too) could reach it
+on any port it listened on: so there is none; the SDK gives the well-known messages and their
+schemas.
 
 - the handshake: an ``Origin`` not allowed is refused (403), a wrong token (401), a client
   whose rights are none (401); a handshake not done within :data:`HANDSHAKE_TIMEOUT_S` is
   closed, and past :data:`MAX_CLIENTS` connections a new one is refused (503);
-- each accepted client gets a connection of its own to the SDK's server, and frames are
-  relayed both ways: to a client without ``read`` only the server's info and statuses, from
-  a client only subscriptions and asset fetches (with ``read``) and service calls;
-- services are the door's own (:class:`Table`): the SDK's server has none, so that its private
-  port calls nothing; a client with ``call`` sees them advertised and calls them, a client
-  without sees none and a call is refused.
+- a client without ``read`` gets the server's info only; with it, the channels, and its
+  subscriptions and asset fetches are served; every other message of a client is dropped;
+- services are the door's own (:class:`Table`): a client with ``call`` sees them advertised
+  and calls them, a client without sees none and a call is refused.
 """
 
 from __future__ import annotations
@@ -22,36 +22,34 @@ import logging
 import ssl
 import struct
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from websockets.asyncio.client import connect
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
 from genomz.foxglove.access import CALL, READ, Access, token_of_request
+from genomz.foxglove.hub import Hub, Peer
 from genomz.foxglove.services import Service
 
 __all__ = ["Door", "DoorError", "DoorCounters", "HANDSHAKE_TIMEOUT_S", "MAX_CLIENTS", "SUBPROTOCOL"]
 
 SUBPROTOCOL = "foxglove.sdk.v1"
-"""The one subprotocol foxglove-sdk 0.30 serves (a Foxglove client offers it first)."""
+"""The subprotocol served (what foxglove-sdk 0.30 serves; a Foxglove client offers it first)."""
 HANDSHAKE_TIMEOUT_S = 5.0
 """A connection that has not finished its opening handshake by then is closed."""
 MAX_CLIENTS = 32
 MAX_CLIENT_FRAME_BYTES = 1 << 20
 """The largest frame a client may send (a service request is at most 64 KiB)."""
 MAX_CALLS_IN_FLIGHT = 8
-"""Per connection: a call past these fails at once rather than queue."""
+"""Per connection: a call (or an asset fetch) past these fails at once rather than queue."""
 CALL_THREADS = 16
 STOP_S = 5.0
-SERVICE_CALL_REQUEST, SERVICE_CALL_RESPONSE = 2, 3
-CLIENT_OPS = frozenset({"subscribe", "unsubscribe", "fetchAsset"})
-"""The text messages relayed from a client that may read; every other is dropped."""
-NO_READ_OPS = frozenset({"serverInfo", "status", "removeStatus"})
-"""The server's text messages a client without ``read`` still gets."""
+SERVICE_CALL_REQUEST, SERVICE_CALL_RESPONSE, FETCH_ASSET_RESPONSE = 2, 3, 4
+AssetHandler = Callable[[str], "bytes | None"]
 
 
 class DoorError(Exception):
@@ -78,15 +76,15 @@ class DoorCounters:
 @dataclass(eq=False)
 class _Client:
     ws: ServerConnection
+    peer: Peer
     user: str | None
     rights: frozenset[str]
-    ready: bool = False
-    """serverInfo forwarded: advertisements may follow."""
-    calls: int = 0
+    in_flight: int = 0
+    """Its service calls and asset fetches running."""
 
 
 class Table:
-    """The services served, by id; changed from any thread, read on the door's loop."""
+    """The services served, by id; changed and read on the door's loop only."""
 
     def __init__(self) -> None:
         self.by_id: dict[int, Service] = {}
@@ -112,9 +110,10 @@ class Table:
 class Door:
     host: str
     port: int
-    upstream_port: int
-    """The SDK's server, on 127.0.0.1."""
+    hub: Hub
     access: Access
+    name: str = "genomz"
+    assets: AssetHandler | None = None
     tls: ssl.SSLContext | None = None
     warn: Callable[[str], None] = lambda text: None
     counters: DoorCounters = field(default_factory=DoorCounters)
@@ -126,6 +125,8 @@ class Door:
     _thread: threading.Thread | None = None
     _calls: ThreadPoolExecutor = field(default_factory=lambda: ThreadPoolExecutor(CALL_THREADS, "foxglove-call"))
     _warned: set[str] = field(default_factory=set)
+    _next_client_id: int = 1
+    _session_id: str = field(default_factory=lambda: str(time.time_ns() // 1_000_000))
 
     # -- life (from the server's thread) ---------------------------------------------------
     def start(self) -> None:
@@ -154,7 +155,10 @@ class Door:
 
     def _on_loop(self, call: Callable[[], None]) -> None:
         if self._loop is not None and not self._loop.is_closed():
-            self._loop.call_soon_threadsafe(call)
+            try:
+                self._loop.call_soon_threadsafe(call)
+            except RuntimeError:  # the loop closed meanwhile: we are stopping
+                pass
 
     async def _main(self, started: threading.Event, failure: list[BaseException]) -> None:
         self._loop, self._stopped = asyncio.get_running_loop(), asyncio.Event()
@@ -163,8 +167,8 @@ class Door:
         try:
             server: Server = await serve(
                 self._serve, self.host, self.port, process_request=self._handshake, subprotocols=[SUBPROTOCOL],
-                open_timeout=HANDSHAKE_TIMEOUT_S, max_size=MAX_CLIENT_FRAME_BYTES, ssl=self.tls, logger=quiet, compression=None,
-                server_header=None)
+                open_timeout=HANDSHAKE_TIMEOUT_S, max_size=MAX_CLIENT_FRAME_BYTES, ssl=self.tls, logger=quiet,
+                compression=None, server_header=None)
         except OSError as e:
             failure.append(e)
             started.set()
@@ -197,90 +201,125 @@ class Door:
     # -- a client --------------------------------------------------------------------------
     async def _serve(self, ws: ServerConnection) -> None:
         user, rights = ws.genomz_granted  # type: ignore[attr-defined]
-        client = _Client(ws, user, rights)
+        loop, wake = asyncio.get_running_loop(), asyncio.Event()
+        peer = Peer(self._next_client_id, lambda: loop.call_soon_threadsafe(wake.set))
+        self._next_client_id += 1
+        client = _Client(ws, peer, user, rights)
+        self._clients.add(client)
+        self.hub.join(peer, self._server_info(rights), READ in rights)
+        self._send_services(client, list(self._table.by_id.items()))
+        sender = asyncio.create_task(self._send_frames(client, wake))
         try:
-            async with connect(f"ws://127.0.0.1:{self.upstream_port}", subprotocols=[SUBPROTOCOL],
-                               max_size=None, open_timeout=HANDSHAKE_TIMEOUT_S, compression=None) as up:
-                self._clients.add(client)
-                relays = [asyncio.create_task(self._downstream(up, client)),
-                          asyncio.create_task(self._upstream(client, up))]
-                await asyncio.wait(relays, return_when=asyncio.FIRST_COMPLETED)
-                for task in relays:
-                    task.cancel()
+            async for frame in ws:
+                self._take(client, frame)
         except ConnectionClosed:
             pass
-        except Exception as e:  # the SDK's side unreachable, or a bug of ours: this client only
-            self._warn_once(f"relay:{type(e).__name__}", f"relaying a client failed: {type(e).__name__}: {e}")
+        except Exception as e:  # a bug of ours: this client only
+            self._warn_once(f"client:{type(e).__name__}", f"serving a client failed: {type(e).__name__}: {e}")
         finally:
+            sender.cancel()
+            self.hub.leave(peer)
             self._clients.discard(client)
 
-    async def _downstream(self, up: Any, client: _Client) -> None:
-        """The SDK's frames to the client, as its rights allow."""
-        async for frame in up:
-            if isinstance(frame, str):
-                op = _op(frame)
-                if READ not in client.rights and op not in NO_READ_OPS:
-                    continue
-                if op == "serverInfo":
-                    await client.ws.send(_server_info(frame, client.rights))
-                    client.ready = True
-                    await self._send_services(client, list(self._table.by_id.items()))
-                    continue
-            elif READ not in client.rights:
-                continue
-            await client.ws.send(frame)
+    def _server_info(self, rights: frozenset[str]) -> str:
+        capabilities = ["time"] + (["assets"] if self.assets and READ in rights else []) \
+            + (["services"] if CALL in rights else [])
+        return json.dumps({"op": "serverInfo", "name": self.name, "capabilities": capabilities,
+                           "supportedEncodings": ["json"], "metadata": {}, "sessionId": self._session_id})
 
-    async def _upstream(self, client: _Client, up: Any) -> None:
-        """The client's frames: those it may send to the SDK, its service calls to the door."""
-        async for frame in client.ws:
-            if isinstance(frame, bytes):
-                if frame[:1] == bytes([SERVICE_CALL_REQUEST]) and len(frame) >= 13:
-                    asyncio.create_task(self._call(client, frame))
-                else:
-                    self.counters.dropped_frames += 1
-            elif READ in client.rights and _op(frame) in CLIENT_OPS:
-                await up.send(frame)
+    async def _send_frames(self, client: _Client, wake: asyncio.Event) -> None:
+        try:
+            while True:
+                await wake.wait()
+                wake.clear()
+                if client.peer.gone:
+                    await client.ws.close(1008, "too slow: frames not read")
+                    return
+                for frame in self.hub.take(client.peer):
+                    await client.ws.send(frame)
+        except ConnectionClosed:
+            pass
+
+    def _take(self, client: _Client, frame: str | bytes) -> None:
+        """A client's frame: its service calls; with ``read``, its subscriptions and asset fetches."""
+        if isinstance(frame, bytes):
+            if frame[:1] == bytes([SERVICE_CALL_REQUEST]) and len(frame) >= 13:
+                asyncio.ensure_future(self._call(client, frame))
             else:
                 self.counters.dropped_frames += 1
+            return
+        message = _json_object(frame)
+        op = message.get("op")
+        if READ not in client.rights or not self._take_reading(client, op, message):
+            self.counters.dropped_frames += 1
 
-    # -- services --------------------------------------------------------------------------
+    def _take_reading(self, client: _Client, op: Any, message: dict) -> bool:
+        if op == "subscribe" and isinstance(message.get("subscriptions"), list):
+            self.hub.subscribe(client.peer, [(s["id"], s["channelId"]) for s in message["subscriptions"]
+                                             if isinstance(s, dict) and _ints(s.get("id"), s.get("channelId"))])
+        elif op == "unsubscribe" and isinstance(message.get("subscriptionIds"), list):
+            self.hub.unsubscribe(client.peer, [i for i in message["subscriptionIds"] if _ints(i)])
+        elif op == "fetchAsset" and isinstance(message.get("uri"), str) and _ints(message.get("requestId")):
+            asyncio.ensure_future(self._fetch(client, message["uri"], message["requestId"]))
+        else:
+            return False
+        return True
+
+    # -- services and assets ---------------------------------------------------------------
     async def _call(self, client: _Client, frame: bytes) -> None:
         service_id, call_id, n = struct.unpack_from("<III", frame, 1)
         encoding, payload = frame[13:13 + n], frame[13 + n:]
         service = self._table.by_id.get(service_id)
         if CALL not in client.rights or service is None:
             self.counters.refused_calls += 1
-            await _fail(client, service_id, call_id, "no such service (or not yours to call)")
+            self._fail(client, service_id, call_id, "no such service (or not yours to call)")
             return
-        if client.calls >= MAX_CALLS_IN_FLIGHT:
-            self.counters.refused_calls += 1
-            await _fail(client, service_id, call_id, f"too many calls in flight (at most {MAX_CALLS_IN_FLIGHT})")
-            return
-        client.calls += 1
         try:
-            response = await asyncio.get_running_loop().run_in_executor(self._calls, service.call, payload)
+            response = await self._in_thread(client, service.call, payload)
         except Exception as e:  # the call's failure: its one line goes to the client
-            await _fail(client, service_id, call_id, str(e) or type(e).__name__)
+            self._fail(client, service_id, call_id, str(e) or type(e).__name__)
             return
+        self.hub.send(client.peer, struct.pack("<BIII", SERVICE_CALL_RESPONSE, service_id, call_id, len(encoding))
+                      + encoding + response)
+
+    async def _fetch(self, client: _Client, uri: str, request_id: int) -> None:
+        try:
+            data = await self._in_thread(client, self.assets, uri) if self.assets else None
+            error = "" if data is not None else "not found"
+        except Exception as e:  # the view's failure (said by the server), or too many in flight
+            data, error = None, str(e) or type(e).__name__
+        status = 0 if data is not None else 1
+        self.hub.send(client.peer, struct.pack("<BIBI", FETCH_ASSET_RESPONSE, request_id, status, len(error.encode()))
+                      + error.encode() + (data or b""))
+
+    async def _in_thread(self, client: _Client, call: Callable[[Any], Any], argument: Any) -> Any:
+        """``call(argument)`` in a thread of the door's pool, at most :data:`MAX_CALLS_IN_FLIGHT` per client."""
+        if client.in_flight >= MAX_CALLS_IN_FLIGHT:
+            self.counters.refused_calls += 1
+            raise RuntimeError(f"too many calls in flight (at most {MAX_CALLS_IN_FLIGHT})")
+        client.in_flight += 1
+        try:
+            return await asyncio.get_running_loop().run_in_executor(self._calls, call, argument)
         finally:
-            client.calls -= 1
-        await _send(client, struct.pack("<BIII", SERVICE_CALL_RESPONSE, service_id, call_id, len(encoding))
-                    + encoding + response)
+            client.in_flight -= 1
+
+    def _fail(self, client: _Client, service_id: int, call_id: int, text: str) -> None:
+        self.hub.send(client.peer, json.dumps({"op": "serviceCallFailure", "serviceId": service_id,
+                                               "callId": call_id, "message": text}))
 
     def _advertise(self, added: list[tuple[int, Service]]) -> None:
         for client in list(self._clients):
-            asyncio.ensure_future(self._send_services(client, added))
+            self._send_services(client, added)
 
-    async def _send_services(self, client: _Client, services: list[tuple[int, Service]]) -> None:
-        if services and client.ready and CALL in client.rights:
-            await _send(client, json.dumps({"op": "advertiseServices",
-                                            "services": [s.advertisement(sid) for sid, s in services]}))
+    def _send_services(self, client: _Client, services: list[tuple[int, Service]]) -> None:
+        if services and CALL in client.rights:
+            self.hub.send(client.peer, json.dumps({"op": "advertiseServices",
+                                                   "services": [s.advertisement(sid) for sid, s in services]}))
 
     def _unadvertise(self, gone: list[int]) -> None:
-        text = json.dumps({"op": "unadvertiseServices", "serviceIds": gone})
         for client in list(self._clients):
-            if gone and client.ready and CALL in client.rights:
-                asyncio.ensure_future(_send(client, text))
+            if gone and CALL in client.rights:
+                self.hub.send(client.peer, json.dumps({"op": "unadvertiseServices", "serviceIds": gone}))
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -288,29 +327,13 @@ class Door:
             self.warn(text)
 
 
-def _op(frame: str) -> Any:
+def _json_object(frame: str) -> dict:
     try:
         message = json.loads(frame)
     except (ValueError, RecursionError):
-        return None
-    return message.get("op") if isinstance(message, dict) else None
+        return {}
+    return message if isinstance(message, dict) else {}
 
 
-def _server_info(frame: str, rights: frozenset[str]) -> str:
-    """The SDK's serverInfo, without the services capability for a client that may not call."""
-    info = json.loads(frame)
-    if CALL not in rights:
-        info["capabilities"] = [c for c in info.get("capabilities", []) if c != "services"]
-    return json.dumps(info)
-
-
-async def _fail(client: _Client, service_id: int, call_id: int, text: str) -> None:
-    await _send(client, json.dumps({"op": "serviceCallFailure", "serviceId": service_id, "callId": call_id,
-                                    "message": text}))
-
-
-async def _send(client: _Client, message: str | bytes) -> None:
-    try:
-        await client.ws.send(message)
-    except ConnectionClosed:
-        pass
+def _ints(*values: Any) -> bool:
+    return all(type(v) is int and 0 <= v < 1 << 32 for v in values)

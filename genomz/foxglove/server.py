@@ -15,10 +15,10 @@ official SDK (docs/architecture.md, "Foxglove").
 - Services are Foxglove services (:mod:`genomz.foxglove.services`), those the deployment's
   :class:`~genomz.foxglove.access.ServicePolicy` serves.
 - Clients reach the door (:mod:`genomz.foxglove.door`), which checks their origin and rights
-  and relays to the SDK's server on a private loopback port; the door serves the services.
+  and serves the channels of the hub (:mod:`genomz.foxglove.hub`) and the services.
 
 One thread (the pump) does everything with channels, subscriptions and the view, in the order
-events came: zenoh's and the SDK's callbacks only queue. Samples wait in a bounded queue (the
+events came: zenoh's and the door's callbacks only queue. Samples wait in a bounded queue (the
 oldest dropped past :data:`MAX_QUEUED_SAMPLES` or :data:`MAX_QUEUED_BYTES`, and counted); bytes
 that do not decode are refused and counted (:mod:`genomz.foxglove.wire`), never fatal.
 """
@@ -33,15 +33,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import foxglove
-import foxglove.channels
+import foxglove.messages
 import zenoh
-from foxglove.messages import Log, LogLevel
-from foxglove.websocket import Capability, ServerListener
+from foxglove.messages import FrameTransforms, Log, LogLevel, SceneUpdate
 
 from genomz.client import Client
 from genomz.foxglove.access import Access, ServicePolicy
-from genomz.foxglove.door import Door
+from genomz.foxglove.door import Door, DoorError
+from genomz.foxglove.hub import Hub, HubChannel
 from genomz.foxglove.logtail import LogTail
 from genomz.foxglove.ports import port_message, port_schema, port_topic
 from genomz.foxglove.services import foxglove_services
@@ -65,8 +64,7 @@ INTERFACE_TRIES = 4
 INTERFACE_RETRY_S = 0.5
 """A component's token may come before its interface queryable: ask again after this long."""
 SERVER_LOG_NAME = "genomz foxglove"
-WELL_KNOWN = {TF: foxglove.channels.FrameTransformsChannel, SCENE: foxglove.channels.SceneUpdateChannel,
-              LOG: foxglove.channels.LogChannel}
+WELL_KNOWN = {TF: FrameTransforms, SCENE: SceneUpdate, LOG: Log}
 """The view's topics and their message classes, as the view contract has them."""
 
 
@@ -96,22 +94,9 @@ class Counters:
 class _Live:
     """A live component: its interface, channels and zenoh subscriptions."""
     interface: Interface
-    channels: dict[str, foxglove.Channel] = field(default_factory=dict)
+    channels: dict[str, HubChannel] = field(default_factory=dict)
     subscribers: dict[str, zenoh.Subscriber] = field(default_factory=dict)
     services: list[str] = field(default_factory=list)
-
-
-class _Listener(ServerListener):
-    """The SDK's callbacks, queued for the pump."""
-
-    def __init__(self, push: Callable[[tuple], None]):
-        self._push = push
-
-    def on_subscribe(self, client: Any, channel: Any) -> None:
-        self._push(("watch", channel.id, client.id, True))
-
-    def on_unsubscribe(self, client: Any, channel: Any) -> None:
-        self._push(("watch", channel.id, client.id, False))
 
 
 class LiveServer:
@@ -143,9 +128,8 @@ class LiveServer:
         self._latched: dict[int, list[tuple[Any, Any]]] = {}
         self._latched_lockstep = False
         self._warned: set[str] = set()
-        self._context = foxglove.Context()
+        self._hub = Hub(lambda channel_id, client_id, up: self._push_control(("watch", channel_id, client_id, up)))
         self._client: Client | None = None
-        self._server: Any = None
         self._door: Door | None = None
         self._threads: list[threading.Thread] = []
         self._zenoh_handles: list[Any] = []
@@ -156,16 +140,11 @@ class LiveServer:
         :class:`ServerError` when it cannot listen, :class:`genomz.client.NoAnswer` when zenoh
         cannot be joined."""
         self._client = Client(self.ns)
+        self._door = Door(self.host, self.port, self._hub, self.access, f"genomz {self.ns}", self._asset, self.tls,
+                          self._warn)
         try:
-            self._server = foxglove.start_server(
-                name=f"genomz {self.ns}", host="127.0.0.1", port=0, context=self._context,
-                capabilities=[Capability.Services, Capability.Time], supported_encodings=["json"],
-                server_listener=_Listener(self._push_control), asset_handler=self._asset)
-            self._door = Door(self.host, self.port, self._server.port, self.access, self.tls, self._warn)
             self._door.start()
-        except Exception as e:  # the SDK's own error type, or the door's: port in use, bad address
-            if self._server is not None:
-                self._server.stop()
+        except DoorError as e:  # port in use, bad address
             self._client.close()
             raise ServerError(f"cannot serve on {self.host}:{self.port}: {e}") from None
         session = self._client.session
@@ -196,8 +175,6 @@ class LiveServer:
             channel.close()
         if self._door is not None:
             self._door.stop()
-        if self._server is not None:
-            self._server.stop()
         if self._client is not None:
             self._client.close()
 
@@ -282,7 +259,7 @@ class LiveServer:
 
     def _poll(self) -> None:
         self._follow_the_clock()
-        self._server.broadcast_time(_ns(self.now_s()))
+        self._hub.broadcast_time(_ns(self.now_s()))
         if self._log_tail is not None:
             for line in self._log_tail.poll():
                 self._log_line(line.name, line.text)
@@ -334,9 +311,9 @@ class LiveServer:
         live = self._live[name] = _Live(interface)
         for port in interface.out_ports:
             try:
-                channel = foxglove.Channel(port_topic(name, port.name), context=self._context,
-                                           schema=port_schema(port.schema, f"{name}/{port.name}", port.doc))
-            except (ValueError, TypeError) as e:  # a schema the SDK refuses
+                channel = self._hub.json_channel(port_topic(name, port.name),
+                                                 port_schema(port.schema, f"{name}/{port.name}", port.doc))
+            except (ValueError, TypeError, RecursionError) as e:  # a schema JSON cannot carry
                 self._warn_once(f"schema:{name}/{port.name}", f"port {name}/{port.name}: {e}; not served")
                 continue
             live.channels[port.name] = channel
@@ -417,7 +394,7 @@ class LiveServer:
         the start, each with its schema."""
         for topic, make in WELL_KNOWN.items():
             if self.view is not None or topic == LOG:
-                self._typed[topic] = make(topic, context=self._context)
+                self._typed[topic] = self._hub.typed_channel(topic, make)
 
     def _start_view(self) -> None:
         if self.view is None:
@@ -426,7 +403,7 @@ class LiveServer:
         self._latched_lockstep = self.lockstep()
         urdf = self._view_result("robot_description", self.view.robot_description)
         if isinstance(urdf, str):
-            channel = foxglove.Channel(ROBOT_DESCRIPTION, schema=ROBOT_DESCRIPTION_SCHEMA, context=self._context)
+            channel = self._hub.json_channel(ROBOT_DESCRIPTION, ROBOT_DESCRIPTION_SCHEMA)
             self._typed[ROBOT_DESCRIPTION] = channel
             self._latch(channel, {"data": urdf}, t_s)
         for topic, message in self._view_result("start", lambda: self.view.start(t_s)) or []:
@@ -471,16 +448,16 @@ class LiveServer:
         self._warn_once(f"view:{what}:{type(e).__name__}", f"the view's {what} failed: {type(e).__name__}: {e}")
 
     def _typed_channel(self, topic: Any, message: Any) -> Any:
-        """The channel of ``topic`` for messages of ``message``'s class (``foxglove.channels``),
+        """The channel of ``topic`` for messages of ``message``'s class (``foxglove.messages``),
         made the first time; None (said once) for a topic of another class or no class."""
         kind = type(message).__name__
         channel = self._typed.get(topic)
         if channel is None:
-            make = getattr(foxglove.channels, f"{kind}Channel", None)
-            if not isinstance(topic, str) or make is None:
+            make = getattr(foxglove.messages, kind, None)
+            if not isinstance(topic, str) or make is not type(message) or not hasattr(make, "get_schema"):
                 self._warn_once(f"type:{topic}:{kind}", f"the view gave a {kind} on {topic!r}: not a Foxglove message")
                 return None
-            channel = self._typed[topic] = make(topic, context=self._context)
+            channel = self._typed[topic] = self._hub.typed_channel(topic, make)
         elif channel.schema_name() != f"foxglove.{kind}":
             self._warn_once(f"type:{topic}:{kind}",
                             f"the view gave a {kind} on {topic}, a {channel.schema_name()} topic")

@@ -2,12 +2,14 @@
 or rewire a component served only when the deployment allows them, a non-loopback address only
 with --allow-remote, and handshakes that time out (docs/architecture.md, "Foxglove")."""
 
+import contextlib
+import os
 import socket
 import subprocess
 import time
 
 import pytest
-from websockets.exceptions import InvalidStatus
+from websockets.exceptions import ConnectionClosed, InvalidMessage, InvalidStatus
 from websockets.sync.client import connect
 
 from genomz.foxglove.door import HANDSHAKE_TIMEOUT_S
@@ -24,6 +26,8 @@ def status_of_handshake(url: str, **options) -> int:
             return 101
     except InvalidStatus as e:
         return e.response.status_code
+    except (InvalidMessage, OSError):  # not an HTTP server there
+        return 0
 
 
 def host_of(url: str) -> tuple[str, int]:
@@ -100,3 +104,51 @@ def test_a_half_open_connection_is_closed_after_the_handshake_timeout():
                 s.close()
         with FoxgloveClient.open(server.url) as fox:  # and it serves on
             fox.until(lambda: fox.server_info)
+
+
+def listening_ports(pid: int) -> set[int]:
+    """The TCP ports process ``pid`` listens on (its sockets' inodes in /proc/net/tcp{,6})."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        with contextlib.suppress(OSError):
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    ports = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as f:
+            for line in f.readlines()[1:]:
+                fields = line.split()
+                if fields[3] == "0A" and fields[9] in inodes:  # LISTEN
+                    ports.add(int(fields[1].rsplit(":", 1)[1], 16))
+    return ports
+
+
+def test_the_server_listens_on_its_one_port_only_there_is_no_way_around_the_door():
+    with demo_served("fox_oneport") as (demo, server, fox):
+        fox.until(lambda: fox.channel("/demo/Mobile") and fox.services)
+        others = listening_ports(server.proc.pid) - {host_of(server.url)[1]}  # zenoh's (peer mode)
+        assert [port for port in others if status_of_handshake(f"ws://127.0.0.1:{port}") != 0] == []
+
+
+def test_hostile_frames_are_dropped_and_the_server_serves_on():
+    with demo_served("fox_frames") as (demo, server, fox):
+        fox.until(lambda: fox.channel("/demo/Mobile"))
+        channel = fox.channel("/demo/Mobile")["id"]
+        for frame in ["not json", "[]", '{"op": "subscribe", "subscriptions": [{"id": -1, "channelId": 999}]}',
+                      '{"op": "subscribe", "subscriptions": "all"}', '{"op": "advertise", "channels": []}',
+                      '{"op": "getParameters", "parameterNames": []}', b"\x01garbage", b"\x02short",
+                      '{"op": "subscribe", "subscriptions": [{"id": 5, "channelId": %d}, {"id": 6, "channelId": %d}]}'
+                      % (channel, channel), '{"op": "fetchAsset", "uri": 5, "requestId": 1}']:
+            fox.ws.send(frame)
+        time.sleep(0.5)  # the subscriptions taken
+        demo.MoveDistance(distance=0.02, wait=False)
+        assert fox.until(lambda: [m for m in fox.messages if m.subscription == 5])  # the good one served
+        assert not [m for m in fox.messages if m.subscription == 6]  # a channel once per client
+        with pytest.raises(ConnectionClosed):  # a frame over 1 MiB ends that client only
+            fox.ws.send(b"\x02" + bytes(2 << 20))
+            end = time.monotonic() + 20
+            while time.monotonic() < end:
+                fox.ws.recv(timeout=20)
+        with FoxgloveClient.open(server.url) as again:
+            again.until(lambda: again.channel("/demo/Mobile"))
