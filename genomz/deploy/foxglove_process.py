@@ -26,7 +26,7 @@ from genomz.procs import stop_processes
 
 __all__ = ["FoxgloveServer", "SERVING", "TOKENS_FILE", "ZENOH_USER"]
 
-SERVING = re.compile(r"^foxglove: serving (ws://\S+)$", re.MULTILINE)
+SERVING = re.compile(r"^foxglove: serving (wss?://\S+)$", re.MULTILINE)
 """The line ``genomz foxglove`` prints once it listens."""
 STOP_S = 10.0
 """Time the server has to stop after SIGINT, before SIGKILL."""

@@ -164,11 +164,12 @@ class Door:
         self._loop, self._stopped = asyncio.get_running_loop(), asyncio.Event()
         quiet = logging.getLogger("genomz.foxglove.door")
         quiet.propagate, quiet.level = False, logging.CRITICAL  # what goes wrong is counted and said by us
+        tls = {"ssl": self.tls, "ssl_handshake_timeout": HANDSHAKE_TIMEOUT_S} if self.tls else {}
         try:
             server: Server = await serve(
                 self._serve, self.host, self.port, process_request=self._handshake, subprotocols=[SUBPROTOCOL],
-                open_timeout=HANDSHAKE_TIMEOUT_S, max_size=MAX_CLIENT_FRAME_BYTES, ssl=self.tls, logger=quiet,
-                compression=None, server_header=None)
+                open_timeout=HANDSHAKE_TIMEOUT_S, max_size=MAX_CLIENT_FRAME_BYTES, logger=quiet,
+                compression=None, server_header=None, **tls)
         except OSError as e:
             failure.append(e)
             started.set()

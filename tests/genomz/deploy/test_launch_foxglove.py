@@ -3,6 +3,7 @@ and stops the server with the deployment."""
 
 import json
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -29,13 +30,13 @@ def port_is_free(port: int) -> bool:
     return True
 
 
-def channels_served(address: str, wanted: str, timeout_s: float) -> tuple[dict, set[str]]:
+def channels_served(address: str, wanted: str, timeout_s: float, **options) -> tuple[dict, set[str]]:
     """A Foxglove WebSocket client's view: the server's info, and the topics advertised until
     ``wanted`` is among them (or ``timeout_s`` passed)."""
     from websockets.sync.client import connect
 
     topics: set[str] = set()
-    with connect(address, subprotocols=SUBPROTOCOLS, open_timeout=timeout_s) as ws:
+    with connect(address, subprotocols=SUBPROTOCOLS, open_timeout=timeout_s, **options) as ws:
         info = json.loads(ws.recv(timeout=timeout_s))
         while wanted not in topics:
             message = ws.recv(timeout=timeout_s)
@@ -89,7 +90,7 @@ SECURED_FOXGLOVE = ROOT / "tests" / "fixtures" / "deploy" / "foxglove_secured.to
 
 
 def handshake_status(url: str) -> int:
-    from websockets.exceptions import InvalidStatus
+    from websockets.exceptions import InvalidMessage, InvalidStatus
     from websockets.sync.client import connect
 
     try:
@@ -97,6 +98,8 @@ def handshake_status(url: str) -> int:
             return 101
     except InvalidStatus as e:
         return e.response.status_code
+    except (InvalidMessage, OSError):  # no HTTP answer (a TLS server, say)
+        return 0
 
 
 def environ_of_the_server(run_dir) -> dict[str, str]:
@@ -140,3 +143,31 @@ def test_under_an_acl_a_client_gets_its_tokens_user_rights_and_nothing_without_o
     finally:
         out = stop_launch(proc)
     assert f"foxglove: {url}/?token={tokens['viewer']} (open it in Foxglove" in out
+
+
+@pytest.mark.skipif(not shutil.which("openssl"), reason="needs the openssl command to make certificates")
+def test_where_the_router_has_tls_the_server_serves_wss_with_its_certificate(tmp_path):
+    pytest.importorskip("websockets")
+    import ssl
+
+    from tests.genomz.deploy.test_launch import make_certificates
+
+    make_certificates(tmp_path)
+    port, run = free_port(), tmp_path / "run"
+    path = tmp_path / "tls.toml"
+    path.write_text(f'namespace = "launch_fox_tls"\n[zenoh]\nrouter = true\n[zenoh.tls]\n'
+                    f'listen_certificate = "router.pem"\nlisten_private_key = "router.key"\n'
+                    f'root_ca_certificate = "ca.pem"\n[component.demo]\nspec = "{ROOT / "components" / "demo.py"}"\n'
+                    f'[foxglove]\nport = {port}\n')
+    proc = start_launch(path, run, "--ns", unique_ns("launch_fox_tls"))
+    try:
+        assert wait_for((run / "status.json").exists, 90)
+        trusting = ssl.create_default_context(cafile=str(tmp_path / "ca.pem"))
+        info, topics = channels_served(f"wss://127.0.0.1:{port}", "/demo/Mobile", 30.0, ssl=trusting)
+        assert info["op"] == "serverInfo"
+        assert handshake_status(f"ws://127.0.0.1:{port}") != 101  # no plain WebSocket beside it
+        with socket.create_connection(("127.0.0.1", port), timeout=30) as silent:  # no TLS hello: closed
+            assert silent.recv(1024) == b""
+    finally:
+        out = stop_launch(proc)
+    assert f"foxglove: wss://127.0.0.1:{port} (open it in Foxglove" in out
