@@ -106,6 +106,8 @@ def _access(args: argparse.Namespace, deployment: Any) -> Any:
     origins = tuple(getattr(spec, "origins", ())) + tuple(o.rstrip("/") for o in args.origin)
     acl = deployment.zenoh.acl if deployment is not None else {}
     if not acl:
+        if args.tokens:
+            raise UsageError(f"--tokens {args.tokens}: tokens need a --deployment with an ACL ([zenoh.acl])")
         return Access(origins=origins)
     try:
         tokens = read_tokens(Path(args.tokens)) if args.tokens else {}

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import hmac
 import ipaddress
-import os
 import re
 import secrets
 import stat
@@ -115,7 +114,7 @@ def read_tokens(path: Path) -> dict[str, str]:
         text = path.read_text()
     except OSError as e:
         raise AccessError(f"token file {path}: {e.strerror or e}") from None
-    if mode & (stat.S_IRWXG | stat.S_IRWXO) and os.name == "posix":
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise AccessError(f"token file {path}: readable by others (mode {stat.S_IMODE(mode):o}); chmod 600 it")
     tokens: dict[str, str] = {}
     for number, line in enumerate(text.splitlines(), 1):

@@ -152,3 +152,11 @@ def test_hostile_frames_are_dropped_and_the_server_serves_on():
                 fox.ws.recv(timeout=20)
         with FoxgloveClient.open(server.url) as again:
             again.until(lambda: again.channel("/demo/Mobile"))
+
+
+def test_tokens_without_a_deployment_acl_are_a_usage_error(tmp_path):
+    tokens = tmp_path / "tokens"
+    tokens.write_text("viewer abc\n")
+    out = run_verb("--tokens", str(tokens))
+    assert out.returncode == 2 and out.stderr.strip().splitlines() == [
+        f"genomz foxglove: --tokens {tokens}: tokens need a --deployment with an ACL ([zenoh.acl])"]
