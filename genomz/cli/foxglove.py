@@ -37,6 +37,12 @@ def add_verbs(sub: argparse._SubParsersAction) -> None:
                    help="let --host be an address other hosts reach (refused without: anyone there could connect)")
     p.add_argument("--origin", action="append", default=[], metavar="ORIGIN",
                    help="a web origin allowed to connect, besides the Foxglove app's (repeatable)")
+    p.add_argument("--allow-service", action="append", default=[], metavar="[COMPONENT/]SERVICE",
+                   help="serve it though it stops or rewires a component (kill, connect_port; repeatable)")
+    p.add_argument("--deny-service", action="append", default=[], metavar="[COMPONENT/]SERVICE",
+                   help="never serve it (repeatable)")
+    p.add_argument("--anonymous-read", action="store_true",
+                   help="under the deployment's ACL, a client without a token reads (it never calls)")
     p.add_argument("--tokens", metavar="FILE",
                    help="USER TOKEN lines (the file its owner's only): under the deployment's ACL, a client "
                         "giving ?token=TOKEN gets USER's rights")
@@ -66,7 +72,7 @@ def _foxglove(args: argparse.Namespace) -> int:
     host = args.host or getattr(spec, "host", None) or DEFAULT_HOST
     _refuse_a_remote_host_unless_allowed(host, args.allow_remote or getattr(spec, "allow_remote", False), console)
     server = LiveServer(
-        ns, host=host, access=_access(args, deployment), policy=_policy(spec), tls=_tls(args),
+        ns, host=host, access=_access(args, deployment), policy=_policy(args, spec), tls=_tls(args),
         port=_first(args.port, getattr(spec, "port", None), DEFAULT_PORT),
         view=_view(args.view or getattr(spec, "view", None), deployment), log_dir=log_dir,
         max_payload_bytes=getattr(deployment, "max_payload_bytes", DEFAULT_MAX_PAYLOAD_BYTES),
@@ -116,14 +122,20 @@ def _access(args: argparse.Namespace, deployment: Any) -> Any:
     strangers = sorted(set(tokens.values()) - set(acl))
     if strangers:
         raise UsageError(f"--tokens {args.tokens}: {strangers[0]!r} is not a user of the deployment's ACL")
-    return Access({user: frozenset(rights) for user, rights in acl.items()}, tokens,
-                  frozenset(getattr(spec, "anonymous", ())), origins)
+    anonymous = frozenset(getattr(spec, "anonymous", ())) | ({"read"} if args.anonymous_read else set())
+    return Access({user: frozenset(rights) for user, rights in acl.items()}, tokens, anonymous, origins)
 
 
-def _policy(spec: Any) -> Any:
-    from genomz.foxglove.access import ServicePolicy
+def _policy(args: argparse.Namespace, spec: Any) -> Any:
+    """The deployment's ``[foxglove] services`` and the command line's, together."""
+    from genomz.foxglove.access import SERVICE_ENTRY, ServicePolicy
 
-    return ServicePolicy(tuple(getattr(spec, "allow_services", ())), tuple(getattr(spec, "deny_services", ())))
+    for flag, entries in (("--allow-service", args.allow_service), ("--deny-service", args.deny_service)):
+        bad = [e for e in entries if not SERVICE_ENTRY.fullmatch(e)]
+        if bad:
+            raise UsageError(f"{flag} {bad[0]!r}: expected SERVICE or COMPONENT/SERVICE")
+    return ServicePolicy(tuple(getattr(spec, "allow_services", ())) + tuple(args.allow_service),
+                         tuple(getattr(spec, "deny_services", ())) + tuple(args.deny_service))
 
 
 def _tls(args: argparse.Namespace) -> Any:

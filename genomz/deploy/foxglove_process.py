@@ -62,7 +62,8 @@ class FoxgloveServer:
         return cls(d, run_dir) if d.foxglove and d.foxglove.port else None
 
     def command(self) -> list[str]:
-        """The view is given as well: the run folder's copy of the file has not the ``--set`` overrides."""
+        """The view and the rights are given as well: the run folder's copy of the file has not
+        the ``--set`` overrides."""
         view = ["--view", self.spec.view] if self.spec.view else []
         tokens = ["--tokens", str(self.run_dir / TOKENS_FILE)] if self.tokens else []
         tls = self.d.zenoh.tls if self.d.zenoh.router else {}
@@ -71,7 +72,14 @@ class FoxgloveServer:
             if "listen_certificate" in tls and "listen_private_key" in tls else []
         return [sys.executable, "-m", "genomz.cli", "--ns", self.ns, "foxglove", "--host", self.spec.host,
                 "--port", str(self.spec.port), "--deployment", str(self.run_dir / "deployment.toml"),
-                "--log-dir", str(self.run_dir), *view, *tokens, *secure]
+                "--log-dir", str(self.run_dir), *view, *tokens, *secure, *self._rights()]
+
+    def _rights(self) -> list[str]:
+        """``[foxglove]``'s rights keys, given again: ``--set`` may have changed them."""
+        spec = self.spec
+        return (["--allow-remote"] if spec.allow_remote else []) + ["--anonymous-read"] * bool(spec.anonymous) \
+            + [f"--origin={o}" for o in spec.origins] + [f"--allow-service={s}" for s in spec.allow_services] \
+            + [f"--deny-service={s}" for s in spec.deny_services]
 
     def accounts(self) -> tuple[Account, ...]:
         return (self.account,) if self.account else ()

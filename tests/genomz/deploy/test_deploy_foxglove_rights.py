@@ -59,3 +59,13 @@ def test_without_an_acl_there_is_no_account_nor_token(tmp_path):
     d = load(ROOT / "deploy" / "demo.toml", ["foxglove.port=8765"])
     server = FoxgloveServer(d, tmp_path)
     assert server.account is None and server.tokens == {}
+
+
+def test_the_launcher_gives_the_server_the_rights_keys_set_on_its_command_line(tmp_path):
+    d = load(FIXTURES / "foxglove_rights.toml", ["foxglove.services.allow=[\"connect_port\"]",
+                                                 "foxglove.host=0.0.0.0", "foxglove.allow_remote=true"])
+    command = FoxgloveServer(d, tmp_path).command()
+    assert "--allow-remote" in command and "--anonymous-read" in command
+    assert "--allow-service=connect_port" in command and "--deny-service=demo/SetSpeed" in command
+    assert "--origin=http://lab.example:8080" in command
+    assert command[command.index("--tokens") + 1] == str(tmp_path / "foxglove-tokens")

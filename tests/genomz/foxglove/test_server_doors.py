@@ -160,3 +160,13 @@ def test_tokens_without_a_deployment_acl_are_a_usage_error(tmp_path):
     out = run_verb("--tokens", str(tokens))
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
         f"genomz foxglove: --tokens {tokens}: tokens need a --deployment with an ACL ([zenoh.acl])"]
+
+
+def test_the_command_line_allows_and_denies_services_too():
+    with demo_served("fox_flags", "--allow-service", "connect_port", "--deny-service", "demo/GetSpeed") as (_, _s, fox):
+        names = fox.until(lambda: "/demo/connect_port" in {s["name"] for s in fox.services.values()}
+                          and {s["name"] for s in fox.services.values()})
+        assert "/demo/kill" not in names and "/demo/GetSpeed" not in names and "/demo/SetSpeed" in names
+    out = run_verb("--allow-service", "kill now")
+    assert out.returncode == 2 and out.stderr.strip().splitlines() == [
+        "genomz foxglove: --allow-service 'kill now': expected SERVICE or COMPONENT/SERVICE"]
