@@ -46,6 +46,9 @@ def add_verbs(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tokens", metavar="FILE",
                    help="USER TOKEN lines (the file its owner's only): under the deployment's ACL, a client "
                         "giving ?token=TOKEN gets USER's rights")
+    p.add_argument("--rights", metavar="FILE",
+                   help="the rights genomz launch decided (a JSON file it writes): they replace the "
+                        "deployment's and the flags'")
     p.add_argument("--tls-cert", metavar="PEM", help="serve wss:// with this certificate (and --tls-key)")
     p.add_argument("--tls-key", metavar="PEM", help="the certificate's private key")
     p.set_defaults(func=_foxglove)
@@ -71,8 +74,9 @@ def _foxglove(args: argparse.Namespace) -> int:
     log_dir = _log_dir(args.log_dir)
     host = args.host or getattr(spec, "host", None) or DEFAULT_HOST
     _refuse_a_remote_host_unless_allowed(host, args.allow_remote or getattr(spec, "allow_remote", False), console)
+    access, policy = _rights(args, deployment)
     server = LiveServer(
-        ns, host=host, access=_access(args, deployment), policy=_policy(args, spec), tls=_tls(args),
+        ns, host=host, access=access, policy=policy, tls=_tls(args),
         port=_first(args.port, getattr(spec, "port", None), DEFAULT_PORT),
         view=_view(args.view or getattr(spec, "view", None), deployment), log_dir=log_dir,
         max_payload_bytes=getattr(deployment, "max_payload_bytes", DEFAULT_MAX_PAYLOAD_BYTES),
@@ -102,6 +106,20 @@ def _refuse_a_remote_host_unless_allowed(host: str, allowed: bool, console: Any)
         raise UsageError(f"--host {host} is not a loopback address: other hosts could connect; "
                          "add --allow-remote ([foxglove] allow_remote = true) if that is meant")
     console.error("foxglove", f"warning: serving on {host}, which other hosts may reach")
+
+
+def _rights(args: argparse.Namespace, deployment: Any) -> tuple[Any, Any]:
+    """``(access, policy)``: from ``--rights``, else from the deployment and the flags."""
+    from genomz.foxglove.access import Access, AccessError, read_rights, read_tokens
+
+    if not args.rights:
+        return _access(args, deployment), _policy(args, getattr(deployment, "foxglove", None))
+    try:
+        rights = read_rights(Path(args.rights))
+        tokens = read_tokens(Path(args.tokens)) if args.tokens else {}
+    except AccessError as e:
+        raise UsageError(str(e)) from None
+    return Access(rights.acl, tokens, rights.anonymous, rights.origins), rights.policy
 
 
 def _access(args: argparse.Namespace, deployment: Any) -> Any:

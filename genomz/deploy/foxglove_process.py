@@ -21,16 +21,17 @@ from typing import Callable
 from genomz.deploy.network import Account, write_owner_only
 from genomz.deploy.spawn import LaunchError, log_tail
 from genomz.deploy.specs import Deployment, FoxgloveSpec
-from genomz.foxglove.access import new_token
+from genomz.foxglove.access import Rights, ServicePolicy, new_token
 from genomz.procs import stop_processes
 
-__all__ = ["FoxgloveServer", "SERVING", "TOKENS_FILE", "ZENOH_USER"]
+__all__ = ["FoxgloveServer", "SERVING", "TOKENS_FILE", "RIGHTS_FILE", "ZENOH_USER"]
 
 SERVING = re.compile(r"^foxglove: serving (wss?://\S+)$", re.MULTILINE)
 """The line ``genomz foxglove`` prints once it listens."""
 STOP_S = 10.0
 """Time the server has to stop after SIGINT, before SIGKILL."""
 TOKENS_FILE = "foxglove-tokens"
+RIGHTS_FILE = "foxglove-rights.json"
 ZENOH_USER = "genomz-foxglove"
 """The server's zenoh account under an ACL (suffixed if the deployment has a user of that name)."""
 
@@ -72,14 +73,17 @@ class FoxgloveServer:
             if "listen_certificate" in tls and "listen_private_key" in tls else []
         return [sys.executable, "-m", "genomz.cli", "--ns", self.ns, "foxglove", "--host", self.spec.host,
                 "--port", str(self.spec.port), "--deployment", str(self.run_dir / "deployment.toml"),
-                "--log-dir", str(self.run_dir), *view, *tokens, *secure, *self._rights()]
+                "--log-dir", str(self.run_dir), *view, *tokens, *secure, *self._rights_options()]
 
-    def _rights(self) -> list[str]:
-        """``[foxglove]``'s rights keys, given again: ``--set`` may have changed them."""
-        spec = self.spec
-        return (["--allow-remote"] if spec.allow_remote else []) + ["--anonymous-read"] * bool(spec.anonymous) \
-            + [f"--origin={o}" for o in spec.origins] + [f"--allow-service={s}" for s in spec.allow_services] \
-            + [f"--deny-service={s}" for s in spec.deny_services]
+    def _rights_options(self) -> list[str]:
+        """What the launcher decided, in ``RUN/foxglove-rights.json``: the run folder's copy of
+        the file has not the ``--set`` overrides."""
+        return ["--rights", str(self.run_dir / RIGHTS_FILE)] + (["--allow-remote"] if self.spec.allow_remote else [])
+
+    def rights(self) -> Rights:
+        spec, acl = self.spec, self.d.zenoh.acl if self.d.zenoh.router else {}
+        return Rights({u: frozenset(r) for u, r in acl.items()} if acl else None, frozenset(spec.anonymous),
+                      spec.origins, ServicePolicy(spec.allow_services, spec.deny_services))
 
     def accounts(self) -> tuple[Account, ...]:
         return (self.account,) if self.account else ()
@@ -104,6 +108,7 @@ class FoxgloveServer:
 
     def start(self, env: dict[str, str], preexec: Callable[[], None], timeout_s: float) -> str:
         """Start it and wait, at most ``timeout_s``, for it to serve: where to open it (:meth:`url`)."""
+        write_owner_only(self.run_dir / RIGHTS_FILE, self.rights().document())
         if self.tokens:
             write_owner_only(self.run_dir / TOKENS_FILE, "".join(f"{u} {t}\n" for u, t in self.tokens.items()))
         if self.account:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hmac
 import ipaddress
+import json
 import re
 import secrets
 import stat
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
 
-__all__ = ["Access", "ServicePolicy", "AccessError", "READ", "CALL", "ALL_RIGHTS", "FOXGLOVE_ORIGINS",
+__all__ = ["Access", "ServicePolicy", "AccessError", "Rights", "read_rights", "READ", "CALL", "ALL_RIGHTS", "FOXGLOVE_ORIGINS",
            "DEFAULT_DENIED", "is_loopback", "read_tokens", "new_token", "token_of_request", "SERVICE_ENTRY"]
 
 READ, CALL = "read", "call"
@@ -107,15 +108,20 @@ def new_token() -> str:
     return secrets.token_urlsafe(24)
 
 
-def read_tokens(path: Path) -> dict[str, str]:
-    """``token -> user`` from a file of ``USER TOKEN`` lines, which only its owner may read."""
+def _owners_text(path: Path, what: str) -> str:
     try:
         mode = path.stat().st_mode
         text = path.read_text()
-    except OSError as e:
-        raise AccessError(f"token file {path}: {e.strerror or e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise AccessError(f"{what} {path}: {getattr(e, 'strerror', None) or e}") from None
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise AccessError(f"token file {path}: readable by others (mode {stat.S_IMODE(mode):o}); chmod 600 it")
+        raise AccessError(f"{what} {path}: readable by others (mode {stat.S_IMODE(mode):o}); chmod 600 it")
+    return text
+
+
+def read_tokens(path: Path) -> dict[str, str]:
+    """``token -> user`` from a file of ``USER TOKEN`` lines, which only its owner may read."""
+    text = _owners_text(path, "token file")
     tokens: dict[str, str] = {}
     for number, line in enumerate(text.splitlines(), 1):
         parts = line.split()
@@ -125,3 +131,31 @@ def read_tokens(path: Path) -> dict[str, str]:
             raise AccessError(f"token file {path}, line {number}: expected USER TOKEN")
         tokens[parts[1]] = parts[0]
     return tokens
+
+
+@dataclass(frozen=True)
+class Rights:
+    """What the launcher decided (its deployment with the ``--set`` overrides), for its server:
+    the ACL (None: none), the anonymous rights, the origins and the services served."""
+    acl: dict[str, frozenset[str]] | None
+    anonymous: frozenset[str]
+    origins: tuple[str, ...]
+    policy: ServicePolicy
+
+    def document(self) -> str:
+        return json.dumps({"acl": None if self.acl is None else {u: sorted(r) for u, r in self.acl.items()},
+                           "anonymous": sorted(self.anonymous), "origins": list(self.origins),
+                           "allow": list(self.policy.allow), "deny": list(self.policy.deny)})
+
+
+def read_rights(path: Path) -> Rights:
+    """A :meth:`Rights.document` file, which only its owner may read."""
+    try:
+        raw = json.loads(_owners_text(path, "rights file"))
+        acl = raw["acl"]
+        rights = Rights(None if acl is None else {str(u): frozenset(map(str, r)) for u, r in acl.items()},
+                        frozenset(map(str, raw["anonymous"])) & {READ}, tuple(map(str, raw["origins"])),
+                        ServicePolicy(tuple(map(str, raw["allow"])), tuple(map(str, raw["deny"]))))
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
+        raise AccessError(f"rights file {path}: not a rights document ({type(e).__name__})") from None
+    return rights

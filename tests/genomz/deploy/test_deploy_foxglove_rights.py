@@ -3,9 +3,10 @@ launcher gives the server under an ACL (no more than what it serves)."""
 
 import pytest
 
-from genomz.deploy.foxglove_process import ZENOH_USER, FoxgloveServer
+from genomz.deploy.foxglove_process import RIGHTS_FILE, ZENOH_USER, FoxgloveServer
 from genomz.deploy.model import DeploymentError, load
-from genomz.deploy.network import acl_config
+from genomz.deploy.network import acl_config, write_owner_only
+from genomz.foxglove.access import read_rights
 from tests.support import ROOT
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
@@ -61,11 +62,15 @@ def test_without_an_acl_there_is_no_account_nor_token(tmp_path):
     assert server.account is None and server.tokens == {}
 
 
-def test_the_launcher_gives_the_server_the_rights_keys_set_on_its_command_line(tmp_path):
-    d = load(FIXTURES / "foxglove_rights.toml", ["foxglove.services.allow=[\"connect_port\"]",
+def test_the_launcher_gives_the_server_the_rights_it_decided_with_the_overrides(tmp_path):
+    d = load(FIXTURES / "foxglove_rights.toml", ["foxglove.services.allow=[]", "zenoh.acl.operator=[\"read\"]",
                                                  "foxglove.host=0.0.0.0", "foxglove.allow_remote=true"])
-    command = FoxgloveServer(d, tmp_path).command()
-    assert "--allow-remote" in command and "--anonymous-read" in command
-    assert "--allow-service=connect_port" in command and "--deny-service=demo/SetSpeed" in command
-    assert "--origin=http://lab.example:8080" in command
+    server = FoxgloveServer(d, tmp_path)
+    command = server.command()
+    assert "--allow-remote" in command and command[command.index("--rights") + 1] == str(tmp_path / RIGHTS_FILE)
     assert command[command.index("--tokens") + 1] == str(tmp_path / "foxglove-tokens")
+    write_owner_only(tmp_path / RIGHTS_FILE, server.rights().document())
+    rights = read_rights(tmp_path / RIGHTS_FILE)
+    assert rights.acl == {"viewer": {"read"}, "operator": {"read"}}  # the override, not the file's
+    assert not rights.policy.serves("demo", "kill") and not rights.policy.serves("demo", "SetSpeed")
+    assert (rights.anonymous, rights.origins) == ({"read"}, ("http://lab.example:8080",))

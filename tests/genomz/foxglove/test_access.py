@@ -57,3 +57,16 @@ def test_a_token_file_others_may_read_is_refused(tmp_path):
         read_tokens(path)
     os.chmod(path, 0o600)
     assert read_tokens(path) == {"abc": "viewer"}
+
+
+def test_a_rights_file_is_read_back_and_a_bad_one_refused(tmp_path):
+    from genomz.foxglove.access import Rights, read_rights
+
+    path = tmp_path / "rights.json"
+    rights = Rights(ACL, frozenset({"read"}), ("http://lab.example",), ServicePolicy(("kill",), ("GetSpeed",)))
+    path.write_text(rights.document())
+    os.chmod(path, 0o600)
+    assert read_rights(path) == rights
+    path.write_text('{"acl": 5}')
+    with pytest.raises(AccessError, match="not a rights document"):
+        read_rights(path)
