@@ -20,9 +20,10 @@ __all__ = ["Access", "ServicePolicy", "AccessError", "Rights", "read_rights", "R
 
 READ, CALL = "read", "call"
 ALL_RIGHTS = frozenset({READ, CALL})
-FOXGLOVE_ORIGINS = ("https://app.foxglove.dev", "file://", "null")
-"""The Foxglove web app's origin, and the desktop app's (an Electron page loaded from a file:
-``file://``, or the opaque ``null``). A native client sends no Origin at all."""
+FOXGLOVE_ORIGINS = ("https://app.foxglove.dev", "https://studio.foxglove.dev", "file://", "null")
+"""The Foxglove web app's origins (its old name too), and the desktop app's (an Electron page
+loaded from a file: ``file://``, or the opaque ``null``). A native client sends no Origin at
+all; another app (a self-hosted one) is added with ``[foxglove] origins``."""
 DEFAULT_DENIED = ("kill", "connect_port")
 """Services that stop or rewire a component: not served unless the deployment allows them."""
 SERVICE_ENTRY = re.compile(r"([A-Za-z_][A-Za-z0-9_\-]*/)?[A-Za-z_][A-Za-z0-9_\-]*")
