@@ -15,6 +15,7 @@ from typing import Sequence
 from genomz.gen.build import RComponent
 from genomz.gen.build import build as build_components
 from genomz.gen.check import check as check_component
+from genomz.gen.limits import Deadline
 from genomz.gen.parse import parse as parse_text
 from genomz.gen.preprocess import MissingInclude, Pragma, PreprocessError
 from genomz.gen.preprocess import preprocess as preprocess_file
@@ -45,10 +46,12 @@ def load(path: Path | str, include_dirs: Sequence[str] = (), defines: Sequence[s
     """Read ``path`` as genom3 does; :class:`GenError` when it is refused.
 
     A missing include is an error naming it, where it is included and the folders searched,
-    unless ``opaque_missing``: then what it would have declared becomes opaque."""
+    unless ``opaque_missing``: then what it would have declared becomes opaque. Reading is
+    bounded (:mod:`genomz.gen.limits`): a limit passed is a status 2 error naming it."""
     path = Path(path)
+    deadline = Deadline()
     try:
-        pre = preprocess_file(path, list(include_dirs), list(defines))
+        pre = preprocess_file(path, list(include_dirs), list(defines), deadline)
     except RecursionError:
         raise GenError(None, f"{path}: includes nested too deeply (an #include loop?)", 2) from None
     except PreprocessError as e:
@@ -61,10 +64,11 @@ def load(path: Path | str, include_dirs: Sequence[str] = (), defines: Sequence[s
                        f"(searched: {', '.join(m.searched) or 'none'}; --opaque-missing makes what it "
                        f"declares opaque)", 2)
     try:
-        spec = parse_text(pre)
+        spec = parse_text(pre, deadline)
         scope = Scope(opaque_missing)
         components = build_components(spec, scope)
         for c in components:
+            deadline.check(c.pos.file, c.pos.line)
             check_component(c)
     except RecursionError:
         raise GenError(None, f"{path}: nested too deeply to be read", 2) from None

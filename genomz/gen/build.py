@@ -147,6 +147,7 @@ def build(spec: t.Specification, scope: Scope) -> list[RComponent]:
         ids = [m for s in c.body if isinstance(s, t.Ids) for m in s.members]
         for m in ids:
             scope.declare_nested(f"{c.name}::ids", m.type)
+    scope.evaluate_constants()
     built: dict[str, RComponent] = {}
     for c in _components(spec):
         built[c.name] = _Builder(c, scope, built).build()

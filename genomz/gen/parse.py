@@ -7,15 +7,18 @@ offending token comes from (through the preprocessor's line origins).
 from __future__ import annotations
 
 import ast as python_ast
+import math
 from functools import cache
 from pathlib import Path
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer, Tree, v_args
 from lark.tree import Meta
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
 from genomz.excerpt import excerpt
 from genomz.gen import tree as t
+from genomz.gen.constants import INT_MAX
+from genomz.gen.limits import GENOM_SUFFIXES, Deadline
 from genomz.gen.preprocess import Preprocessed
 
 __all__ = ["parse"]
@@ -27,10 +30,11 @@ def _parser() -> Lark:
     return Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=True, maybe_placeholders=False)
 
 
-def parse(pre: Preprocessed) -> t.Specification:
-    """The specification in ``pre``; :class:`GenError` (status 2) on a syntax error."""
+def parse(pre: Preprocessed, deadline: Deadline) -> t.Specification:
+    """The specification in ``pre``; :class:`GenError` (status 2) on a syntax error, or when
+    ``deadline`` passes."""
     try:
-        tree = _parser().parse(pre.text)
+        tree = _parse_tree(pre, deadline)
         statements = _Build(pre).transform(tree)
     except UnexpectedInput as e:
         raise _syntax_error(pre, e) from None
@@ -41,10 +45,22 @@ def parse(pre: Preprocessed) -> t.Specification:
     return t.Specification(statements)
 
 
+def _parse_tree(pre: Preprocessed, deadline: Deadline) -> Tree:
+    """lark's LALR parse, token by token, so that the deadline is checked along."""
+    parser = _parser().parse_interactive(pre.text)
+    token = None
+    for count, token in enumerate(parser.iter_parse(), 1):
+        if count % 1024 == 0:
+            deadline.check(*pre.origin(token.line or 0))
+    return parser.feed_eof(token)
+
+
 def _syntax_error(pre: Preprocessed, e: UnexpectedInput) -> t.GenError:
     line, col = getattr(e, "line", 0) or 0, getattr(e, "column", 0) or 0
     file, src_line = pre.origin(line)
     pos = t.Pos(file, src_line, col)
+    if not file.endswith(GENOM_SUFFIXES):
+        return t.GenError(pos, f"syntax error (not quoted: the file is not a {', '.join(GENOM_SUFFIXES)} file)", 2)
     if isinstance(e, UnexpectedToken):
         if e.token.type == "$END":
             return t.GenError(pos, "syntax error, unexpected end of file", 2)
@@ -374,10 +390,20 @@ class _Build(Transformer):
 
     # -- expressions --
     def e_int(self, items):
-        return ("int", _int(str(items[0])))
+        text = str(items[0])
+        try:
+            value = _int(text)
+        except ValueError:
+            raise t.GenError(self.pos(items[0]), f"invalid integer constant {text}", 2) from None
+        if value > INT_MAX:
+            raise t.GenError(self.pos(items[0]), f"integer constant {text} out of range (at most 2^64-1)", 2)
+        return ("int", value)
 
     def e_float(self, items):
-        return ("float", float(str(items[0]).rstrip("fFdD")))
+        value = float(str(items[0]).rstrip("fFdD"))
+        if not math.isfinite(value):
+            raise t.GenError(self.pos(items[0]), f"floating constant {items[0]} out of the range of a double", 2)
+        return ("float", value)
 
     def e_char(self, items):
         return ("char", _string(items[0]))

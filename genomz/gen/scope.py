@@ -14,7 +14,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from genomz.excerpt import excerpt
+from genomz.gen import constants
 from genomz.gen import tree as t
+from genomz.gen.limits import MAX_NESTING
 from genomz.types import Array, Bool, Enum, Field, Float, Int, Opaque, Optional, Str, Struct, Type, ValidationError
 
 __all__ = ["Unresolved", "Scope", "INT_BOUNDS"]
@@ -58,6 +60,10 @@ class Scope:
         self.decls: dict[str, Any] = {}
         self.unresolved: list[str] = []
         self._types: dict[int, Type] = {}
+        self._constants: dict[str, Any] = {}
+        """The value of each constant evaluated, by full name."""
+        self._evaluating: list[str] = []
+        """The constants being evaluated, each through the next."""
 
     # -- declaring --
     def declare(self, scope: str, name: str, decl: Any) -> str:
@@ -141,14 +147,39 @@ class Scope:
                 return None
             decl = found[1]
             if isinstance(decl, t.Const):
-                return self.value(decl.value, found[0].rpartition("::")[0], decl.pos)
+                return self._constant(found[0], decl)
             if isinstance(decl, tuple) and decl[0] == "enumerator":
                 return decl[1]
             raise t.GenError(expr[2], f"{expr[1]} is not a constant")
         args = [self._value(a, scope) for a in expr[1:]]
         if any(a is None for a in args):
             return None
-        return _apply(kind, args, expr)
+        return constants.apply(kind, args, expr)
+
+    def _constant(self, full: str, decl: t.Const) -> Any:
+        """The value of the constant ``full``, evaluated once: a constant defined through
+        itself, or through more than :data:`~genomz.gen.limits.MAX_NESTING` others, is an error."""
+        if full in self._constants:
+            return self._constants[full]
+        if full in self._evaluating:
+            raise t.GenError(decl.pos, f"constant {full} is defined through itself")
+        if len(self._evaluating) >= MAX_NESTING:
+            raise t.GenError(decl.pos, f"constant {full} is defined through more than {MAX_NESTING} "
+                             "other constants (the limit)", 2)
+        self._evaluating.append(full)
+        try:
+            value = self.value(decl.value, full.rpartition("::")[0], decl.pos)
+        finally:
+            self._evaluating.pop()
+        self._constants[full] = value
+        return value
+
+    def evaluate_constants(self) -> None:
+        """Evaluate every constant declared, used or not (as genom3 does): an expression C
+        has no value for is an error, wherever it is."""
+        for full, decl in list(self.decls.items()):
+            if isinstance(decl, t.Const):
+                self._constant(full, decl)
 
     def size(self, expr: t.Expr | None, scope: str, pos: t.Pos | None = None) -> int | None:
         """A bound or an array size: a positive integer (None: it names something unresolved)."""
@@ -297,23 +328,3 @@ class Scope:
                 out[index] = self._init_value(type_.item, inner, scope, item.pos)
             index += 1
         return out
-
-
-def _apply(op: str, args: list, expr: t.Expr) -> Any:
-    a = args[0]
-    if op == "neg":
-        return -a
-    if op == "~":
-        return ~a
-    b = args[1]
-    if op in (">>", "<<") and not (isinstance(b, int) and 0 <= b <= 64):
-        raise t.GenError(None, f"invalid constant expression (shift by {excerpt(b)})")
-    try:
-        return {
-            "+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
-            "/": lambda: a // b if isinstance(a, int) and isinstance(b, int) else a / b,
-            "%": lambda: a % b, "|": lambda: a | b, "^": lambda: a ^ b, "&": lambda: a & b,
-            ">>": lambda: a >> b, "<<": lambda: a << b,
-        }[op]()
-    except (TypeError, ZeroDivisionError, ValueError) as e:
-        raise t.GenError(None, f"invalid constant expression ({e})") from None
