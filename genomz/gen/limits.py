@@ -25,7 +25,7 @@ MAX_FILE_BYTES = 256 * 1024
 """One file, the specification or an included one (25 kB). The preprocessor holds a few
 hundred bytes per token of a file at once: this bounds it near 100 MB."""
 MAX_TOTAL_BYTES = 1024 * 1024
-"""Every file read, each inclusion counted (36 kB)."""
+"""Every file read, each inclusion counted (25 kB)."""
 MAX_INCLUDE_DEPTH = 16
 """Files including files (2)."""
 MAX_MACRO_DEPTH = 64
@@ -40,7 +40,7 @@ MAX_STRING_CHARS = 16 * 1024
 MAX_NUMBER_CHARS = 64
 """One numeric literal (5)."""
 MAX_NAME_CHARS = 256
-"""One name (31)."""
+"""One name (27)."""
 MAX_NESTING = 64
 """Brackets (``[ { <``) open at once (6); also constants defined through constants."""
 MAX_OPERATORS = 256
