@@ -18,7 +18,7 @@ from genomz.gen import tree as t
 __all__ = [
     "MAX_FILE_BYTES", "MAX_TOTAL_BYTES", "MAX_INCLUDE_DEPTH", "MAX_MACRO_DEPTH", "MAX_TOKENS",
     "MAX_TEXT_CHARS", "MAX_STRING_CHARS", "MAX_NUMBER_CHARS", "MAX_NAME_CHARS", "MAX_NESTING", "MAX_OPERATORS",
-    "MAX_DECLARATIONS", "MAX_RUN_S", "GENOM_SUFFIXES", "Deadline", "read_source", "limit_error",
+    "MAX_DECLARATIONS", "MAX_RUN_S", "GENOM_SUFFIXES", "Deadline", "TotalBytes", "read_source", "limit_error", "genom_named",
 ]
 
 MAX_FILE_BYTES = 256 * 1024
@@ -56,6 +56,11 @@ GENOM_SUFFIXES = (".gen", ".idl", ".h")
 (``/etc/shadow``) is refused unread, so that no error message ever quotes it."""
 
 
+def genom_named(path: str) -> bool:
+    """Whether ``path`` is named as a GenoM3 or IDL file (:data:`GENOM_SUFFIXES`)."""
+    return path.lower().endswith(GENOM_SUFFIXES)
+
+
 def limit_error(file: str, line: int, what: str) -> t.GenError:
     """The error of a limit passed: status 2 at ``file:line`` (just ``file`` when there is no
     line, for the specification itself)."""
@@ -88,14 +93,14 @@ class TotalBytes:
             raise limit_error(file, line, f"the files read exceed {MAX_TOTAL_BYTES} bytes in all (the limit)")
 
 
-def read_source(path: str, where: tuple[str, int], name: str | None = None) -> str:
+def read_source(path: str, where: tuple[str, int], included: bool = False) -> str:
     """The text of the regular file ``path``, of at most :data:`MAX_FILE_BYTES`, a UTF-8 BOM
     dropped. ``where`` is what an error points at (the ``#include`` line, or the file itself and
-    line 0); ``name`` is the include as written, when it is one. An absent file raises
+    line 0); ``included``: ``path`` is what an ``#include`` resolved to. An absent file raises
     ``OSError`` (the include search goes on); a FIFO, a device, a directory, a file too large or
     (for an include) not a GenoM3 one is a :class:`GenError`: it is never read."""
-    label = f'#include "{name}": ' if name is not None else ""
-    if name is not None and not os.path.realpath(path).endswith(GENOM_SUFFIXES):
+    label = f'#include "{path}": ' if included else ""
+    if included and not genom_named(os.path.realpath(path)):
         if os.path.lexists(path):
             raise limit_error(*where, f"{label}not a GenoM3 file (an include is a {', '.join(GENOM_SUFFIXES)} file)")
         raise FileNotFoundError(path)

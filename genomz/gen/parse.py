@@ -18,7 +18,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 from genomz.excerpt import excerpt
 from genomz.gen import tree as t
 from genomz.gen.constants import INT_MAX
-from genomz.gen.limits import GENOM_SUFFIXES, Deadline
+from genomz.gen.limits import GENOM_SUFFIXES, Deadline, genom_named
 from genomz.gen.preprocess import Preprocessed
 
 __all__ = ["parse"]
@@ -59,7 +59,7 @@ def _syntax_error(pre: Preprocessed, e: UnexpectedInput) -> t.GenError:
     line, col = getattr(e, "line", 0) or 0, getattr(e, "column", 0) or 0
     file, src_line = pre.origin(line)
     pos = t.Pos(file, src_line, col)
-    if not file.endswith(GENOM_SUFFIXES):
+    if not genom_named(file):
         return t.GenError(pos, f"syntax error (not quoted: the file is not a {', '.join(GENOM_SUFFIXES)} file)", 2)
     if isinstance(e, UnexpectedToken):
         if e.token.type == "$END":

@@ -101,7 +101,7 @@ class _Genom3Preprocessor(Preprocessor):
             raise limit_error(*where, "includes nested too deeply (an #include loop?): more than "
                               f"{limits.MAX_INCLUDE_DEPTH} files (the limit)")
         self.deadline.check(*where)
-        text = limits.read_source(includepath, where, name=includepath)
+        text = limits.read_source(includepath, where, included=True)
         self.total.add(text, *where)
         return io.StringIO(text)
 
