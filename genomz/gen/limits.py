@@ -30,9 +30,10 @@ MAX_INCLUDE_DEPTH = 16
 """Files including files (2)."""
 MAX_MACRO_DEPTH = 64
 """Macros expanding into macros, one inside the other."""
-MAX_TOKENS = 200_000
+MAX_TOKENS = 100_000
 """Tokens the preprocessor produces, each macro expansion counted at every level of its
-rescanning (5 200): what bounds a macro that doubles at each step."""
+rescanning (5 200): what bounds a macro that doubles at each step, and the parser's time (up
+to 0.1 ms a token)."""
 MAX_TEXT_CHARS = 2 * 1024 * 1024
 """Characters of the preprocessed text handed to the parser (24 000)."""
 MAX_STRING_CHARS = 16 * 1024

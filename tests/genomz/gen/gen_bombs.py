@@ -184,8 +184,8 @@ def fanout_constants(folder: Path) -> Path:
 
 
 def deep_nesting(folder: Path) -> Path:
-    """20 000 modules, one inside the other (240 kB)."""
-    return _spec(folder, "module m {" * 20_000 + "};" * 20_000 + "\n")
+    """10 000 modules, one inside the other."""
+    return _spec(folder, "module m {" * 10_000 + "};" * 10_000 + "\n")
 
 
 def deep_sequence(folder: Path) -> Path:
@@ -199,7 +199,7 @@ def quadratic_line(folder: Path) -> Path:
 
 
 def long_expression(folder: Path) -> Path:
-    return _spec(folder, "const long x = 1" + "+1" * 50_000 + ";\n")
+    return _spec(folder, "const long x = 1" + "+1" * 20_000 + ";\n")
 
 
 TOO_LARGE = f"larger than {L.MAX_FILE_BYTES} bytes (the limit on one file)"
@@ -238,7 +238,7 @@ BOMBS = [
          status=1),
     Bomb("deep nesting", deep_nesting, f"brackets nested deeper than {L.MAX_NESTING} (the limit)"),
     Bomb("deep sequence", deep_sequence, f"brackets nested deeper than {L.MAX_NESTING} (the limit)"),
-    Bomb("50k-operator expression", long_expression,
+    Bomb("20k-operator expression", long_expression,
          f"more than {L.MAX_OPERATORS} operators in one expression (the limit)"),
 ]
 """Every bomb; "fan-out constants" is accepted (41 constants, each evaluated once)."""
