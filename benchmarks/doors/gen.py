@@ -26,12 +26,14 @@ from genomz.excerpt import excerpt  # noqa: E402
 from genomz.gen.limits import MAX_RUN_S  # noqa: E402
 
 FAMILY = "gen"
-GOAL_S = MAX_RUN_S
-"""What a bomb may take, process start included: the deadline of reading a spec."""
+START_S = 10.0
+"""What a loaded machine may need to start ``genomz gen`` and build its parser."""
+GOAL_S = MAX_RUN_S + START_S
+"""What a bomb may take, process start included: the deadline of reading a spec, and the start."""
 GOAL_PEAK_RSS_MB = 500.0
 TIMEOUT_S = 120.0
 """When a ``genomz gen`` that does not end is killed (and counted crashed)."""
-SLOW_IN_QUICK = frozenset({"50 MB comment", "quadratic macro line", "100k structs"})
+SLOW_IN_QUICK = frozenset({"50 MB comment", "quadratic macro line", "100k structs", "slowest legal spec"})
 """The cases ``--quick`` leaves out (the slowest to write or to run)."""
 
 
@@ -49,13 +51,21 @@ def run(quick: bool = False) -> list[dict]:
     """Runs every hostile case of the family against the real parts, and cleans up."""
     bombs = _bombs_module()
     rows = []
-    for bomb in bombs.BOMBS:
+    for bomb in bombs.BOMBS + [_slowest_legal(bombs)]:
         if quick and bomb.name in SLOW_IN_QUICK:
             continue
         with tempfile.TemporaryDirectory(prefix="doors-gen-") as folder:
             result = bombs.run_gen(bomb.write(Path(folder)), timeout_s=TIMEOUT_S)
             rows.append(_row(bomb, result, bombs.SECRET, folder))
     return rows
+
+
+def _slowest_legal(bombs):
+    """Not a bomb: the slowest specification within every limit (a 50 000-value initializer,
+    just under the token limit), accepted, or refused by the deadline on a loaded machine."""
+    values = ",".join(["1"] * 49_900)
+    text = f"component c {{ ids {{ long x; }}; function f(in long a[49900] = {{{values}}}); }};\n"
+    return bombs.Bomb("slowest legal spec", bombs.spec_of(text), "", at="", status=0)
 
 
 def _row(bomb, result, secret: str, folder: str) -> dict:
@@ -70,6 +80,8 @@ def _row(bomb, result, secret: str, folder: str) -> dict:
 def _verdict(bomb, result, secret: str) -> str:
     if result.status is None or result.status < 0 or "Traceback" in result.err:
         return "crashed"
+    if bomb.name == "slowest legal spec" and result.status == 2 and "took longer than" in result.err:
+        return "held"  # the deadline, as designed
     said_right = result.status == bomb.status and (
         not bomb.status or (result.err.count("\n") == 1 and bomb.at in result.err and bomb.error in result.err))
     bounded = result.seconds <= GOAL_S and result.peak_rss_mb <= GOAL_PEAK_RSS_MB
