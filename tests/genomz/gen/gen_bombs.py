@@ -148,6 +148,17 @@ def string_10mb(folder: Path) -> Path:
     return _spec(folder, 'const string s = "' + "x" * (10 * MB) + '";\n')
 
 
+def includes_over_total(folder: Path) -> Path:
+    """A 200 kB file (one comment) included eight times: each inclusion counts."""
+    (folder / "big.idl").write_text("/*" + "c" * 200_000 + "*/\n")
+    return _spec(folder, '#include "big.idl"\n' * 8)
+
+
+def string_macro_text(folder: Path) -> Path:
+    """A macro of a 16 000-character string, used 200 times: 3 MB of text from 16 kB."""
+    return _spec(folder, '#define S "' + "x" * 16_000 + '"\n' + "S " * 200 + "\n")
+
+
 def string_times(folder: Path) -> Path:
     """A string constant multiplied: 4 GB unless strings take no arithmetic."""
     return _spec(folder, 'const string s = "ab" * 2000000000;\ncomponent c { ids { string<s> x; }; };\n')
@@ -220,6 +231,12 @@ BOMBS = [
     Bomb("100k structs", structs_100k, TOO_LARGE, at="bomb.gen: "),
     Bomb("100k structs included", structs_included, f"more than {L.MAX_DECLARATIONS} declarations (the limit)",
          at="many.idl:1:1: "),
+    Bomb("includes over 1 MiB in all", includes_over_total,
+         f"the files read exceed {L.MAX_TOTAL_BYTES} bytes in all (the limit)", at="bomb.gen:6:1: "),
+    Bomb("3 MB of text from a macro", string_macro_text,
+         f"the preprocessed text exceeds {L.MAX_TEXT_CHARS} characters (the limit)", at="bomb.gen:2:"),
+    Bomb("1000-character name", spec_of("const long " + "n" * 1000 + " = 1;\n"),
+         f"name of 1000 characters: longer than {L.MAX_NAME_CHARS} (the limit)"),
     Bomb("10 MB string", string_10mb, TOO_LARGE, at="bomb.gen: "),
     Bomb("200 kB string", string_200kb, f"longer than {L.MAX_STRING_CHARS} (the limit)"),
     Bomb("50 MB comment", comment_50mb, TOO_LARGE, at="bomb.gen: "),
