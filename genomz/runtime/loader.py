@@ -52,7 +52,12 @@ def _import(spec: str, base: Path | None):
 
 
 def _import_file(path: Path):
-    """Import a file as a module; a file inside an installed package imports as that package's."""
+    """Import a file as a module; a file inside an installed package imports as that package's.
+    A spec in a ``components/`` folder puts its project, the folder above, first on ``sys.path``:
+    its ``import codels.<name>.codels`` finds the project's codels (docs/architecture.md, Add a
+    component)."""
+    if path.resolve().parent.name == "components":
+        _first_on_path(path.resolve().parent.parent)
     dotted = _dotted_name(path.resolve())
     if dotted:
         try:
@@ -67,6 +72,11 @@ def _import_file(path: Path):
     sys.modules[name] = module
     loader_spec.loader.exec_module(module)
     return module
+
+
+def _first_on_path(folder: Path) -> None:
+    if str(folder) not in sys.path:
+        sys.path.insert(0, str(folder))
 
 
 def _dotted_name(path: Path) -> str | None:
