@@ -21,7 +21,7 @@ import sys
 from typing import Any
 
 import genomz
-from genomz.cli import bandwidth, completers, components, deploy, foxglove, gen, plot, pub, record, shell
+from genomz.cli import bandwidth, completers, components, deploy, foxglove, gen, new, plot, pub, record, shell
 from genomz.cli.console import (
     EXIT_NO_ANSWER, EXIT_OK, EXIT_STOPPED, EXIT_THREW, EXIT_USAGE, NS_HELP, CommandParser, Console,
     UsageError, describe_remote_error, dispatch, exit_code_for, parse_command,
@@ -37,7 +37,7 @@ __all__ = [
     "service_usage", "service_doc", "extract_field", "exit_code_for", "RateMeter", "Rate", "format_rate",
 ]
 
-VERB_MODULES = [components, pub, bandwidth, shell, completers, deploy, record, plot, foxglove, gen]
+VERB_MODULES = [components, pub, bandwidth, shell, completers, deploy, record, plot, foxglove, gen, new]
 """The modules whose ``add_verbs(subparsers)`` define the verbs, in the order ``--help`` lists them."""
 
 
