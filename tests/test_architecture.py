@@ -324,7 +324,8 @@ def test_every_allowed_import_against_the_order_still_happens():
     used = {i.allowance for i in layer_imports() if i.against_the_order}
     assert_none([f"{importer}: no longer imports {imported} against the layer order: remove it from "
                  f"ALLOWED_AGAINST_THE_ORDER ({why})"
-                 for (importer, imported), why in ALLOWED_AGAINST_THE_ORDER.items() if (importer, imported) not in used])
+                 for (importer, imported), why in ALLOWED_AGAINST_THE_ORDER.items()
+                 if (importer, imported) not in used])
 
 
 def _node(name: str) -> str:

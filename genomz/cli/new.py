@@ -27,13 +27,17 @@ NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 """A component name ``genomz new`` takes: a Python identifier (its codels are the package
 ``codels.NAME``) that is also a deployment's process and component name (at most 64)."""
 
+PACKAGES = {"components": "The project's component declarations.",
+            "codels": "The project's codels, one package per component."}
+"""The project's packages, given an ``__init__.py`` when the scaffold creates their folder."""
+
 DECLARATION = Template('''\
 """The $name component: a point moving on a line, one step per period (written by genomz new).
 
 Read it top to bottom like a GenoM .gen file: its internal data (ids), the port it publishes,
 its exec task, the exceptions its services throw and its services. Its codels, plain functions,
-are in codels/$name/codels.py. Host it with `genomz run components/$name.py`; docs/architecture.md
-(Add a component) says the rest.
+are in codels/$name/codels.py. Host it with `genomz run components/$name.py`; genomz's
+docs/architecture.md (Add a component) says the rest.
 """
 
 from codels.$name import codels as c
@@ -228,10 +232,6 @@ def check_name(name: str) -> None:
                             f"a digit, at most 64) that is not a Python keyword")
 
 
-PACKAGES = {"components": "The project's component declarations.", "codels": "The project's codels, one package per component."}
-"""The project's packages, given an ``__init__.py`` when the scaffold creates their folder."""
-
-
 def _package_inits(project: Path) -> dict[str, str]:
     return {f"{top}/__init__.py": f'"""{doc}"""\n' for top, doc in PACKAGES.items() if not (project / top).exists()}
 
@@ -263,7 +263,8 @@ def _write_all(project: Path, files: dict[str, str]) -> list[Path]:
     except OSError as e:
         for path in written:
             path.unlink(missing_ok=True)
-        raise ScaffoldError(f"cannot write {e.filename or project}: {e.strerror or e} (nothing was written)") from None
+        raise ScaffoldError(f"cannot write {e.filename or project}: {e.strerror or e} "
+                            f"(what it wrote is removed)") from None
     return written
 
 

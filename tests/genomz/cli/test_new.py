@@ -75,7 +75,8 @@ def test_the_scaffold_is_hosted_called_and_read_as_the_doc_says(project):
 
 
 def test_the_test_it_wrote_passes(project):
-    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/components/test_thing.py"],
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           "tests/components/test_thing.py"],
                           cwd=project, capture_output=True, text=True, timeout=GENERATED_TEST_TIMEOUT_S)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     assert "2 passed" in done.stdout
