@@ -18,6 +18,7 @@ like silence).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 import time
@@ -116,7 +117,8 @@ class Client:
         for r in self._readers:
             r.close()
         if not self.session.is_closed():
-            self.session.close()
+            with contextlib.suppress(zenoh.ZError):  # a close that timed out (a loaded machine): it goes anyway
+                self.session.close()
 
     def __enter__(self) -> "Client":
         return self
