@@ -6,6 +6,7 @@ wrote, check a deployment made of the lines it printed. The commands are the ins
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -82,14 +83,34 @@ def test_the_test_it_wrote_passes(project):
     assert "2 passed" in done.stdout
 
 
-def test_a_deployment_made_of_the_printed_lines_checks(project):
+@pytest.fixture(scope="module")
+def deployment(project) -> str:
+    """``deploy/mine.toml``: the lines `genomz new` printed, as they are."""
+    (project / "deploy").mkdir()
+    (project / "deploy/mine.toml").write_text(printed(project)["deployment"])
+    return "deploy/mine.toml"
+
+
+def test_a_deployment_made_of_the_printed_lines_checks(project, deployment):
     lines = printed(project)["deployment"]
     assert '[component.thing]\nspec = "components/thing.py"' in lines and 'components = ["thing"]' in lines
-    (project / "deploy").mkdir()
-    (project / "deploy/mine.toml").write_text(lines)
-    done = genomz_in(project, "check", "deploy/mine.toml")
+    done = genomz_in(project, "check", deployment)
     assert done.returncode == 0, done.stderr
     assert "processes thing[thing]" in done.stdout
+
+
+def test_the_deployment_launches_the_component(project, deployment):
+    ns = unique_ns("new")
+    launch = subprocess.Popen([GENOMZ, "launch", deployment, "--ns", ns, "--run-dir", str(project / "run")],
+                              cwd=project, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    client = genomz.connect(ns=ns)
+    try:
+        assert client.component(NAME, timeout=60).GetPosition() == {"position": 0.0}
+    finally:
+        client.close()
+        launch.send_signal(signal.SIGINT)  # how a user stops it: Ctrl-C
+        output = launch.communicate(timeout=60)[0]
+    assert launch.returncode == 130, output
 
 
 def test_the_text_output_ends_with_the_deployment_lines(tmp_path):
