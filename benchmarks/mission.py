@@ -8,7 +8,7 @@ with the same ``--out`` and ``--resume`` (the runs already there are kept: in lo
 run is the same every time).
 
 Each run is ``genomz launch deploy/blackboard.toml`` with ``--set`` overrides, in its own folder
-under ``--out``; its ``summary.json`` gives the figures (codels/supervisor/mission/figures.py).
+under ``--out``; its ``summary.json`` gives the figures (h2bis/report/figures.py).
 
 (a) nominal: the default deployment.
 (b) Monte Carlo: the true board off the believed one by up to +-5 cm (x, y) and +-5 degrees,

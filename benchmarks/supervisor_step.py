@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/supervisor_step.py [--samples 3000]
 
-Each scheme runs in closed loop against sim/kinematic_world.py (a spring board), and
+Each scheme runs in closed loop against codels/supervisor/kinematic_world.py (a spring board), and
 every period is timed in three parts: sensing (``Schemes.sense``: FK, J, Jbar), the scheme's step
 (law, inverse, redundancy gradient, trajectory, monitors) and the telemetry (the three potentials'
 values). Rows: median, 99th percentile and maximum in microseconds, and the share of the 10 ms
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from codels.control import NOMINAL_WRITING_Q_ARM, configuration, kinematics  # noqa: E402
-from sim.kinematic_world import KinematicWorld  # noqa: E402
+from codels.supervisor.kinematic_world import KinematicWorld  # noqa: E402
 from codels.supervisor.schemes import (  # noqa: E402
     Board, Schemes, approach_step, lift_step, move_to_step, pen_facing_board, plan_approach,
     plan_lift, plan_move_to, plan_track, telemetry, track_step,

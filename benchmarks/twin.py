@@ -27,7 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sim.board import BoardParams  # noqa: E402
+from h2bis.board import BoardParams  # noqa: E402
 from sim.twin import Twin, TwinParams  # noqa: E402
 
 GOAL_RTF = 5.0

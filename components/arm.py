@@ -8,13 +8,13 @@ URDF's.
 
 from codels.arm import codels as c
 from codels.drivers import bridge, twin_link
-from codels.drivers.arm import ArmDriver
-from components.h2bis_ports import ARM_ENCODERS, JOINT_CMD, JOINT_SPEED_CMD, JOINT_STATE, VEC6
+from h2bis.drivers.arm import ArmDriver
+from h2bis.ports import ARM_ENCODERS, JOINT_CMD, JOINT_SPEED_CMD, JOINT_STATE, VEC6
 from genomz.model import (Activity, Attribute, Codel, Component, Driver, ExceptionDecl, Field,
                           Function, Port, Task)
 from genomz.types import Array, Bool, Float, Int
 
-# The URDF's joint limits (sim/h2bis.urdf); tests/components/test_declarations.py checks them
+# The URDF's joint limits (h2bis/description/h2bis.urdf); tests/components/test_declarations.py checks them
 # against the model.
 Q_MIN_RAD = [-2.9, -2.0, -2.6, -2.9, -2.0, -2.9]
 Q_MAX_RAD = [2.9, 2.0, 2.6, 2.9, 2.0, 2.9]

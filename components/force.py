@@ -7,12 +7,12 @@ Drivers: slot ``sensor``, kind ``twin`` (the twin component's ``ft_raw`` port; t
 
 from codels.force import codels as c
 from codels.drivers import bridge, twin_link
-from codels.drivers.force_sensor import ForceSensorDriver
-from components.h2bis_ports import FT_RAW, JOINT_STATE, ODOMETRY, VEC3, VEC6, WRENCH
+from h2bis.drivers.force_sensor import ForceSensorDriver
+from h2bis.ports import FT_RAW, JOINT_STATE, ODOMETRY, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, Driver, ExceptionDecl, Field, Port, Task
 from genomz.types import Bool, Float, Int
 
-# From the URDF (sim/h2bis.urdf: the links past the sensor); tests/components/test_declarations.py
+# From the URDF (h2bis/description/h2bis.urdf: the links past the sensor); tests/components/test_declarations.py
 # checks them against the model.
 TOOL_MASS_KG = 0.4
 TOOL_COM_M = [0.0, 0.0, 0.033749999999999995]

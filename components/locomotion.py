@@ -7,14 +7,14 @@ Drivers: slot ``platform``, kind ``twin`` (the twin component, through the ``whe
 
 from codels.locomotion import codels as c
 from codels.drivers import bridge, twin_link
-from codels.drivers.platform import PlatformDriver
-from components.h2bis_ports import ODOMETRY, SPEED_CMD, WHEEL_CMD, WHEEL_ENCODERS
+from h2bis.drivers.platform import PlatformDriver
+from h2bis.ports import ODOMETRY, SPEED_CMD, WHEEL_CMD, WHEEL_ENCODERS
 from genomz.model import (Activity, Attribute, Codel, Component, Driver, ExceptionDecl, Field,
                           Function, Port, Task)
 from genomz.types import Bool, Float, Int
 
-WHEEL_RADIUS_M = 0.1  # sim/h2bis.urdf's; tests/components/test_declarations.py checks it against the model
-HALF_AXLE_M = 0.28  # sim/h2bis.urdf's; tests/components/test_declarations.py checks it against the model
+WHEEL_RADIUS_M = 0.1  # h2bis/description/h2bis.urdf's; tests/components/test_declarations.py checks it against the model
+HALF_AXLE_M = 0.28  # h2bis/description/h2bis.urdf's; tests/components/test_declarations.py checks it against the model
 _POSITIVE = Float(minimum=1e-6)
 _DRIVE = ("Drive",)
 _LIMITS = ["max_v_mps", "max_omega_radps", "max_wheel_rad_s", "max_accel_mps2", "max_alpha_radps2"]

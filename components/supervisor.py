@@ -9,12 +9,13 @@ task runs 5 ms after the force component's (phase), so that each period uses the
 period. Ports: docs/h2bis-ports.md.
 """
 
+from codels.freshness import NEVER_S, NEVER_SEQ
 from codels.supervisor import codels as c
 from codels.supervisor import go_and_write as mission
-from codels.freshness import NEVER_S, NEVER_SEQ
-from components.h2bis_ports import JOINT_SPEED_CMD, JOINT_STATE, ODOMETRY, SPEED_CMD, STAMP, VEC3, VEC6, WRENCH
 from genomz.model import Activity, Attribute, Codel, Component, ExceptionDecl, Field, Function, Port, Task
 from genomz.types import Array, Enum, Float, Opaque, Optional, Str, Struct
+from h2bis.ports import JOINT_SPEED_CMD, JOINT_STATE, ODOMETRY, SPEED_CMD, STAMP, VEC3, VEC6, WRENCH
+from h2bis.services import GO_AND_WRITE_INPUTS
 
 SCHEMES = ("idle", "move_to", "approach", "track", "lift", "hold")
 """The control schemes; ``hold`` (zero speed) is the mission's, for its waits."""
@@ -136,22 +137,6 @@ MISSION_STATE = {
     "strokes_ab": Field(Array(Array(Array(Float(), size=2), max_size=10000), max_size=1000),
                         doc="the message's strokes as placed, board coordinates (a along, b up), m"),
     "stamp_s": STAMP,
-}
-GO_AND_WRITE_INPUTS = {
-    "message": Field(Str(max_length=200), "LAAS", "what to write"),
-    "board": Field(Array(Float(), size=3), [2.0, 0.0, 0.0],
-                   "the believed board: surface centre x, y (m, world) and yaw of its inward normal (rad)"),
-    "board_height_m": Field(Float(minimum=0.0, maximum=3.0), 1.2, "height of the board's surface centre, m"),
-    "letter_height_m": Field(Float(minimum=0.005, maximum=0.3), 0.05, "capital height, m"),
-    "force_n": Field(Float(minimum=0.5, maximum=20.0), 5.0, "f*, the writing force, N"),
-    "writing_speed_mps": Field(Float(minimum=0.001, maximum=0.1), 0.02, "pen speed along the strokes, m/s"),
-    "contact_speed_mps": Field(Float(minimum=0.001, maximum=0.05), 0.01, "pen speed when contact may come, m/s"),
-    "board_uncertainty_m": Field(Float(minimum=0.0, maximum=0.5), 0.05, "the believed board is right within, m"),
-    "board_uncertainty_rad": Field(Float(minimum=0.0, maximum=0.5), 0.0873, "... and within, rad"),
-    "mission_file": Field(Str(), "deploy/missions/blackboard.toml",
-                          "the automaton (relative: to the current folder, else to the project)"),
-    "approach_speed_scale": Field(Float(minimum=0.1, maximum=10.0), 1.0,
-                                  "fault injection (tests, benchmarks): approaches run this much faster than planned"),
 }
 GO_AND_WRITE_OUTPUTS = {
     "outcome": Field(Str(), doc="normal_stop"),

@@ -15,7 +15,7 @@ A convenience: ``params = { board_pose = [x, y, yaw] }`` moves the board's surfa
 heading of the direction into the board) when the physics task starts, before the first tick.
 """
 
-from components.h2bis_ports import (ARM_ENCODERS, FT_RAW, JOINT_CMD, TRUTH, WHEEL_CMD,
+from h2bis.ports import (ARM_ENCODERS, FT_RAW, JOINT_CMD, TRUTH, WHEEL_CMD,
                                     WHEEL_ENCODERS)
 from genomz.model import Codel, Component, Driver, ExceptionDecl, Field, Function, Port, Task
 from genomz.types import Array, Bool, Float, Int, Optional

@@ -1,12 +1,12 @@
 """The blackboard: a vertical, compliant box whose pose, stiffness, damping and friction are
-parameters.
+parameters, and where the twin of a deployment put it (:func:`twin_board`).
 
 Board frame: origin at the centre of the writing surface; x normal to the surface, pointing
 into the board (the direction the robot faces when it writes); y horizontal, along the
 surface; z up. The board stands vertical, so its pose is the surface centre (world, m) and a
 yaw (rad) about the world z axis.
 
-The contact is PyBullet's compliant contact: ``changeDynamics(contactStiffness=k,
+The twin (``sim/board.py``) makes it PyBullet's compliant contact: ``changeDynamics(contactStiffness=k,
 contactDamping=c)`` (both must be given, or neither is used) turns the contact constraint into
 a spring-damper, so that a pen pressed ``d`` metres into the surface feels ``k * d`` newtons at
 rest. The friction given here is the pen-on-board coefficient (the twin gives the pen a
@@ -23,15 +23,15 @@ does.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from pybullet_utils.bullet_client import BulletClient
+__all__ = ["BoardParams", "at_pose", "twin_board"]
 
 
 @dataclass(frozen=True)
@@ -60,17 +60,22 @@ class BoardParams:
         return np.asarray(self.surface_center_m) + self.normal_into_board() * self.thickness_m / 2
 
 
-def create_board(client: BulletClient, board: BoardParams) -> int:
-    """Add the board to the world as a static compliant box; returns its body id."""
-    import pybullet  # here: BoardParams alone (the twin's declaration uses it) needs no physics
-    half_extents = [board.thickness_m / 2, board.width_m / 2, board.height_m / 2]
-    shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half_extents)
-    body = client.createMultiBody(
-        baseMass=0.0,
-        baseCollisionShapeIndex=shape,
-        basePosition=board.box_center_m().tolist(),
-        baseOrientation=client.getQuaternionFromEuler([0.0, 0.0, board.yaw_rad]),
-    )
-    client.changeDynamics(body, -1, contactStiffness=board.stiffness_n_per_m,
-                          contactDamping=board.damping_n_s_per_m, lateralFriction=board.friction)
-    return body
+def at_pose(board: BoardParams, pose: Sequence[float]) -> BoardParams:
+    """``board`` moved to ``pose`` ``[x, y, yaw]`` (m, m, rad): its height and surface kept."""
+    x_m, y_m, yaw_rad = pose
+    return dataclasses.replace(board, surface_center_m=(x_m, y_m, board.surface_center_m[2]), yaw_rad=yaw_rad)
+
+
+def twin_board(deployment: Any | None) -> BoardParams:
+    """Where the twin of ``deployment`` put the board: its ``world`` driver's ``board`` settings,
+    moved to its ``board_pose`` parameter if set (no deployment, or no twin: the defaults)."""
+    twin = deployment.components.get("twin") if deployment is not None else None
+    if twin is None:
+        return BoardParams()
+    world = twin.drivers.get("world", {})
+    settings = world.get("board", {}) if isinstance(world, Mapping) else {}
+    known = {k: v for k, v in settings.items() if k in BoardParams.__dataclass_fields__} \
+        if isinstance(settings, Mapping) else {}
+    board = BoardParams(**known)
+    pose = twin.params.get("board_pose")
+    return at_pose(board, pose) if pose is not None else board

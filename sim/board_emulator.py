@@ -1,6 +1,6 @@
 """An emulator of H2bis's VxWorks-era controller board, answering the bridge protocol over UDP.
 
-It speaks :mod:`codels.drivers.bridge_protocol` (see ``docs/bridge-protocol.md``) on
+It speaks :mod:`h2bis.drivers.bridge_protocol` (see ``docs/bridge-protocol.md``) on
 127.0.0.1, backed by :class:`KinematicBoardModel`: commanded wheel and joint speeds are clamped
 to the board's limits and integrated exactly (piecewise constant) into angles on the board
 clock; the F/T sensor returns a constant synthetic wrench, sampled at 100 Hz. Like the real
@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from codels.drivers import bridge_protocol as wire
-from codels.drivers.bridge_protocol import Frame, MsgId, NackCode, Status
+from h2bis.drivers import bridge_protocol as wire
+from h2bis.drivers.bridge_protocol import Frame, MsgId, NackCode, Status
 
 MICROSECONDS_PER_SECOND = 1e6
 FT_SAMPLE_RATE_HZ = 100.0

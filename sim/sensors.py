@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codels.drivers.force_sensor import WrenchSample
+from h2bis.drivers.force_sensor import WrenchSample
 
 WHEEL_COUNT = 2
 TWO_PI = 2.0 * math.pi

@@ -1,4 +1,4 @@
-"""The H2bis twin: a PyBullet world (DIRECT mode) with the robot of ``sim/h2bis.urdf`` and a
+"""The H2bis twin: a PyBullet world (DIRECT mode) with the robot of ``h2bis/description/h2bis.urdf`` and a
 compliant blackboard, advanced only by explicit calls.
 
 Time. The world advances only in :meth:`Twin.step` (n physics steps) or :meth:`Twin.tick`
@@ -40,23 +40,25 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from codels.drivers.arm import JointAngles
-from codels.drivers.force_sensor import WrenchSample
-from codels.drivers.platform import WheelAngles
-from sim.board import BoardParams, create_board
+from h2bis.board import BoardParams
+from h2bis.description import urdf_path
+from h2bis.drivers.arm import JointAngles
+from h2bis.drivers.force_sensor import WrenchSample
+from h2bis.drivers.platform import WheelAngles
+from sim.board import create_board
 from sim.bullet import BoundClient
 from sim.sensors import (ArmEncoderParams, ForceSensorParams, ForceTorqueSensor,
                          OdometryErrorParams, WheelEncoderParams, WheelOdometrySensor, quantized,
                          wrench_transform)
 
-URDF_PATH = Path(__file__).with_name("h2bis.urdf")
+URDF_PATH = urdf_path()
 WHEEL_JOINTS = ("wheel_right_joint", "wheel_left_joint")
 ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
 CASTER_LINKS = ("caster_front_link", "caster_rear_link")
 FT_SENSOR_JOINT = "ft_sensor_joint"
 PEN_TIP_LINK = "pen_tip"
 GRAVITY_M_S2 = 9.81
-WHEEL_RADIUS_M = 0.10  # base_link sits at wheel-axis height (sim/h2bis.urdf)
+WHEEL_RADIUS_M = 0.10  # base_link sits at wheel-axis height (h2bis/description/h2bis.urdf)
 
 
 @dataclass(frozen=True)

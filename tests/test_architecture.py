@@ -20,8 +20,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-APPLICATION = ("components", "codels", "sim")
+APPLICATION = ("components", "codels", "sim", "h2bis")
 """The H2bis application's top-level packages: the middleware never imports them."""
+ROBOT_TOOLS = ("h2bis.report", "h2bis.views")
+"""The parts of ``h2bis`` above the codels (they draw what the codels compute); the rest of it
+is the robot's contract, below everything else of the application."""
 SOURCE_TREES = ("genomz", *APPLICATION)
 HEAVY_LIBRARIES = ("mcap", "pybullet", "pinocchio", "matplotlib", "foxglove")
 """What hosting a component must not load: recording, physics, kinematics, plotting, Foxglove."""
@@ -142,6 +145,22 @@ def assert_none(found: list[str]) -> None:
 
 def test_the_middleware_imports_nothing_of_the_application():
     assert_none(offences(genomz_modules(), APPLICATION, "genomz/ never imports the application"))
+
+
+def test_the_simulated_world_imports_neither_codels_nor_declarations():
+    assert_none(offences(genomz_modules("sim"), ("codels", "components"), "sim/ imports nothing of codels/ or components/"))
+
+
+def test_no_codel_imports_a_declaration():
+    assert_none(offences(genomz_modules("codels"), ("components",), "codels/ never imports a declaration"))
+
+
+def test_the_robot_contract_imports_nothing_else_of_the_application():
+    contract = [m for m in genomz_modules("h2bis") if not any(within(m, t) for t in ROBOT_TOOLS)]
+    assert_none(offences(contract, ("components", "codels", "sim", *ROBOT_TOOLS),
+                         "h2bis/'s contract imports nothing of components/, codels/, sim/, h2bis.report, h2bis.views")
+                + offences([m for t in ROBOT_TOOLS for m in genomz_modules(t)], ("components",),
+                           "h2bis.report and h2bis.views import no declaration"))
 
 
 def test_the_runtime_imports_neither_recording_nor_deployment_nor_the_cli():

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from codels.freshness import NEVER_S, is_obeyed, observe
-from codels.drivers.faults import call_or_count
+from h2bis.drivers.faults import call_or_count
 from genomz.model import Throw
 
 PERIOD_S = 0.005

@@ -1,4 +1,4 @@
-"""The H2bis kinematic and inertial model, loaded with Pinocchio from ``sim/h2bis.urdf``.
+"""The H2bis kinematic and inertial model, loaded with Pinocchio from ``h2bis/description/h2bis.urdf``.
 
 Configuration and velocity conventions (EQUATIONS [1], [2], [5]):
 
@@ -18,13 +18,14 @@ Configuration and velocity conventions (EQUATIONS [1], [2], [5]):
 
 from __future__ import annotations
 
-import importlib.resources
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+
+from h2bis.description import urdf_path
 
 ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
 WHEEL_JOINTS = ("wheel_right_joint", "wheel_left_joint")
@@ -33,7 +34,7 @@ SENSOR_FRAME = "ft_sensor"
 
 #: Arm angles (rad) of the nominal writing configuration: j2 + j3 + j5 = pi/2 so the pen's z axis
 #: points along base +x; the pen tip is then 1.00 m ahead of the axle centre, 1.26 m above the
-#: ground (see the comment at the top of sim/h2bis.urdf).
+#: ground (see the comment at the top of h2bis/description/h2bis.urdf).
 NOMINAL_WRITING_Q_ARM = np.array([0.0, 0.4, 0.8, 0.0, np.pi / 2 - 1.2, 0.0])
 
 
@@ -68,11 +69,6 @@ class MobileManipulator:
         return self.T.shape[1]
 
 
-def default_urdf_path() -> Path:
-    """Path of the robot's one model file, shipped in the ``sim`` package."""
-    return Path(str(importlib.resources.files("sim") / "h2bis.urdf"))
-
-
 def wheel_map(wheel_radius: float, half_axle: float, n_arm: int = 6) -> np.ndarray:
     """The constant map ``T`` (3 + n_arm) x (2 + n_arm) of [2], [5]: ``v = T u``."""
     r, b = wheel_radius, half_axle
@@ -104,8 +100,8 @@ def _wheel_geometry(xml: str) -> tuple[float, float]:
 
 
 def load_h2bis(urdf: str | Path | None = None) -> MobileManipulator:
-    """Build the H2bis model from ``urdf`` (a path; default: the ``sim`` package's file)."""
-    xml = Path(urdf if urdf is not None else default_urdf_path()).read_text()
+    """Build the H2bis model from ``urdf`` (a path; default: ``h2bis/description/h2bis.urdf``)."""
+    xml = Path(urdf if urdf is not None else urdf_path()).read_text()
     full = pin.buildModelFromXML(xml, pin.JointModelPlanar())
     wheel_ids = [full.getJointId(name) for name in WHEEL_JOINTS]
     spin_inertia = float(full.inertias[wheel_ids[0]].inertia[1, 1])

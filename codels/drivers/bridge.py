@@ -1,9 +1,9 @@
 """The bridge driver: H2bis's platform, arm and F/T sensor through the VxWorks-era board.
 
-:class:`BridgeDriver` satisfies :class:`~codels.drivers.platform.PlatformDriver`,
-:class:`~codels.drivers.arm.ArmDriver` and
-:class:`~codels.drivers.force_sensor.ForceSensorDriver`. It speaks the UDP protocol of
-:mod:`codels.drivers.bridge_protocol` (90-byte big-endian frames, sequence numbers,
+:class:`BridgeDriver` satisfies :class:`~h2bis.drivers.platform.PlatformDriver`,
+:class:`~h2bis.drivers.arm.ArmDriver` and
+:class:`~h2bis.drivers.force_sensor.ForceSensorDriver`. It speaks the UDP protocol of
+:mod:`h2bis.drivers.bridge_protocol` (90-byte big-endian frames, sequence numbers,
 CRC-16/CCITT; full description in ``docs/bridge-protocol.md``).
 
 Every call is one transaction: send one request, wait at most ``reply_timeout_s`` for the one
@@ -34,12 +34,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from codels.drivers import bridge_protocol as wire
-from codels.drivers.arm import ARM_JOINT_COUNT, JointAngles
-from codels.drivers.faults import DriverFault
-from codels.drivers.force_sensor import WrenchSample
-from codels.drivers.platform import WheelAngles
-from codels.drivers.bridge_protocol import Frame, MsgId
+from h2bis.drivers import bridge_protocol as wire
+from h2bis.drivers.arm import ARM_JOINT_COUNT, JointAngles
+from h2bis.drivers.bridge_protocol import Frame, MsgId
+from h2bis.drivers.faults import DriverFault
+from h2bis.drivers.force_sensor import WrenchSample
+from h2bis.drivers.platform import WheelAngles
 
 MICROSECONDS_PER_SECOND = 1e6
 RECENT_SEQ_MEMORY = 256  # board seqs remembered for duplicate detection, own seqs for ignoring

@@ -11,7 +11,7 @@ the measurements, so that lockstep pins what a driver reads like any other port.
 | :func:`arm` | ArmDriver | ``joint_cmd`` | ``arm_encoders`` |
 | :func:`force_sensor` | ForceSensorDriver | | ``ft_raw`` |
 
-A read before the twin published anything raises :class:`~codels.drivers.faults.NoMeasurement`.
+A read before the twin published anything raises :class:`~h2bis.drivers.faults.NoMeasurement`.
 These drivers take no settings.
 """
 
@@ -20,10 +20,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from codels.drivers.arm import ARM_JOINT_COUNT, JointAngles
-from codels.drivers.faults import NoMeasurement
-from codels.drivers.force_sensor import WrenchSample
-from codels.drivers.platform import WheelAngles
+from h2bis.drivers.arm import ARM_JOINT_COUNT, JointAngles
+from h2bis.drivers.faults import NoMeasurement
+from h2bis.drivers.force_sensor import WrenchSample
+from h2bis.drivers.platform import WheelAngles
 
 
 def _latest(ports: Mapping[str, Any], name: str) -> dict:
@@ -40,7 +40,7 @@ def _no_settings(ctx) -> None:
 
 
 class PortPlatform:
-    """:class:`~codels.drivers.platform.PlatformDriver` over ``wheel_cmd`` / ``wheel_encoders``."""
+    """:class:`~h2bis.drivers.platform.PlatformDriver` over ``wheel_cmd`` / ``wheel_encoders``."""
 
     def __init__(self, ports: Mapping[str, Any]) -> None:
         self._ports = ports
@@ -54,7 +54,7 @@ class PortPlatform:
 
 
 class PortArm:
-    """:class:`~codels.drivers.arm.ArmDriver` over ``joint_cmd`` / ``arm_encoders``."""
+    """:class:`~h2bis.drivers.arm.ArmDriver` over ``joint_cmd`` / ``arm_encoders``."""
 
     def __init__(self, ports: Mapping[str, Any]) -> None:
         self._ports = ports
@@ -70,7 +70,7 @@ class PortArm:
 
 
 class PortForceSensor:
-    """:class:`~codels.drivers.force_sensor.ForceSensorDriver` over ``ft_raw``."""
+    """:class:`~h2bis.drivers.force_sensor.ForceSensorDriver` over ``ft_raw``."""
 
     def __init__(self, ports: Mapping[str, Any]) -> None:
         self._ports = ports

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from codels.drivers.faults import call_or_count
+from h2bis.drivers.faults import call_or_count
 from genomz.model import Throw
 
 if TYPE_CHECKING:

@@ -56,7 +56,8 @@ from codels.control import (
     manipulability,
     situation_error,
 )
-from codels.control.model import WHEEL_JOINTS, default_urdf_path
+from codels.control.model import WHEEL_JOINTS
+from h2bis.description import urdf_path
 from codels.supervisor.trajectories import (
     PathTrajectory,
     PoseTrajectory,
@@ -93,7 +94,7 @@ class Board:
 
     @classmethod
     def from_pose(cls, x_m: float, y_m: float, yaw_rad: float, height_m: float = 1.2) -> "Board":
-        """The vertical board of ``sim.board.BoardParams``: surface centre ``(x, y, height)``,
+        """The vertical board of ``h2bis.board.BoardParams``: surface centre ``(x, y, height)``,
         ``yaw`` the heading of the direction into the board."""
         return cls(np.array([x_m, y_m, height_m]), -np.array([np.cos(yaw_rad), np.sin(yaw_rad), 0.0]))
 
@@ -200,7 +201,7 @@ class Schemes:
         self.approach = OperationalController(self.robot, self.gains.approach)
         self.writing = OperationalController(self.robot, self.gains.writing)
         self.near = OperationalController(self.robot, self.gains.near)
-        wheel = _wheel_rate_limit_radps(default_urdf_path())
+        wheel = _wheel_rate_limit_radps(urdf_path())
         self.u_limits = np.concatenate(([wheel, wheel], self.robot.model.velocityLimit[3:]))
 
     def sense(self, t_s: float, base_pose: tuple[float, float, float], q_arm_rad: np.ndarray,

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from codels.freshness import is_fresh, observe
 from genomz.model import Throw
-from sim.board import BoardParams
+from h2bis.board import BoardParams, at_pose
 
 if TYPE_CHECKING:
     from sim.twin import Twin, TwinParams
@@ -152,11 +152,9 @@ def place_board_at_pose(ids, driver) -> None:
     kept)."""
     if ids.board_pose is None:
         return
-    x, y, yaw = ids.board_pose
     with driver.world.lock:
         twin = driver.world.twin
-        z = twin.board.surface_center_m[2]
-        twin.place_board(dataclasses.replace(twin.board, surface_center_m=(x, y, z), yaw_rad=yaw))
+        twin.place_board(at_pose(twin.board, ids.board_pose))
 
 
 def pause(driver) -> None:

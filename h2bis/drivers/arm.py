@@ -1,6 +1,6 @@
 """The arm driver interface: joint velocity servos and joint encoders of the 6R arm.
 
-Every implementation satisfies :class:`ArmDriver`. Joints are ordered j1 … j6 (sim/h2bis.urdf);
+Every implementation satisfies :class:`ArmDriver`. Joints are ordered j1 … j6 (h2bis/description/h2bis.urdf);
 angles in radians, speeds in rad/s, time stamps in seconds on the producer's clock.
 """
 

@@ -1,4 +1,4 @@
-"""The figures of a mission run, from its recording (:class:`~codels.supervisor.mission.session.Session`):
+"""The figures of a mission run, from its recording (:class:`~h2bis.report.session.Session`):
 what ``summary.json`` holds and the issue's goals are checked against (pure numpy).
 
 Measured on the twin's ground truth unless said otherwise:
@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from codels.supervisor.mission.automaton import Mission
-from codels.supervisor.mission.session import Session
 from codels.supervisor.schemes import Board
+from h2bis.report.session import Session
 
 __all__ = ["Interval", "intervals", "summarize", "written_trace", "WritingErrors", "writing_errors", "GOALS",
            "check_goals"]

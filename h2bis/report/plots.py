@@ -2,7 +2,7 @@
 speeds, force reference, measured and true force, the errors ``summary.json`` quotes, mode
 bands) and ``written.png`` (the pen's trace on the board over the glyphs, coloured by its
 deviation, the deviation magnified, a close-up at the largest one:
-:mod:`codels.supervisor.mission.written`).
+:mod:`h2bis.report.written`).
 
 Every axis is linear; a speed axis whose range would crush the rest (the move toward the board,
 ten times faster than anything near it) is split in two linear ranges, and says so. One unit a
@@ -23,10 +23,10 @@ from matplotlib.figure import Figure
 import numpy as np
 
 from codels.supervisor.mission.automaton import Mission
-from codels.supervisor.mission.figures import Interval, WritingErrors, intervals, writing_errors
-from codels.supervisor.mission.session import Session
-from codels.supervisor.mission.written import written_figure
 from codels.supervisor.schemes import Board
+from h2bis.report.figures import Interval, WritingErrors, intervals, writing_errors
+from h2bis.report.session import Session
+from h2bis.report.written import written_figure
 
 __all__ = ["plot_mission", "plot_written", "mission_figure", "written_figure", "SPLIT_NOTE"]
 
@@ -164,7 +164,7 @@ class _Panels:
 def mission_figure(s: Session, mission: Mission, board: Board, summary: dict,
                    errors: WritingErrors | None = None) -> Figure:
     """``mission.png``; ``s`` has mission states (the report draws nothing without); ``errors``:
-    :func:`~codels.supervisor.mission.figures.writing_errors`'s, if the caller has them."""
+    :func:`~h2bis.report.figures.writing_errors`'s, if the caller has them."""
     state = s.last_state
     t0, t_end = s.states[0]["stamp_s"], state["stamp_s"]
     spans = intervals(state, t_end)

@@ -1,7 +1,7 @@
 """After a blackboard deployment: ``summary.json``, ``mission.png`` and ``written.png`` in the
 run folder, from its ``session.mcap``, and a summary table on the console.
 
-The deployment's ``[report] module = "codels.supervisor.mission.report"`` runs :func:`report` once every
+The deployment's ``[report] module = "h2bis.report.report"`` runs :func:`report` once every
 process stopped, from the taps while they merge (docs/deployment.md). The true board is the twin's (``board_pose`` parameter,
 else its driver settings); ``f*`` and the mission file are the mission's arguments (or their
 defaults).
@@ -9,7 +9,7 @@ defaults).
 Again from a run folder, without running the mission (its ``deployment.toml``, ``launch.json``
 and ``session.mcap``)::
 
-    python -m codels.supervisor.mission.report RUN_DIR
+    python -m h2bis.report.report RUN_DIR
 """
 
 from __future__ import annotations
@@ -19,12 +19,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from codels.supervisor.mission.automaton import load
-from codels.supervisor.mission.figures import summarize, writing_errors
-from codels.supervisor.mission.plots import plot_mission, plot_written
-from codels.supervisor.mission.session import Recorded, read_session, session_of
 from codels.supervisor.go_and_write import mission_path
+from codels.supervisor.mission.automaton import load
 from codels.supervisor.schemes import Board
+from h2bis.board import twin_board
+from h2bis.report.figures import summarize, writing_errors
+from h2bis.report.plots import plot_mission, plot_written
+from h2bis.report.session import Recorded, read_session, session_of
 
 __all__ = ["report", "redraw", "true_board", "mission_arguments"]
 
@@ -32,16 +33,10 @@ DEFAULT_MISSION = "deploy/missions/blackboard.toml"
 
 
 def true_board(deployment: Any) -> Board:
-    """The board where the twin put it."""
-    twin = deployment.components["twin"]
-    world = twin.drivers.get("world", {})
-    settings = world.get("board", {}) if isinstance(world, dict) else {}
-    x, y, z = settings.get("surface_center_m", (2.0, 0.0, 1.2))
-    yaw = settings.get("yaw_rad", 0.0)
-    pose = twin.params.get("board_pose")
-    if pose is not None:
-        x, y, yaw = pose
-    return Board.from_pose(x, y, yaw, z)
+    """The board where the twin put it, as the schemes see a board."""
+    board = twin_board(deployment)
+    x, y, z = board.surface_center_m
+    return Board.from_pose(x, y, board.yaw_rad, z)
 
 
 def mission_arguments(deployment: Any) -> dict:
@@ -104,5 +99,5 @@ def table(summary: dict) -> str:
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:
-        sys.exit("usage: python -m codels.supervisor.mission.report RUN_DIR")
+        sys.exit("usage: python -m h2bis.report.report RUN_DIR")
     redraw(sys.argv[1])

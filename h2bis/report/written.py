@@ -2,7 +2,7 @@
 ``a`` points to the robot's left, so it is drawn negated), in mm.
 
 Three views of the same samples (the twin's pen tip while writing, on the true board, against
-the glyphs as fitted: :func:`~codels.supervisor.mission.figures.writing_errors`): the message at
+the glyphs as fitted: :func:`~h2bis.report.figures.writing_errors`): the message at
 true scale with the trace coloured by its deviation from the glyph; the deviation magnified (each
 sample drawn at its nearest glyph point plus ``k`` times its deviation); a true-scale close-up
 around the largest deviation. Each carries a scale bar.
@@ -20,9 +20,9 @@ from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 import numpy as np
 
 from codels.supervisor.mission.automaton import Mission
-from codels.supervisor.mission.figures import WritingErrors, intervals, writing_errors
-from codels.supervisor.mission.session import Session
 from codels.supervisor.schemes import Board
+from h2bis.report.figures import WritingErrors, intervals, writing_errors
+from h2bis.report.session import Session
 
 __all__ = ["written_figure", "magnification", "DEVIATION_LABEL"]
 

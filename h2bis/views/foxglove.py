@@ -1,7 +1,7 @@
 """H2bis as Foxglove shows it: the robot view of :mod:`genomz.foxglove.view` (a deployment's
-``[foxglove] view = "codels.foxglove_view"``).
+``[foxglove] view = "h2bis.views.foxglove"``).
 
-- ``/robot_description``: ``sim/h2bis.urdf`` (it names no mesh file: every shape is a primitive).
+- ``/robot_description``: ``h2bis/description/h2bis.urdf`` (it names no mesh file: every shape is a primitive).
 - ``/tf``: ``world -> base_link`` from the twin's truth (``twin/truth`` base), else from the
   odometry; every other joint of the URDF (parent link -> child link) from the arm's angles
   (``twin/arm_encoders``, else ``arm/joint_state``) through the Pinocchio model of
@@ -28,13 +28,14 @@ import numpy as np
 import pinocchio as pin
 
 from codels.control.kinematics import pen_pose
-from codels.control.model import configuration, default_urdf_path, load_h2bis
+from codels.control.model import configuration, load_h2bis
 from codels.supervisor.mission.font import message_strokes
 from codels.supervisor.mission.planner import place_message
 from codels.supervisor.schemes import Board
-from components.supervisor import GO_AND_WRITE_INPUTS
 from genomz.foxglove.view import LOG, SCENE, TF, Emitted
-from sim.board import BoardParams
+from h2bis.board import BoardParams, twin_board
+from h2bis.description import urdf_path
+from h2bis.services import GO_AND_WRITE_INPUTS
 
 __all__ = ["make_view", "H2bisView", "TRUTH", "ARM_ENCODERS", "ODOMETRY", "JOINT_STATE", "WRENCH", "MISSION_STATE",
            "WORLD_FRAME", "TF_PERIOD_S", "SCENE_PERIOD_S", "INK_STEP_M"]
@@ -67,25 +68,10 @@ FORCE_COLOR = fm.Color(r=0.9, g=0.15, b=0.1, a=1.0)
 
 def make_view(deployment: Any | None) -> "H2bisView":
     """The H2bis view of ``deployment`` (None: the defaults of the twin and of GoAndWrite)."""
-    return H2bisView(board_params(deployment), planned_glyphs(deployment))
+    return H2bisView(twin_board(deployment), planned_glyphs(deployment))
 
 
 # -- what the deployment says -------------------------------------------------------------------------
-def board_params(deployment: Any | None) -> BoardParams:
-    """The twin's board: its driver settings, moved to its ``board_pose`` parameter if set."""
-    twin = deployment.components.get("twin") if deployment is not None else None
-    world = twin.drivers.get("world", {}) if twin is not None else {}
-    settings = world.get("board", {}) if isinstance(world, dict) else {}
-    known = {k: v for k, v in settings.items() if k in BoardParams.__dataclass_fields__} \
-        if isinstance(settings, dict) else {}
-    params = BoardParams(**known)
-    pose = twin.params.get("board_pose") if twin is not None else None
-    if pose is not None:
-        x, y, yaw = pose
-        params = BoardParams(**{**known, "surface_center_m": (x, y, params.surface_center_m[2]), "yaw_rad": yaw})
-    return params
-
-
 def _writes(deployment: Any) -> bool:
     return deployment.mission is not None and deployment.mission.call == "supervisor.GoAndWrite"
 
@@ -214,7 +200,7 @@ class H2bisView:
     inputs = (TRUTH, ARM_ENCODERS, ODOMETRY, JOINT_STATE, WRENCH, MISSION_STATE)
 
     def __init__(self, board: BoardParams, glyphs: list[np.ndarray]):
-        self.urdf = default_urdf_path().read_text()
+        self.urdf = urdf_path().read_text()
         self.frames = RobotFrames(self.urdf)
         self.board = board
         self.scene = _Scene(glyphs)
@@ -233,7 +219,7 @@ class H2bisView:
         return self.urdf
 
     def asset(self, uri: str) -> bytes | None:
-        return None  # sim/h2bis.urdf names no file
+        return None  # h2bis/description/h2bis.urdf names no file
 
     def start(self, time_s: float) -> list[Emitted]:
         self._last_sent_s[SCENE] = time_s

@@ -12,7 +12,7 @@ from genomz.transport import pack_sample
 from tests.h2bis_support import PortLog, deployment, wait_for
 
 from benchmarks.monolith import DEPLOYMENT, Monolith, in_ports_by_source, mission_ended, sample_path_cpu_s
-from components.h2bis_ports import ODOMETRY, WHEEL_CMD
+from h2bis.ports import ODOMETRY, WHEEL_CMD
 
 TICKS = 300
 """1.5 s of the mission: its start, the plan, the first move under way (platform and arm)."""

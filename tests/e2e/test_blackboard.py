@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codels.supervisor.mission.session import read_session
+from h2bis.report.session import read_session
 from tests.support import ROOT, unique_ns
 
 DEPLOYMENT = ROOT / "deploy" / "blackboard.toml"
@@ -140,7 +140,7 @@ def test_the_launcher_s_report_from_the_taps_equals_a_redraw_from_session_mcap(n
     again.mkdir()
     for name in ("deployment.toml", "launch.json", "session.mcap"):
         shutil.copy(run_dir / name, again / name)
-    done = subprocess.run([sys.executable, "-m", "codels.supervisor.mission.report", str(again)], cwd=ROOT,
+    done = subprocess.run([sys.executable, "-m", "h2bis.report.report", str(again)], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert json.loads((again / "summary.json").read_text()) == json.loads((run_dir / "summary.json").read_text())

@@ -6,14 +6,14 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from codels.drivers.arm import ArmDriver, JointAngles
-from codels.drivers.force_sensor import ForceSensorDriver, WrenchSample
-from codels.drivers.platform import PlatformDriver, WheelAngles
+from h2bis.drivers.arm import ArmDriver, JointAngles
+from h2bis.drivers.force_sensor import ForceSensorDriver, WrenchSample
+from h2bis.drivers.platform import PlatformDriver, WheelAngles
 from sim.twin import Twin, TwinParams
 
 
 class TwinPlatformDriver:
-    """:class:`~codels.drivers.platform.PlatformDriver` on the twin's wheels."""
+    """:class:`~h2bis.drivers.platform.PlatformDriver` on the twin's wheels."""
 
     def __init__(self, twin: Twin) -> None:
         self._twin = twin
@@ -26,7 +26,7 @@ class TwinPlatformDriver:
 
 
 class TwinArmDriver:
-    """:class:`~codels.drivers.arm.ArmDriver` on the twin's arm."""
+    """:class:`~h2bis.drivers.arm.ArmDriver` on the twin's arm."""
 
     def __init__(self, twin: Twin) -> None:
         self._twin = twin
@@ -39,7 +39,7 @@ class TwinArmDriver:
 
 
 class TwinForceSensorDriver:
-    """:class:`~codels.drivers.force_sensor.ForceSensorDriver` on the twin's F/T sensor."""
+    """:class:`~h2bis.drivers.force_sensor.ForceSensorDriver` on the twin's F/T sensor."""
 
     def __init__(self, twin: Twin) -> None:
         self._twin = twin

@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from sim.board import BoardParams
+from h2bis.board import BoardParams
 from sim.twin import Twin
 
 #: Arm angles with the pen pointing forward (+x of base_link), 1.26 m above the ground.

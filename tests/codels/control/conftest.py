@@ -5,7 +5,8 @@ import pinocchio as pin
 import pytest
 
 from codels.control import NOMINAL_WRITING_Q_ARM, configuration, load_h2bis
-from codels.control.model import ARM_JOINTS, WHEEL_JOINTS, default_urdf_path
+from codels.control.model import ARM_JOINTS, WHEEL_JOINTS
+from h2bis.description import urdf_path
 
 
 @pytest.fixture(scope="session")
@@ -32,7 +33,7 @@ class WheeledModel:
     wheel-locked ``robot``: an independent reference for what the locked model and T claim."""
 
     def __init__(self, robot):
-        self.model = pin.buildModelFromXML(default_urdf_path().read_text(), pin.JointModelPlanar())
+        self.model = pin.buildModelFromXML(urdf_path().read_text(), pin.JointModelPlanar())
         self.model.jointPlacements[1] = robot.model.jointPlacements[1]
         self.data = self.model.createData()
         self.T = robot.T

@@ -16,12 +16,13 @@ from codels.control import (
     pen_pose,
     wheel_rates,
 )
-from codels.control.model import WHEEL_JOINTS, default_urdf_path
+from codels.control.model import WHEEL_JOINTS
+from h2bis.description import urdf_path
 
 
 @pytest.fixture(scope="module")
 def urdf():
-    return ET.parse(default_urdf_path()).getroot()
+    return ET.parse(urdf_path()).getroot()
 
 
 def test_every_link_has_inertia_and_collision_geometry(urdf):

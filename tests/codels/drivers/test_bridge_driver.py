@@ -13,13 +13,13 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from codels.drivers.arm import ArmDriver
+from h2bis.drivers.arm import ArmDriver
 from codels.drivers.bridge import (BoardRejected, BoardSilent, BridgeConfig, BridgeDriver,
                                     BridgeFault, FrameCorrupt, FrameDuplicated, FrameLate,
                                     FrameLost)
-from codels.drivers.bridge_protocol import MsgId, Status
-from codels.drivers.force_sensor import ForceSensorDriver
-from codels.drivers.platform import PlatformDriver
+from h2bis.drivers.bridge_protocol import MsgId, Status
+from h2bis.drivers.force_sensor import ForceSensorDriver
+from h2bis.drivers.platform import PlatformDriver
 from sim.board_emulator import BoardEmulator, BoardLimits, FaultConfig, KinematicBoardModel
 
 CALLS = 200

@@ -3,10 +3,10 @@
 import pytest
 
 from codels.drivers import bridge, twin_link
-from codels.drivers.arm import ArmDriver
-from codels.drivers.faults import DriverFault, NoMeasurement
-from codels.drivers.force_sensor import ForceSensorDriver
-from codels.drivers.platform import PlatformDriver, WheelAngles
+from h2bis.drivers.arm import ArmDriver
+from h2bis.drivers.faults import DriverFault, NoMeasurement
+from h2bis.drivers.force_sensor import ForceSensorDriver
+from h2bis.drivers.platform import PlatformDriver, WheelAngles
 from genomz.runtime.drivers import DriverContext
 from genomz.transport import Sample
 from sim.board_emulator import BoardEmulator

@@ -1,5 +1,5 @@
 """The supervisor's schemes as pure step functions, in closed loop against a kinematic robot and
-a spring board (sim/kinematic_world.py); ``lag`` delays every command by that many
+a spring board (codels/supervisor/kinematic_world.py); ``lag`` delays every command by that many
 control periods, as the actuator loops and the force pipeline do on the twin."""
 
 import numpy as np
@@ -34,7 +34,7 @@ from codels.supervisor.trajectories import (
     trapezoid,
     trapezoid_duration_s,
 )
-from sim.kinematic_world import PERIOD_S, KinematicWorld, Trace
+from codels.supervisor.kinematic_world import PERIOD_S, KinematicWorld, Trace
 
 KE = 1e4  # N/m, the stiff end of DESIGN §5's range
 F_STAR = 5.0
@@ -59,7 +59,7 @@ def pressed_world(schemes, lag=0, force_n=F_STAR):
 
 # -- board and trajectories -------------------------------------------------------------------
 def test_board_from_pose_matches_the_twins_board_and_its_contact_frame():
-    from sim.board import BoardParams
+    from h2bis.board import BoardParams
 
     params = BoardParams(surface_center_m=(2.0, 0.5, 1.2), yaw_rad=0.3)
     board = Board.from_pose(2.0, 0.5, 0.3)

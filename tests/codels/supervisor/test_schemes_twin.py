@@ -21,7 +21,7 @@ from codels.supervisor.schemes import (
     plan_track,
     track_step,
 )
-from sim.board import BoardParams
+from h2bis.board import BoardParams
 from sim.twin import Twin, TwinParams
 
 F_STAR = 5.0

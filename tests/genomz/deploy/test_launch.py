@@ -256,7 +256,7 @@ drivers = {{ motor = "stuck" }}
 
 def test_a_second_launch_in_the_namespace_of_a_running_one_is_refused_and_the_first_goes_on(tmp_path):
     ns = f"launch_twice_{os.getpid()}"
-    with_report = TWO_PROCESSES.format(ns=ns).split("[mission]")[0] + '[report]\nmodule = "codels.supervisor.mission.report"\n'
+    with_report = TWO_PROCESSES.format(ns=ns).split("[mission]")[0] + '[report]\nmodule = "h2bis.report.report"\n'
     path = write(tmp_path, "d.toml", with_report)
     first = start_launch(path, tmp_path / "first")
     try:

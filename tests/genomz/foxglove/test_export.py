@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from codels.control.model import default_urdf_path
+from h2bis.description import urdf_path
 from genomz.record.reader import RecordingReader
 from tests.genomz.foxglove.export_support import export
 
@@ -24,7 +24,7 @@ def run(nominal_mission):
 
 @pytest.fixture(scope="module")
 def exported(run):
-    return export(run / "session.mcap", run / "foxglove.mcap", "--view", "codels.foxglove_view")
+    return export(run / "session.mcap", run / "foxglove.mcap", "--view", "h2bis.views.foxglove")
 
 
 def _ns(t: dict) -> int:
@@ -42,7 +42,7 @@ def test_the_well_known_schemas_are_protobuf_and_decode(exported):
 
 
 def test_the_urdf_is_attached_and_on_robot_description(exported):
-    urdf = default_urdf_path().read_text()
+    urdf = urdf_path().read_text()
     attachment, = exported.attachments
     assert (attachment.name, attachment.media_type, attachment.data.decode()) == \
         ("robot_description.urdf", "application/xml", urdf)

@@ -58,7 +58,7 @@ def exported(recording):
 
 
 def test_the_view_is_the_recorded_deployments(exported):
-    assert exported.stats["view"] == "codels.foxglove_view"
+    assert exported.stats["view"] == "h2bis.views.foxglove"
     assert len(exported.messages["/tf"]) == 2 * 25  # 50 Hz of base and arm frames over half a second
     assert exported.messages["/robot_description"] and exported.messages["/scene"]
 

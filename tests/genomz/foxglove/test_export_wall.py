@@ -16,7 +16,7 @@ def run(nominal_mission):
 
 @pytest.fixture(scope="module")
 def exported(run):
-    return export(run / "session.mcap", run / "wall.mcap", "--view", "codels.foxglove_view", "--time", "wall")
+    return export(run / "session.mcap", run / "wall.mcap", "--view", "h2bis.views.foxglove", "--time", "wall")
 
 
 def test_wall_time_keeps_the_recorded_times(exported, run):

@@ -5,8 +5,8 @@ import struct
 import numpy as np
 import pytest
 
-from codels.drivers import bridge_protocol as wire
-from codels.drivers.bridge_protocol import Frame, MsgId
+from h2bis.drivers import bridge_protocol as wire
+from h2bis.drivers.bridge_protocol import Frame, MsgId
 
 
 def sample_frame() -> Frame:

@@ -21,11 +21,11 @@ from matplotlib.figure import Figure
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from codels.supervisor.mission.automaton import load as load_mission
-from codels.supervisor.mission.figures import summarize, writing_errors
-from codels.supervisor.mission.plots import SPLIT_NOTE, mission_figure, with_gaps
-from codels.supervisor.mission.report import DEFAULT_MISSION, mission_arguments, redraw, true_board
-from codels.supervisor.mission.session import read_session
-from codels.supervisor.mission.written import DEVIATION_LABEL, magnification, written_figure
+from h2bis.report.figures import summarize, writing_errors
+from h2bis.report.plots import SPLIT_NOTE, mission_figure, with_gaps
+from h2bis.report.report import DEFAULT_MISSION, mission_arguments, redraw, true_board
+from h2bis.report.session import read_session
+from h2bis.report.written import DEVIATION_LABEL, magnification, written_figure
 from codels.supervisor.go_and_write import mission_path
 from genomz.deploy import load as load_deployment
 from genomz.procs import stop_processes

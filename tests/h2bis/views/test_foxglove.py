@@ -1,4 +1,4 @@
-"""codels.foxglove_view: the H2bis robot as Foxglove messages, decoded with their own schemas."""
+"""h2bis.views.foxglove: the H2bis robot as Foxglove messages, decoded with their own schemas."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from codels.foxglove_view import INK_STEP_M, SCENE_PERIOD_S, WORLD_FRAME, make_view
+from h2bis.views.foxglove import INK_STEP_M, SCENE_PERIOD_S, WORLD_FRAME, make_view
 from codels.supervisor.mission.font import message_strokes
 from genomz.deploy import load
 from genomz.foxglove.view import LOG, SCENE, TF, load_view
@@ -224,7 +224,7 @@ def test_a_mission_state_not_of_its_type_shows_nothing():
 def test_the_urdf_names_no_file():
     view = make_view(None)
     assert "<mesh" not in view.robot_description()
-    assert view.asset("package://sim/h2bis.urdf") is None
+    assert view.asset("package://h2bis/description/h2bis.urdf") is None
 
 
 def test_without_a_twin_the_ink_and_the_arrow_come_from_the_frames_and_the_measured_force(twin_pen):

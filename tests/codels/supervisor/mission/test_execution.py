@@ -1,5 +1,5 @@
 """The mission run closed-loop against the kinematic robot and spring board of
-sim/kinematic_world.py: the nominal mission, a board where it was not believed, anomalies, and
+codels/supervisor/kinematic_world.py: the nominal mission, a board where it was not believed, anomalies, and
 the force offset and the board re-estimated on the way."""
 
 import dataclasses
@@ -15,7 +15,7 @@ from codels.supervisor.mission.board_estimate import BoardEstimate
 from codels.supervisor.mission.font import message_strokes
 from codels.supervisor.mission.planner import place_message
 from codels.supervisor.schemes import Board, Schemes
-from sim.kinematic_world import KinematicWorld
+from codels.supervisor.kinematic_world import KinematicWorld
 
 FILE = Path(__file__).resolve().parents[4] / "deploy" / "missions" / "blackboard.toml"
 BELIEVED = Board.from_pose(2.0, 0.0, 0.0)
