@@ -39,6 +39,9 @@ ALLOWED_AGAINST_THE_ORDER = {
 }
 """The imports known to go against the layer order: ``(importer, imported package or module)``
 and why. An entry the code no longer needs fails too (remove it)."""
+ROBOT_TOOLS = ("h2bis.report", "h2bis.views")
+"""The parts of ``h2bis`` above the codels (they draw what the codels compute); the rest of it
+is the robot's contract, below everything else of the application."""
 HEAVY_LIBRARIES = ("mcap", "pybullet", "pinocchio", "matplotlib", "foxglove")
 """What hosting a component must not load: recording, physics, kinematics, plotting, Foxglove."""
 MAX_MODULE_LINES = 600
@@ -218,6 +221,22 @@ def assert_none(found: list[str]) -> None:
 
 def test_the_middleware_imports_nothing_of_the_application():
     assert_none(offences(genomz_modules(), application_packages(), "genomz/ never imports the application"))
+
+
+def test_the_simulated_world_imports_neither_codels_nor_declarations():
+    assert_none(offences(genomz_modules("sim"), ("codels", "components"), "sim/ imports nothing of codels/ or components/"))
+
+
+def test_no_codel_imports_a_declaration():
+    assert_none(offences(genomz_modules("codels"), ("components",), "codels/ never imports a declaration"))
+
+
+def test_the_robot_contract_imports_nothing_else_of_the_application():
+    contract = [m for m in genomz_modules("h2bis") if not any(within(m, t) for t in ROBOT_TOOLS)]
+    assert_none(offences(contract, ("components", "codels", "sim", *ROBOT_TOOLS),
+                         "h2bis/'s contract imports nothing of components/, codels/, sim/, h2bis.report, h2bis.views")
+                + offences([m for t in ROBOT_TOOLS for m in genomz_modules(t)], ("components",),
+                           "h2bis.report and h2bis.views import no declaration"))
 
 
 def test_the_runtime_imports_neither_recording_nor_deployment_nor_the_cli():
