@@ -30,6 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 import genomz  # noqa: E402
 from codels.control.model import NOMINAL_WRITING_Q_ARM  # noqa: E402
+from genomz.deploy.wiring import file_wiring  # noqa: E402
 from genomz.runtime.clock_link import new_link_address  # noqa: E402
 from genomz.runtime.lockstep import ClockMaster  # noqa: E402
 from genomz.process import ComponentPlan, ProcessPlan  # noqa: E402
@@ -38,6 +39,8 @@ from genomz.procs import stop_processes  # noqa: E402
 TICK_HZ = 200.0
 COMPONENTS = {"twin": "components/twin.py", "locomotion": "components/locomotion.py",
               "arm": "components/arm.py", "force": "components/force.py"}
+ROBOT_WIRING = file_wiring(ROOT / "deploy" / "components.toml")
+"""Who reads whom, as the robot's deployments wire it."""
 
 
 IDLE_SPEC = """\
@@ -58,7 +61,8 @@ def start(folder: Path, ns: str, groups: dict[str, list[str]],
     procs = []
     for name, members in groups.items():
         plan = ProcessPlan(name=name, ns=ns, clock="lockstep", clock_link=link,
-                           components=[ComponentPlan(specs[m], base=str(ROOT)) for m in members])
+                           components=[ComponentPlan(specs[m], base=str(ROOT), connections=ROBOT_WIRING.get(m, {}))
+                                       for m in members])
         path = folder / f"{name}.json"
         path.write_text(plan.to_json())
         procs.append(subprocess.Popen([sys.executable, "-m", "genomz.process", str(path)],

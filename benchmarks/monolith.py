@@ -189,10 +189,10 @@ def bring_up(spec: ComponentSpec, clock: TickClock, log: Callable[[str], None]) 
 
 
 def connect(comps: dict[str, InProcess]) -> None:
-    """Each in port to its source (``COMP`` or ``COMP/PORT``; the deployment's connections first)."""
+    """Each in port to the ``COMP/PORT`` (or ``COMP``) the deployment connects it to."""
     for comp in comps.values():
         for name, port in comp.ports.items():
-            source = comp.spec.connections.get(name, port.decl.source)
+            source = comp.spec.connections.get(name)
             if isinstance(port, MemoryInPort) and source:
                 writer, _, remote = source.partition("/")
                 port.source = comps[writer].ports[remote or name]
@@ -507,7 +507,7 @@ def in_ports_by_source(d: Deployment) -> dict[str, list[tuple[str, Any]]]:
     readers: dict[str, list[tuple[str, Any]]] = {}
     for name, spec in d.components.items():
         for port in spec.declaration.ports:
-            source = spec.connections.get(port.name, port.source)
+            source = spec.connections.get(port.name)
             if port.direction == "in" and source:
                 writer, _, remote = source.partition("/")
                 readers.setdefault(f"{writer}/{remote or port.name}", []).append((name, port.type))

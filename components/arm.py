@@ -50,9 +50,9 @@ component = Component(
     },
     ports=[
         Port.out("joint_cmd", JOINT_CMD, doc="joint speed set-points (written by the twin driver)"),
-        Port.in_("arm_encoders", ARM_ENCODERS, source="twin", doc="read by the twin driver"),
+        Port.in_("arm_encoders", ARM_ENCODERS, doc="read by the twin driver"),
         Port.out("joint_state", JOINT_STATE, doc="joint angles and speeds, every 5 ms"),
-        Port.in_("joint_speed_cmd", JOINT_SPEED_CMD, source="supervisor",
+        Port.in_("joint_speed_cmd", JOINT_SPEED_CMD,
                  doc="joint speed command; no new sample for watchdog_s, or its writer gone → stop"),
     ],
     drivers={"arm": Driver(ArmDriver, {"twin": twin_link.arm, "bridge": bridge.arm}, default="twin",

@@ -39,9 +39,9 @@ component = Component(
         "driver_faults": Field(Int(minimum=0), 0, "driver calls that failed"),
     },
     ports=[
-        Port.in_("ft_raw", FT_RAW, source="twin", doc="read by the twin driver"),
-        Port.in_("joint_state", JOINT_STATE, source="arm", doc="the arm's pose, for the tool weight"),
-        Port.in_("odometry", ODOMETRY, source="locomotion", doc="the platform heading, for the world frame"),
+        Port.in_("ft_raw", FT_RAW, doc="read by the twin driver"),
+        Port.in_("joint_state", JOINT_STATE, doc="the arm's pose, for the tool weight"),
+        Port.in_("odometry", ODOMETRY, doc="the platform heading, for the world frame"),
         Port.out("wrench", WRENCH, doc="force and torque the pen exerts, at the pen tip, world frame"),
     ],
     drivers={"sensor": Driver(ForceSensorDriver, {"twin": twin_link.force_sensor, "bridge": bridge.force_sensor},

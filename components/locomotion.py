@@ -56,9 +56,9 @@ component = Component(
     },
     ports=[
         Port.out("wheel_cmd", WHEEL_CMD, doc="wheel speed set-points (written by the twin driver)"),
-        Port.in_("wheel_encoders", WHEEL_ENCODERS, source="twin", doc="read by the twin driver"),
+        Port.in_("wheel_encoders", WHEEL_ENCODERS, doc="read by the twin driver"),
         Port.out("odometry", ODOMETRY, doc="odometry pose (world) and speeds, every 5 ms"),
-        Port.in_("speed_cmd", SPEED_CMD, source="supervisor",
+        Port.in_("speed_cmd", SPEED_CMD,
                  doc="platform speed command; no new sample for watchdog_s, or its writer gone → stop"),
     ],
     drivers={"platform": Driver(PlatformDriver, {"twin": twin_link.platform, "bridge": bridge.platform},

@@ -203,9 +203,9 @@ component = Component(
         **{f"{p}_seen_s": Field(float, NEVER_S, "clock time it was first seen, s") for p in c.SENSOR_PORTS},
     },
     ports=[
-        Port.in_("odometry", ODOMETRY, "platform pose and speed, world frame", source="locomotion"),
-        Port.in_("joint_state", JOINT_STATE, "arm joint angles and rates", source="arm"),
-        Port.in_("wrench", WRENCH, "at the pen tip, world frame: force the pen exerts on the environment", source="force"),
+        Port.in_("odometry", ODOMETRY, "platform pose and speed, world frame"),
+        Port.in_("joint_state", JOINT_STATE, "arm joint angles and rates"),
+        Port.in_("wrench", WRENCH, "at the pen tip, world frame: force the pen exerts on the environment"),
         Port.out("speed_cmd", SPEED_CMD,
                  "platform speed command, every period while a scheme is active"),
         Port.out("joint_speed_cmd", JOINT_SPEED_CMD,

@@ -40,8 +40,8 @@ component = Component(
                             "(none: as the driver settings place it)"),
     },
     ports=[
-        Port.in_("wheel_cmd", WHEEL_CMD, source="locomotion", doc="wheel speed set-points"),
-        Port.in_("joint_cmd", JOINT_CMD, source="arm", doc="joint speed set-points j1..j6"),
+        Port.in_("wheel_cmd", WHEEL_CMD, doc="wheel speed set-points"),
+        Port.in_("joint_cmd", JOINT_CMD, doc="joint speed set-points j1..j6"),
         Port.out("wheel_encoders", WHEEL_ENCODERS, lossy=True, doc="every tick"),
         Port.out("arm_encoders", ARM_ENCODERS, lossy=True, doc="every tick"),
         Port.out("ft_raw", FT_RAW, lossy=True,

@@ -63,14 +63,14 @@ class ExceptionDecl:
 
 @dataclass(frozen=True)
 class Port:
-    """A typed data port. ``out`` ports are written by codels; ``in`` ports read the out port
-    of the same name of component ``source`` unless rewired (``connect_port``)."""
+    """A typed data port. ``out`` ports are written by codels; ``in`` ports read the out port a
+    deployment connects them to (``[connect]`` or ``connections``), or ``connect_port`` at run
+    time: a declaration names no peer (docs/deployment.md, "Connecting ports")."""
 
     name: str
     type: Type
     direction: str = "out"
     doc: str = ""
-    source: str | None = None
     lossy: bool = False
     """True for high-rate sensor data that may drop under congestion (visible in ``seq``)."""
 
@@ -79,11 +79,11 @@ class Port:
 
     @classmethod
     def out(cls, name: str, type: Any, doc: str = "", lossy: bool = False) -> "Port":
-        return cls(name, as_type(type), "out", doc, None, lossy)
+        return cls(name, as_type(type), "out", doc, lossy)
 
     @classmethod
-    def in_(cls, name: str, type: Any, doc: str = "", source: str | None = None) -> "Port":
-        return cls(name, as_type(type), "in", doc, source)
+    def in_(cls, name: str, type: Any, doc: str = "") -> "Port":
+        return cls(name, as_type(type), "in", doc)
 
 
 @dataclass(frozen=True)
@@ -374,7 +374,7 @@ class Component:
 
 def _port_json(p: Port) -> dict:
     return {"name": p.name, "direction": p.direction, "doc": p.doc, "schema": p.type.schema(),
-            "type": p.type.describe(), "source": p.source, "lossy": p.lossy}
+            "type": p.type.describe(), "lossy": p.lossy}
 
 
 STATE_PORT = Port.out("genom_state", Struct(
@@ -398,9 +398,10 @@ STATE_PORT = Port.out("genom_state", Struct(
         dropped_too_large=Field(Int(), doc="samples refused by size, undecoded (over max_payload_bytes)"),
         epochs=Field(Int(), doc="times the writer's seq went back (it restarted, or a forged sample): "
                                 "new writer epochs begun, the earlier one's samples dropped"),
-    )), [], doc="per in port, what it received and dropped since the component started"),
+        remote=Field(Optional(Str()), doc="the COMPONENT/PORT it reads now (none: connected to nothing)"),
+    )), [], doc="per in port, what it reads, received and dropped since the component started"),
 ), doc="Per task: codel durations, overruns, start lateness, running activities; per in port: samples "
-       "received and dropped; the interface digest.")
+       "received and dropped, and what it reads; the interface digest.")
 """The state port every component has (GenoM's ``genom_state``)."""
 
 

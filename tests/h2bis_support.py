@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import genomz
+from genomz.deploy.wiring import file_wiring
 from genomz.runtime.lockstep import ClockMaster
 from genomz.process import ComponentPlan, ProcessPlan
 from tests.support import ROOT, unique_ns, wait_for  # noqa: F401 (wait_for: for the H2bis tests)
@@ -29,6 +30,8 @@ TICK_S = 1.0 / TICK_HZ
 STARTUP_S = 30.0
 SUBSCRIPTION_SETTLE_S = 0.3
 """Time for a new subscription to reach the publishers of other processes."""
+ROBOT_WIRING = file_wiring(ROOT / "deploy" / "components.toml")
+"""Who reads whom in the robot: what a hosted component reads unless its plan says otherwise."""
 
 
 @dataclass
@@ -59,8 +62,11 @@ class Deployment:
 
 
 def plan_file(folder: Path, ns: str, clock: str, name: str, component: ComponentPlan) -> Path:
+    """The plan hosting ``component`` as ``name``, wired as in the robot (:data:`ROBOT_WIRING`) but
+    for the connections it gives."""
+    wired = {**ROBOT_WIRING.get(name, {}), **component.connections}
     plan = ProcessPlan(name=f"p_{name}", ns=ns, clock=clock,
-                       components=[dataclasses.replace(component, base=str(ROOT))])
+                       components=[dataclasses.replace(component, base=str(ROOT), connections=wired)])
     path = folder / f"{name}.json"
     path.write_text(plan.to_json())
     return path

@@ -48,6 +48,8 @@ from genomz.types import encode  # noqa: E402
 FAMILY = "lockstep"
 FIXTURES = ROOT / "tests/fixtures/components"
 COMPONENTS = {"source": FIXTURES / "chain_source.py", "sink": FIXTURES / "chain_sink.py"}
+CHAIN = {"sink": {"X": "source/X"}}
+"""What each component of the chain reads."""
 TICK_HZ = 200
 GOING_ON_TICKS = 40
 """Ticks the clock must go after a forgery (or a restart) for the deployment to count as going on."""
@@ -81,7 +83,7 @@ class Chain:
 
     def _spawn(self, name: str) -> subprocess.Popen:
         plan = ProcessPlan(name=f"p_{name}", ns=self.ns, clock="lockstep", clock_link=self.address,
-                           components=[ComponentPlan(spec=str(COMPONENTS[name]))])
+                           components=[ComponentPlan(spec=str(COMPONENTS[name]), connections=CHAIN.get(name, {}))])
         path = self.work / f"{self.ns}_{name}.json"
         path.write_text(plan.to_json())
         env = dict(os.environ, **{CLOCK_KEY_ENV: self.key.hex()})

@@ -14,6 +14,8 @@ from pathlib import Path
 
 from genomz.cli.values import positive_s
 from genomz.deploy.model import Deployment, DeploymentError, in_namespace, load
+from genomz.deploy.reader import Reader
+from genomz.deploy.wiring import unconnected, unconnected_warnings
 from genomz.runtime.loader import LOAD_TIMEOUT_S
 from genomz.transport import default_ns
 
@@ -89,6 +91,7 @@ def model_summary(d: Deployment) -> dict:
                        "restart": p.restart, "max_restarts": p.max_restarts} for p in d.start_order()],
         "components": {n: {"spec": c.spec, "params": c.params, "connections": c.connections,
                            "drivers": c.drivers} for n, c in d.components.items()},
+        "unconnected": [f"{c}/{p}" for c, p in unconnected(d.components)],
         "mission": None if d.mission is None else {
             "call": d.mission.call, "args": d.mission.args, "timeout_s": d.mission.timeout_s,
             "progress": None if d.mission.progress is None else {
@@ -108,6 +111,8 @@ def _check(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(model_summary(d), default=str), flush=True)
         return 0
+    for line in unconnected_warnings(Reader(d.file, d.text), d.components):
+        _error("check", args, f"warning: {line}")
     procs = ", ".join(f"{p.name}[{' '.join(p.components)}]" for p in d.start_order())
     fox = d.foxglove
     print(f"{args.file}: ok — namespace {d.namespace_text()}, clock {d.clock_text()}, processes {procs}"

@@ -116,7 +116,7 @@ class PortWriter:
 
 
 def _writer_interface(name: str, decl: dict, doc: str) -> dict:
-    port = dict(decl, direction="out", source=None, doc=doc)
+    port = dict(decl, direction="out", doc=doc)
     body = {"name": name, "doc": doc, "version": "", "ports": [port], "tasks": [], "services": [],
             "exceptions": [], "drivers": {}}
     body["digest"] = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
@@ -141,8 +141,7 @@ def _pub(args: argparse.Namespace) -> int:
     connected = False
     try:
         writer.write(value)  # before connecting: the in port asks for the last sample as it connects
-        previous = _previous_source(_connect(proxy, port, writer.remote, f"connect {args.target} to pub's writer"),
-                                    decl)
+        previous = _previous_source(_connect(proxy, port, writer.remote, f"connect {args.target} to pub's writer"))
         connected = True
         if not args.json:
             console.err.write(f"publishing {args.target} at {args.rate:g} Hz from {writer.remote} "
@@ -171,13 +170,10 @@ def _connect(proxy: ComponentProxy, port: str, remote: str, what: str) -> dict |
         raise NoAnswer(f"{what}: {e}") from None
 
 
-def _previous_source(outputs: dict | None, decl: dict) -> str | None:
-    """Where the in port read before, ``COMP/PORT``, from ``connect_port``'s outputs; a
-    component whose ``connect_port`` does not say: its declared source."""
-    if outputs is not None and "previous" in outputs:
-        return outputs["previous"]
-    declared = decl.get("source")
-    return None if not declared else declared if "/" in declared else f"{declared}/{decl['name']}"
+def _previous_source(outputs: dict | None) -> str | None:
+    """Where the in port read before, ``COMP/PORT``, from ``connect_port``'s outputs (None: nowhere,
+    or a component whose ``connect_port`` does not say)."""
+    return None if outputs is None else outputs.get("previous")
 
 
 def _publish(writer: PortWriter, value: Any, period_s: float, count: int | None, stop: threading.Event) -> None:

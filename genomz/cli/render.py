@@ -119,14 +119,12 @@ def service_doc(iface: dict, s: dict) -> list[str]:
 
 
 def port_doc(iface: dict, p: dict) -> list[str]:
-    """The help text of one port: direction, doc, whole type, source, and its fields with their
-    types and docs (units)."""
+    """The help text of one port: direction, doc, whole type, and its fields with their types and
+    docs (units)."""
     lines = [f"{iface['name']}/{p['name']}  {p['direction']} port{' (lossy)' if p.get('lossy') else ''}"]
     if p.get("doc"):
         lines.append(f"  {p['doc']}")
     lines += ["", "type:", *("  " + line for line in wrap_type(p["type"]))]
-    if p["direction"] == "in":
-        lines.append(f"declared source: {p.get('source') or 'none'}")
     rows = [[path, describe_schema(schema), schema.get("description", "")]
             for path, schema in schema_fields(p.get("schema", {}))]
     return lines + ["fields:", *table(rows)]

@@ -1,6 +1,7 @@
 """The sections of a deployment file, each read and checked into its part of the model:
-``[clock]``, ``[component.NAME]``, ``[[process]]``, ``[zenoh]``, ``[mission]``, ``[report]``,
-``[record]``, ``[foxglove]`` and ``[cpus]``. Every refusal is located (:class:`~genomz.deploy.reader.Reader`)."""
+``[clock]``, ``[component.NAME]`` (with ``[connect]``: :mod:`genomz.deploy.wiring`), ``[[process]]``,
+``[zenoh]``, ``[mission]``, ``[report]``, ``[record]``, ``[foxglove]`` and ``[cpus]``.
+Every refusal is located (:class:`~genomz.deploy.reader.Reader`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from genomz.deploy.reader import Reader, did_you_mean
+from genomz.deploy.wiring import CONNECT, wire
 from genomz.deploy.specs import (RECORD_MODES, RESTART_POLICIES, ComponentSpec, Cores, FoxgloveSpec, MissionSpec,
                                  ProcessSpec, ProgressSpec, RecordSpec, ZenohSpec)
 from genomz.model import Component, DeclarationError
@@ -31,7 +33,7 @@ launcher's own."""
 RECORD_FILE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}\.mcap")
 USER_FILE_SEPARATOR = ":"
 """Between a user name and its password in the router's user file (zenoh splits at the first)."""
-TOP = ("namespace", "clock", "zenoh", "process", "component", "mission", "record", "report", "cpus",
+TOP = ("namespace", "clock", "zenoh", "process", "component", CONNECT, "mission", "record", "report", "cpus",
        "max_payload_bytes", "foxglove")
 MAX_CPU_LATENCY_US = 2_000_000_000
 """The largest CPU latency request Linux takes (its default: no constraint)."""
@@ -139,6 +141,7 @@ def read_components(raw: dict, r: Reader, base: Path, max_payload_bytes: int,
                           decl, r.count(table, path, "max_payload_bytes", max_payload_bytes))
         _check_component(r, path, c, decl)
         out[name] = c
+    wire(raw, r, out)
     return out
 
 
@@ -162,12 +165,6 @@ def _check_component(r: Reader, path: list, c: ComponentSpec, decl: Component) -
         decl.ids.validate(c.params, "")
     except ValidationError as e:
         raise r.fail(path + ["params"] + ([e.path] if e.path else []), e.reason) from e
-    for local, remote in c.connections.items():
-        port = next((p for p in decl.ports if p.name == local), None)
-        if port is None or port.direction != "in":
-            raise r.fail(path + ["connections", local], f"{c.name} has no in port {local!r}")
-        if not isinstance(remote, str) or not _REMOTE_PORT.fullmatch(remote.strip("/")):
-            raise r.fail(path + ["connections", local], f"expected COMPONENT or COMPONENT/PORT, got {excerpt(remote)}")
     for slot, choice in c.drivers.items():
         kind = choice.get("kind") if isinstance(choice, dict) else choice
         if not isinstance(kind, str) and not (isinstance(choice, dict) and kind is None):
@@ -178,9 +175,6 @@ def _check_component(r: Reader, path: list, c: ComponentSpec, decl: Component) -
     except DeclarationError as e:
         slot = next((s for s in c.drivers if s in str(e)), None)
         raise r.fail(path + ["drivers"] + ([slot] if slot else []), str(e).split(": ", 1)[1]) from e
-
-
-_REMOTE_PORT = re.compile(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)?")
 
 
 def read_processes(raw: dict, r: Reader, components: dict[str, ComponentSpec]) -> list[ProcessSpec]:

@@ -50,8 +50,9 @@ HOUSEKEEPING_PERIOD_S = 0.5
 class ComponentHost:
     """A component brought to life on a zenoh session.
 
-    ``params`` sets initial ids values; ``connections`` maps in ports to ``COMP/PORT`` sources
-    (default: the port's declared ``source``). ``clock`` is ``"realtime"`` (the default),
+    ``params`` sets initial ids values; ``connections`` maps in ports to the ``COMP/PORT`` (or
+    ``COMP``: its port of the same name) they read; an in port it leaves out reads nothing until
+    ``connect_port`` (said in the log). ``clock`` is ``"realtime"`` (the default),
     ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`, through its
     ``clock_link`` when given: :mod:`genomz.runtime.clock_link`), or a clock.
     ``scheduling`` says how the exec tasks' threads run (:class:`~genomz.runtime.scheduling.TaskScheduling`:
@@ -84,6 +85,7 @@ class ComponentHost:
         self._given_session = session
         self._params = dict(params or {})
         self._connections = dict(connections or {})
+        _check_connections(component, self._connections)  # refuse a port it has not before anything starts
         self._driver_config = dict(drivers or {})
         driver_choices(component, self._driver_config)  # refuse a bad choice before anything starts
         self._log = log or (lambda msg: print(f"[{component.name}] {msg}", file=sys.stderr, flush=True))
@@ -112,10 +114,7 @@ class ComponentHost:
                 if p.direction == "out"
                 else InPort(p, self.session, self.ns, self.clock.port_listener(),
                             max_payload_bytes=self.max_payload_bytes))
-        for p in c.ports:
-            source = self._connections.get(p.name, p.source)
-            if p.direction == "in" and source:
-                self.ports[p.name].connect(source)
+        self._connect_in_ports()
         self.drivers = build_drivers(c, self._driver_config, self.ports, self.clock, self._log)
         self.tasks = {t.name: ExecTask(t, self.clock, self._caller(t.start, f"task {t.name} start"),
                                        self._caller(t.stop, f"task {t.name} stop"),
@@ -158,6 +157,14 @@ class ComponentHost:
         self._token = self.session.liveliness().declare_token(alive_key(self.ns, c.name))
         self._started = True
         return self
+
+    def _connect_in_ports(self) -> None:
+        """Each in port to what ``connections`` says; the log names those left unconnected."""
+        for name, port in self.ports.items():
+            if isinstance(port, InPort) and name in self._connections:
+                port.connect(self._connections[name])
+            elif isinstance(port, InPort):
+                self._log(f"in port {name} is connected to nothing: it reads nothing until connect_port")
 
     def _make_clock(self) -> Clock:
         choice = self._clock_choice
@@ -478,7 +485,7 @@ class ComponentHost:
             "tasks": [t.stats() for t in self.tasks.values()],
             "activities": [{"id": a.id, "service": a.name, "state": a.state, "status": a.status}
                            for a in active],
-            "ports": [p.counters() for p in self.ports.values() if isinstance(p, InPort)],
+            "ports": [dict(p.counters(), remote=p.remote) for p in self.ports.values() if isinstance(p, InPort)],
         }
         port = self.ports[STATE_PORT.name]
         assert isinstance(port, OutPort)
@@ -541,6 +548,13 @@ class _Plan:
     """The function's codel, or the attribute's validate codel."""
     states: Mapping[str, CodelCaller]
     """An activity's codels by state."""
+
+
+def _check_connections(component: Component, connections: Mapping[str, str]) -> None:
+    in_ports = {p.name for p in component.ports if p.direction == "in"}
+    unknown = sorted(set(connections) - in_ports)
+    if unknown:
+        raise ValueError(f"{component.name} has no in port {unknown[0]!r} to connect")
 
 
 def _plan(c: Component, s: Service, caller: Callable[[Codel | None, str], CodelCaller | None]) -> _Plan:

@@ -27,6 +27,7 @@ BASE = {
     "component": {"demo": {"spec": str(ROOT / "components" / "demo.py"), "params": {"speed": 0.5},
                            "connections": {}, "drivers": {}, "max_payload_bytes": 1024},
                   "locomotion": {"spec": str(ROOT / "components" / "locomotion.py")}},
+    "connect": {},
     "mission": {"call": "demo.GotoPosition", "args": {"position": 0.1}, "timeout_s": 10,
                 "progress": {"port": "demo/Mobile", "fields": ["position"]}},
     "record": {"enabled": True, "path": "s.mcap", "topics": ["fuzz/**"], "mode": "taps"},

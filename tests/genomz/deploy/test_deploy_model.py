@@ -52,6 +52,17 @@ CASES = [
     ("foxglove_view_missing.toml", "foxglove.view", "view", "no module 'codels.no_such_view'"),
     ("foxglove_process_name.toml", "process.0.name", 'name = "foxglove"', "'foxglove' is the launcher's own"),
     ("foxglove_cpus_without_port.toml", "cpus.2.foxglove", "foxglove = [0]", "unknown process 'foxglove'"),
+    ("connect_unknown_port.toml", "connect.sink/X", '"sink/X"', "source has no out port 'Q' (its out ports: X, genom_state)"),
+    ("connect_unknown_component.toml", "connect.sink/X", '"sink/X"', "unknown component 'nobody' (one of source, sink)"),
+    ("connect_did_you_mean.toml", "connect.sink/X", '"sink/X"', "unknown component 'sorce' (did you mean 'source'?)"),
+    ("connect_did_you_mean_port.toml", "connect.sink/x", '"sink/x"', "sink has no in port 'x' (did you mean 'X'?)"),
+    ("connect_type_mismatch.toml", "connect.sink/X", '"sink/X"',
+     "type mismatch: sink/X reads float, demo/Mobile writes {position: float, speed: float}"),
+    ("connect_two_writers.toml", "connect.sink/X", '"sink/X"',
+     "sink/X already reads source/X (component.sink.connections): an in port has one writer"),
+    ("connect_in_to_in.toml", "connect.sink/X", '"sink/X"', "sink/X is an in port: an in port reads an out port"),
+    ("connect_bad_key.toml", "connect.sink", "sink =", 'expected "COMPONENT/IN_PORT" = "COMPONENT/OUT_PORT"'),
+    ("connect_not_an_in_port.toml", "component.sink.connections.Z", "connections", "sink has no in port 'Z' (its in ports: X)"),
 ]
 
 

@@ -325,6 +325,8 @@ components = ["sink"]
 spec = "@FIX@/chain_source.py"
 [component.sink]
 spec = "@FIX@/chain_sink.py"
+[connect]
+"sink/X" = "source/X"
 [mission]
 call = "sink.Run"
 args = {{ n = 200 }}

@@ -26,6 +26,8 @@ from tests.support import ROOT, unique_ns, wait_for
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
 SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
+CHAIN = {SINK: {"X": "source/X"}}
+"""What each spec of the chain reads."""
 TICKS = 120  # at 200 Hz: 0.6 s of simulated time
 
 
@@ -41,8 +43,8 @@ def links_of(transport: str) -> tuple[str | None, str | None, str | None]:
 
 def start_process(tmp_path, ns: str, name: str, spec: str, params: dict | None = None,
                   link: str | None = None) -> subprocess.Popen:
-    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec, params=params or {})],
-                       clock_link=link)
+    component = ComponentPlan(spec=spec, params=params or {}, connections=CHAIN.get(spec, {}))
+    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[component], clock_link=link)
     path = tmp_path / f"{name}.json"
     path.write_text(plan.to_json())
     return subprocess.Popen([sys.executable, "-m", "genomz.process", str(path)], cwd=ROOT)
@@ -397,7 +399,8 @@ def test_a_forged_sample_with_a_low_seq_on_a_source_key_does_not_freeze_the_tick
         assert master.wait_tick(reached + 100, timeout_s=30), f"the clock froze at tick {master.tick}"
         seen = rq_sink.wait(timeout=30)["seen"]
         assert seen[:10] == [(k + 1) // 2 for k in range(10)] and seen[20] == 5
-        expected = [{"name": "X", "received": 6, "dropped_invalid": 0, "dropped_too_large": 0, "epochs": 1}]
+        expected = [{"name": "X", "received": 6, "dropped_invalid": 0, "dropped_too_large": 0, "epochs": 1,
+                     "remote": "source/X"}]
         assert wait_for(lambda: sink.port("genom_state").read(timeout=5).value["ports"] == expected, 10)
 
 

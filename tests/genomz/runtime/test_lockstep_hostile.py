@@ -30,12 +30,15 @@ from tests.support import ROOT, unique_ns, wait_for
 
 SOURCE = str(ROOT / "tests/fixtures/components/chain_source.py")
 SINK = str(ROOT / "tests/fixtures/components/chain_sink.py")
+CHAIN = {SINK: {"X": "source/X"}}
+"""What each spec of the chain reads."""
 ENOUGH_TICKS = 40
 """Ticks the clock must still go after a forgery: a wedged clock goes none."""
 
 
 def start_process(tmp_path: Path, ns: str, name: str, spec: str, link: str | None, key: bytes | None) -> subprocess.Popen:
-    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec)], clock_link=link)
+    plan = ProcessPlan(name=name, ns=ns, clock="lockstep", components=[ComponentPlan(spec=spec, connections=CHAIN.get(spec, {}))],
+                       clock_link=link)
     path = tmp_path / f"{name}.json"
     path.write_text(plan.to_json())
     env = {k: v for k, v in os.environ.items() if k != CLOCK_KEY_ENV}

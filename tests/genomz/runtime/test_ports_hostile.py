@@ -42,7 +42,7 @@ def test_forged_samples_never_reach_a_codel_and_are_counted_on_genom_state():
 
             assert wait_for(lambda: counts().get("dropped_too_large") == 1, 10), counts()
             assert counts() == {"name": "In", "received": 1, "dropped_invalid": len(invalid),
-                                "dropped_too_large": 1, "epochs": 0}
+                                "dropped_too_large": 1, "epochs": 0, "remote": "forger/X"}
             assert probe.Read() == {"written": True, "x": 1.5}  # the valid one, and the codel ran
             publisher.undeclare()
         finally:
