@@ -14,7 +14,7 @@ from pathlib import Path
 
 from genomz.cli.values import positive_s
 from genomz.deploy.model import Deployment, DeploymentError, in_namespace, load
-from genomz.deploy.reader import Reader
+from genomz.deploy.reader import Reader, read_toml
 from genomz.deploy.wiring import unconnected, unconnected_warnings
 from genomz.runtime.loader import LOAD_TIMEOUT_S
 from genomz.transport import default_ns
@@ -111,7 +111,7 @@ def _check(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(model_summary(d), default=str), flush=True)
         return 0
-    for line in unconnected_warnings(Reader(d.file, d.text), d.components):
+    for line in _unconnected_warnings(d):
         _error("check", args, f"warning: {line}")
     procs = ", ".join(f"{p.name}[{' '.join(p.components)}]" for p in d.start_order())
     fox = d.foxglove
@@ -120,6 +120,16 @@ def _check(args: argparse.Namespace) -> int:
           + (f", cpu placements for {', '.join(map(str, sorted(d.cpus)))} cores" if d.cpus else "")
           + (f", foxglove on {fox.host}:{fox.port}" if fox and fox.port else ""))
     return 0
+
+
+def _unconnected_warnings(d: Deployment) -> list[str]:
+    """The in ports ``d`` connects to nothing, located in the file as it is (``d.text`` may have
+    a namespace line more); unlocated if it cannot be read again."""
+    try:
+        text = read_toml(d.file)[0]
+    except DeploymentError:
+        text = ""
+    return unconnected_warnings(Reader(d.file, text), d.components)
 
 
 def _launch(args: argparse.Namespace) -> int:
