@@ -140,7 +140,7 @@ def test_hostile_samples_on_an_in_port_s_key_never_reach_its_codel_and_are_all_c
             assert published[0] >= EXAMPLES
 
             def in_counts() -> dict:
-                return {k: v for k, v in task_state()["ports"][0].items() if k != "name"}
+                return {k: v for k, v in task_state()["ports"][0].items() if k not in ("name", "remote")}
 
             assert wait_for(lambda: in_counts() == expected.counts, 15), (in_counts(), expected.counts)
             elapsed_s = time.monotonic() - started
