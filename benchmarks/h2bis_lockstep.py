@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 import genomz  # noqa: E402
 from codels.control.model import NOMINAL_WRITING_Q_ARM  # noqa: E402
-from genomz.runtime.clock_link import new_link_address  # noqa: E402
+from genomz.runtime.lockstep.link import new_link_address  # noqa: E402
 from genomz.runtime.lockstep import ClockMaster  # noqa: E402
 from genomz.process import ComponentPlan, ProcessPlan  # noqa: E402
 from genomz.procs import stop_processes  # noqa: E402

@@ -61,7 +61,7 @@ from genomz.model import STATE_PORT, Activity, Codel, Component, Port, Throw  # 
 from genomz.runtime.activity import ActivityInstance, exception_reply  # noqa: E402
 from genomz.runtime.codels import CodelCaller, IdsStore  # noqa: E402
 from genomz.runtime.drivers import build_drivers, close_drivers  # noqa: E402
-from genomz.runtime.lockstep_clock import EPS_S  # noqa: E402
+from genomz.runtime.lockstep.participant import EPS_S  # noqa: E402
 from genomz.runtime.ports import InPort, OutPort  # noqa: E402
 from genomz.runtime.task import ExecTask, first_deadline  # noqa: E402
 from genomz.transport import Sample, interface_key, pack_sample, port_key  # noqa: E402

@@ -1,6 +1,6 @@
 """Bounds on the packed size of a type's values: what a value of a port type may take on the wire.
 
-The clock link (:mod:`genomz.runtime.clock_link`) relays in its datagrams only the samples of the
+The clock link (:mod:`genomz.runtime.lockstep.link`) relays in its datagrams only the samples of the
 port types whose every value fits: it needs the bound before any value is written.
 """
 

@@ -57,7 +57,7 @@ class ProcessPlan:
     zenoh: dict[str, Any] = field(default_factory=dict)
     components: list[ComponentPlan] = field(default_factory=list)
     clock_link: str | None = None
-    """Lockstep: the master's link address on this machine (genomz.runtime.clock_link)."""
+    """Lockstep: the master's link address on this machine (genomz.runtime.lockstep.link)."""
     tap: dict[str, Any] | None = None
     """``{"path": ..., "key_exprs": [...]}``: record what this process publishes there
     (genomz.record.tap), for the launcher to merge."""

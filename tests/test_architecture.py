@@ -156,6 +156,12 @@ def test_the_client_needs_no_runtime_module():
                 + offences(["genomz.client"], ("genomz.runtime",), "the client needs no runtime module"))
 
 
+def test_the_lockstep_master_and_participant_import_neither_each_other():
+    master, participant = "genomz.runtime.lockstep.master", "genomz.runtime.lockstep.participant"
+    assert_none(offences([master], (participant,), "the master takes what both share from lockstep.wire")
+                + offences([participant], (master,), "a participant takes what both share from lockstep.wire"))
+
+
 def test_hosting_imports_no_heavy_library():
     found = []
     for entry in HOSTING_ENTRY_POINTS:

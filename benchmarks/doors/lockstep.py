@@ -39,8 +39,8 @@ sys.path.insert(0, str(ROOT))
 import genomz  # noqa: E402
 from genomz.process import ComponentPlan, ProcessPlan  # noqa: E402
 from genomz.procs import stop_processes  # noqa: E402
-from genomz.runtime.clock_auth import CLOCK_KEY_ENV, TAG_BYTES, new_key  # noqa: E402
-from genomz.runtime.clock_link import new_link_address  # noqa: E402
+from genomz.runtime.lockstep.auth import CLOCK_KEY_ENV, TAG_BYTES, new_key  # noqa: E402
+from genomz.runtime.lockstep.link import new_link_address  # noqa: E402
 from genomz.runtime.lockstep import ClockMaster, done_key  # noqa: E402
 from genomz.transport import clock_key, pack_sample  # noqa: E402
 from genomz.types import encode  # noqa: E402

@@ -39,8 +39,8 @@ from genomz.deploy.specs import Deployment
 from genomz.deploy.summary import (import_report_early, print_outcome, print_table, process_outcomes,
                                    report_takes_recorded, run_report, write_status, write_summary)
 from genomz.record.stop_notice import disk_error_text
-from genomz.runtime.clock_auth import new_key
-from genomz.runtime.clock_link import new_link_address
+from genomz.runtime.lockstep.auth import new_key
+from genomz.runtime.lockstep.link import new_link_address
 from genomz.runtime.lockstep import ClockMaster
 from genomz.runtime.scheduling import CpuLatencyRequest
 from genomz.signals import forward_signals, ignore
@@ -103,7 +103,7 @@ class Launcher:
         self.foxglove = FoxgloveServer.of(d, self.run_dir)
         clock_link = new_link_address() if d.clock == "lockstep" else None
         self.clock_key = new_key() if d.clock == "lockstep" else None
-        """The run's lockstep key: only its own processes can report ticks (genomz.runtime.clock_auth)."""
+        """The run's lockstep key: only its own processes can report ticks (genomz.runtime.lockstep.auth)."""
         self.processes = Processes(d, self.run_dir, self.cpus, clock_link, alive_timeout_s, self.clock_key)
         self.running = self.processes.running
 

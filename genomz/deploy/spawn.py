@@ -25,7 +25,7 @@ from genomz.deploy.network import member_settings, process_env, write_owner_only
 from genomz.deploy.specs import Deployment, ProcessSpec
 from genomz.procs import die_with_parent, stop_processes
 from genomz.process import ComponentPlan, ProcessPlan
-from genomz.runtime.clock_auth import CLOCK_KEY_ENV
+from genomz.runtime.lockstep.auth import CLOCK_KEY_ENV
 
 __all__ = ["LaunchError", "Running", "log_tail", "Processes", "Supervisor", "child_set_up", "refuse_a_namespace_in_use"]
 

@@ -25,7 +25,7 @@ from genomz.runtime.activity import ActivityInstance, done_reply, exception_repl
 from genomz.runtime.clock import Clock, RealtimeClock
 from genomz.runtime.codels import CodelCaller, IdsStore
 from genomz.runtime.drivers import build_drivers, close_drivers, driver_choices
-from genomz.runtime.lockstep_clock import LockstepClock
+from genomz.runtime.lockstep.participant import LockstepClock
 from genomz.runtime.ports import InPort, OutPort
 from genomz.runtime.request_keys import RESULT_CHUNK, key_refusal
 from genomz.runtime.results import ResultStore, send_reply
@@ -53,7 +53,7 @@ class ComponentHost:
     ``params`` sets initial ids values; ``connections`` maps in ports to ``COMP/PORT`` sources
     (default: the port's declared ``source``). ``clock`` is ``"realtime"`` (the default),
     ``"lockstep"`` (ticks from a :class:`~genomz.runtime.lockstep.ClockMaster`, through its
-    ``clock_link`` when given: :mod:`genomz.runtime.clock_link`), or a clock.
+    ``clock_link`` when given: :mod:`genomz.runtime.lockstep.link`), or a clock.
     ``scheduling`` says how the exec tasks' threads run (:class:`~genomz.runtime.scheduling.TaskScheduling`:
     SCHED_FIFO, cores), the session's and the host's other threads staying as the process runs them.
     ``max_payload_bytes`` bounds what the component decodes from the network (requests and

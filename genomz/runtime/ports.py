@@ -229,7 +229,7 @@ class InPort:
 
     def take_relayed(self, remote: str, data: bytes) -> None:
         """A sample of ``remote`` (``COMP/PORT``) that came with a lockstep tick
-        (:mod:`genomz.runtime.clock_link`): if we still read that port, its writer relays every
+        (:mod:`genomz.runtime.lockstep.link`): if we still read that port, its writer relays every
         sample of it from now on, so the zenoh subscription (a delivery through two more threads
         a side) goes. A sample already here is not taken twice."""
         with self._lock:

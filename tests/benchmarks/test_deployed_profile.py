@@ -11,8 +11,8 @@ RAW = "\n".join([
     # a codel calling numpy: numpy's frame is the codel's time
     f"{BOOT};{TASK};physics_cycle (codels/twin/codels.py:94);solve (/x/site-packages/numpy/linalg/_linalg.py:362) 7",
     # waiting for the next tick in the clock link
-    f"{BOOT};{TASK};LockstepClock.wait_until (genomz/runtime/lockstep_clock.py:217);"
-    f"ParticipantLink.recv (genomz/runtime/clock_link.py:120) 5",
+    f"{BOOT};{TASK};LockstepClock.wait_until (genomz/runtime/lockstep/participant.py:217);"
+    f"ParticipantLink.recv (genomz/runtime/lockstep/link.py:120) 5",
     # packing a sample: the port's
     f"{BOOT};{TASK};OutPort.write ({ROOT}/genomz/runtime/ports.py:85);packb (/x/site-packages/msgpack/__init__.py:36) 3",
     f"{BOOT} 2",  # Python, none of it ours
@@ -28,4 +28,4 @@ def test_samples_go_to_the_innermost_project_frame_s_layer(tmp_path):
     assert dict(layers) == {"codels and twin": 7, "lockstep clock": 5, "ports, serialization": 3, OTHER: 2, NATIVE: 4}
     assert functions["physics_cycle (codels/twin/codels.py)"] == 7
     assert functions["OutPort.write (genomz/runtime/ports.py)"] == 3
-    assert functions["ParticipantLink.recv (genomz/runtime/clock_link.py)"] == 5
+    assert functions["ParticipantLink.recv (genomz/runtime/lockstep/link.py)"] == 5

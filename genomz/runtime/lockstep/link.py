@@ -27,7 +27,7 @@ Anyone on the machine may send to these sockets (their names are listed in ``/pr
 A datagram's source is the name its sender's socket holds, set by the kernel: a participant takes
 only what comes from the master's address (which the master holds), and the master takes a
 participant's reports only from the socket that said hello as it. With the run's key
-(:mod:`genomz.runtime.clock_auth`), hellos and reports are also sealed with a tag of it, so that
+(:mod:`genomz.runtime.lockstep.auth`), hellos and reports are also sealed with a tag of it, so that
 only the run's own processes can say hello: the master drops and counts (:attr:`MasterLink.refused`)
 every datagram that fails either check.
 """
@@ -42,12 +42,12 @@ import time
 import uuid
 from typing import Callable, Sequence
 
-from genomz.runtime.clock_auth import TAG_BYTES, is_tag_of, seal
-from genomz.transport import pack_sample
 from genomz.packing import max_packed_bytes
+from genomz.runtime.lockstep.auth import TAG_BYTES, is_tag_of, seal
+from genomz.runtime.lockstep.wire import report_message
 from genomz.types import Type, decode, encode
 
-__all__ = ["ParticipantLink", "MasterLink", "new_link_address", "relayed", "tick_datagrams"]
+__all__ = ["ParticipantLink", "MasterLink", "new_link_address", "relayed"]
 
 HELLO_EVERY_S = 0.2
 """A participant that heard nothing from the master for this long says hello again."""
@@ -55,8 +55,6 @@ MAX_DATAGRAM = 1 << 16
 """A tick carries every out port's sequence number: a few kB for a whole deployment."""
 RELAYED_SAMPLE_MAX_BYTES = 16 * 1024
 """A port whose samples may be larger is not relayed (its samples stay on zenoh alone)."""
-TICK_PART_BYTES = 32 * 1024
-"""Relayed samples are sent in datagrams of about this size: a sample at most more."""
 QUEUE_FULL_WAIT_S = 0.02
 """How long the master keeps trying a datagram to a participant whose queue is full (the kernel
 queues 10 datagrams a socket: a tick in many parts can outrun a reader that is draining them)."""
@@ -71,22 +69,6 @@ def relayed(port_type: Type) -> bool:
     """Whether samples of this type travel with the ticks (their size has a small bound)."""
     bound = max_packed_bytes(port_type)
     return bound is not None and SAMPLE_HEADER_MAX_BYTES + bound <= RELAYED_SAMPLE_MAX_BYTES
-
-
-def tick_datagrams(t_s: float, tick: int, body: dict, samples: dict[str, bytes]) -> list[bytes]:
-    """A tick for the link: the tick with ``samples`` (``"COMP/PORT"`` -> sample bytes) under
-    ``"samples"``, the samples beyond :data:`TICK_PART_BYTES` in ``"part"`` datagrams before it
-    (datagrams from one socket to another keep their order)."""
-    parts: list[dict[str, bytes]] = [{}]
-    size = 0
-    for key, data in samples.items():
-        if size > TICK_PART_BYTES:
-            parts.append({})
-            size = 0
-        parts[-1][key] = data
-        size += len(key) + len(data)
-    head = [pack_sample(t_s, tick, {"tick": tick, "part": True, "samples": part}) for part in parts[:-1]]
-    return head + [pack_sample(t_s, tick, {**body, "samples": parts[-1]})]
 
 
 def new_link_address() -> str:
@@ -137,10 +119,7 @@ class ParticipantLink:
     def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes], next_s: float | None = None) -> None:
         """``samples``: the last sample of each out port written since the last report;
         ``next_s``: when the participant's next task is due (None: at every tick)."""
-        body = {"comp": self.comp, "tick": tick, "seqs": seqs, "samples": samples}
-        if next_s is not None:
-            body["next_s"] = next_s
-        self._send(seal(self._key, self.comp, encode(body)))
+        self._send(seal(self._key, self.comp, report_message(tick, seqs, next_s, self.comp, samples)))
 
     def recv(self) -> bytes | None:
         """The master's next message, waited for without the GIL; ``b""`` after :meth:`wake`,

@@ -1,70 +1,8 @@
-"""Lockstep: a whole deployment stepped tick by tick, deterministic across processes.
+"""The lockstep's master: publishes the ticks once every participant due reported the last one.
 
-The master publishes tick ``k`` on ``<ns>/@clock`` as a sample ``[t_s, k, {"tick": k, "t_s":
-t_s, "seqs": {"comp/port": seq}}]``, where ``seqs`` are the out-port sequence numbers every
-participant reached at the end of tick ``k - 1``. Each participant:
-
-1. waits until each of its in ports has received what its writer reached (``seqs``), or its
-   writer is gone (what it still had in flight will not come), and pins the port there:
-   during tick ``k`` a reader sees the value as of the end of tick ``k - 1``,
-   never a newer one, whatever the processes' speeds;
-2. runs the periodic tasks due at ``t_s``, one at a time in declaration order (so that tasks
-   sharing ids fields interleave the same way every run);
-3. reports ``{"tick": k, "seqs": {port: seq}, "next_s": t}`` on ``<ns>/@clock/done/<comp>``,
-   ``next_s`` being when its first task is due next.
-
-The master publishes tick ``k + 1`` once every participant due at tick ``k`` reported it. Runs with the
-same inputs then give the same port data, bit for bit, as fast as the CPUs allow. Within a
-tick, time does not advance: codels see ``now_s() == t_s``.
-
-Before tick 0 the master takes a census: it publishes tick -1, which every participant answers
-(as a resend of the report of the tick it is at) with the sequence numbers its out ports reached
-before ticking began. Tick 0 then pins every port fed by a participant at that census, like any
-other tick, so that a reader at tick 0 sees the same samples in every run, however quick a
-writer's tick-0 sample is.
-
-The master re-sends the current tick when a participant stays silent for a while (a subscriber
-declared late may have missed it); participants ignore ticks they have already run. A
-participant whose liveliness token goes away once ticking started (its process died) is dropped:
-the others tick on without it, and its in-port readers see its ports go stale. When its token
-comes back (the launcher restarted it), it is a participant again from the tick under way: it
-takes that tick as its first, its in ports pin on the current seqs, and its out ports' seqs,
-begun again, are a new epoch for their readers (below). A tick that makes no progress for
-``stuck_after_s`` of wall time ends the run, and so does waiting that long for a participant's
-liveliness before the census: the master stops and says which tick waited for whom
-(:attr:`ClockMaster.stuck`).
-
-A writer's seqs going back is a new epoch of it (:class:`~genomz.runtime.ports.InPort`): when the
-master's target for a port goes back (its writer restarted), the reader waits for the new
-epoch's samples, asking the writer for its last one; when a sample went back on its own (forged,
-or a restart not yet reported), the highest seq the earlier epochs reached still counts as
-received until a tick finds the current epoch at its target. A target of 0 or less (the writer
-wrote nothing) waits for nothing, whatever was forged. None of it ever makes a tick wait for a
-sample that will not come. Ticks and reports are checked as samples are (their seqs 64-bit
-integers, a tick's time finite).
-
-Only the run's processes can tick it: with the run's key (:mod:`genomz.runtime.clock_auth`, the
-launcher's for each run), reports and ticks through Zenoh carry a tag of it as their attachment,
-hellos and reports on the link are sealed with one, and a participant takes link datagrams only
-from the master's socket; the master drops and counts (:attr:`ClockMaster.refused`) the reports
-that fail, so a forged report never moves the clock nor sets a target. A participant takes an
-authentic tick even when it skips ahead (the master's: nothing of it was due, or it was dropped
-and is back); without the key, one that skips past its ``next_s`` is not the master's.
-
-Between the launcher and the processes of its host, ticks and reports travel over the clock link
-(:mod:`genomz.runtime.clock_link`, Unix datagrams) instead: the same messages, one thread hop
-instead of four; the master still publishes each tick on ``<ns>/@clock`` for everyone else.
-On the link, reports also carry the samples written during the tick, and the master relays them
-with the next tick each participant takes: step 1 then finds them there and waits for nothing.
-On the link too, a participant gets only the ticks it is due at (``next_s``), and one at least
-every :data:`MAX_SKIP_S` of simulated time: a process whose tasks all wait for a later tick is
-not woken for nothing (the force sensor and the supervisor run every 10 ms on a 5 ms tick).
-Through Zenoh every participant still receives every tick; the master waits only for those due.
-
-The participant's side, the clock its exec tasks run on, is :mod:`genomz.runtime.lockstep_clock`;
-this module holds the master and what both sides agree on (keys, message checks, the census).
+The protocol it runs is described in :mod:`genomz.runtime.lockstep`; the messages it sends and
+takes are :mod:`genomz.runtime.lockstep.wire`'s.
 """
-
 from __future__ import annotations
 
 import math
@@ -75,18 +13,15 @@ from typing import Callable, Mapping, Protocol
 
 import zenoh
 
-from genomz.runtime.clock_auth import TICK_SCOPE, is_tag_of, tag
-from genomz.runtime.clock_link import MasterLink, tick_datagrams
-from genomz.runtime.ports import is_seq
+from genomz.runtime.lockstep.auth import TICK_SCOPE, is_tag_of, tag
+from genomz.runtime.lockstep.link import MasterLink
+from genomz.runtime.lockstep.wire import CENSUS_TICK, done_key, parsed_report, tick_datagrams, tick_message
 from genomz.runtime.sink import Sink
-from genomz.transport import RELIABLE, alive_key, clock_key, pack_sample
+from genomz.transport import RELIABLE, alive_key, clock_key
 from genomz.types import decode
 
-__all__ = ["ClockMaster", "TickObserver", "done_key", "checked_seqs", "checked_samples", "CENSUS_TICK",
-           "STUCK_AFTER_S"]
+__all__ = ["ClockMaster", "TickObserver", "MAX_SKIP_S", "STUCK_AFTER_S"]
 
-CENSUS_TICK = -1
-"""The tick the master publishes before tick 0: participants answer with their out seqs."""
 STUCK_AFTER_S = 30.0
 """Wall time a tick may go without a report before the master gives up."""
 MAX_SKIP_S = 0.1
@@ -95,25 +30,6 @@ its next task is due later (forged, say) starves it of ticks no longer than this
 DUE_SLACK_S = 1e-6
 """A task's deadline is a sum of periods: the tick it is due at is found with this slack, early
 rather than late (a tick too early is reported at once; one too late would make the task late)."""
-
-
-def done_key(ns: str, comp: str = "*") -> str:
-    return f"{clock_key(ns)}/done/{comp}"
-
-
-def checked_seqs(value: object) -> dict[str, int]:
-    """The ``{port: seq}`` map of a tick or a report, checked (a forged one must not reach the
-    ports' comparisons): ``ValueError`` when it is not a map of names to sequence numbers."""
-    if not isinstance(value, dict) or not all(type(k) is str and is_seq(s) for k, s in value.items()):
-        raise ValueError("not a map of names to sequence numbers")
-    return value
-
-
-def checked_samples(value: object) -> dict[str, bytes]:
-    """The ``{port: sample bytes}`` map of a tick or a report, checked, or ``ValueError``."""
-    if not isinstance(value, dict) or not all(type(k) is str and type(d) is bytes for k, d in value.items()):
-        raise ValueError("not a map of names to sample bytes")
-    return value
 
 
 class TickObserver(Protocol):
@@ -136,13 +52,13 @@ class ClockMaster:
 
     ``participants`` are component names; ticking starts when all are alive. ``pace``
     bounds the speed: None runs as fast as the CPUs allow, 1.0 at real time. ``link``: an
-    address (:func:`genomz.runtime.clock_link.new_link_address`) where participants of this
+    address (:func:`genomz.runtime.lockstep.link.new_link_address`) where participants of this
     machine given it exchange ticks and reports over Unix datagrams; the others use Zenoh.
     ``tap``: where the ticks are recorded (a :class:`~genomz.runtime.sink.Sink`). ``stuck_after_s``: how long
     a tick may wait without a single report before the master gives up (:attr:`stuck`).
     ``observer``: told when each tick begins, goes out, and each report arrives (:class:`TickObserver`;
     :attr:`observer` may also be set while it ticks). ``key``: the run's key
-    (:mod:`genomz.runtime.clock_auth`): ticks go out tagged with it, and reports without its tag
+    (:mod:`genomz.runtime.lockstep.auth`): ticks go out tagged with it, and reports without its tag
     are dropped and counted (:attr:`refused`); None takes every report (participants all trusted).
     """
 
@@ -307,8 +223,7 @@ class ClockMaster:
         observer = self.observer  # the same one for the whole tick, if set meanwhile
         if observer:
             observer.on_tick_start(tick)
-        body = {"tick": tick, "t_s": max(tick, 0) * self.period_s, "seqs": dict(self._seqs)}
-        data = pack_sample(body["t_s"], tick, body)
+        body, data = tick_message(tick, max(tick, 0) * self.period_s, dict(self._seqs))
         with self._cond:
             self._awaited = self._due_at(tick)
             self._outstanding = (tick, body, {}, {})
@@ -472,22 +387,16 @@ class ClockMaster:
         self._link.send(comp, datagrams)
 
     def _take_report(self, comp: str, body: dict) -> None:
-        try:
-            tick, seqs = body["tick"], checked_seqs(body["seqs"])
-            samples = checked_samples(body.get("samples") or {})
-        except (ValueError, KeyError, TypeError):
+        report = parsed_report(body)
+        if report is None or comp not in self._members:
             return
-        next_s = body.get("next_s")
-        if type(next_s) is not float or not math.isfinite(next_s):
-            next_s = None  # absent or not a time: due at every tick
-        if not is_seq(tick) or comp not in self._members:
-            return
+        tick = report.tick
         with self._cond:
             if not (tick >= self.tick or (tick == CENSUS_TICK and not self._ticking)):
                 return
             reports = self._reports.setdefault(tick, {})
             if self.observer and comp not in reports:
                 self.observer.on_report(tick, comp)
-            reports[comp] = (seqs, samples, next_s)
+            reports[comp] = (report.seqs, report.samples, report.next_s)
             if self._all_reported(reports):  # the last one: wake the master once
                 self._cond.notify_all()

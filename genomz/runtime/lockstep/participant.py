@@ -1,6 +1,6 @@
 """A lockstep participant's clock: its exec tasks take the master's ticks in turn.
 
-The protocol, and the master that publishes the ticks, are :mod:`genomz.runtime.lockstep`.
+The protocol is described in :mod:`genomz.runtime.lockstep`; the messages are :mod:`genomz.runtime.lockstep.wire`'s.
 
 Threads: a participant runs no Python callback per message. The task that reports a tick last
 waits for the next clock message itself, blocked in the subscriber's ring channel without the
@@ -10,7 +10,6 @@ wakes two (zenoh hands each message to a Python thread of its own, which then wa
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from dataclasses import dataclass
@@ -19,12 +18,10 @@ from typing import Callable, Mapping
 import zenoh
 
 from genomz.runtime.clock import OutSamples
-from genomz.runtime.clock_auth import TICK_SCOPE, is_tag_of, key_from_env, tag
-from genomz.runtime.clock_link import ParticipantLink, relayed
-from genomz.runtime.lockstep import checked_samples, checked_seqs, done_key
-from genomz.runtime.ports import is_seq
+from genomz.runtime.lockstep.auth import TICK_SCOPE, is_tag_of, key_from_env, tag
+from genomz.runtime.lockstep.link import ParticipantLink, relayed
+from genomz.runtime.lockstep.wire import done_key, parsed_tick, report_message
 from genomz.transport import RELIABLE, clock_key
-from genomz.types import decode, encode
 
 __all__ = ["LockstepClock", "PinnedPorts"]
 
@@ -131,8 +128,8 @@ class PinnedPorts:
 
 class ZenohTicks:
     """A participant's end of the clock through Zenoh: the twin of
-    :class:`~genomz.runtime.clock_link.ParticipantLink`, for participants off the master's host.
-    With the run's ``key`` (:mod:`genomz.runtime.clock_auth`), reports carry their tag as the
+    :class:`~genomz.runtime.lockstep.link.ParticipantLink`, for participants off the master's host.
+    With the run's ``key`` (:mod:`genomz.runtime.lockstep.auth`), reports carry their tag as the
     sample's attachment, and ticks are taken only with the master's (the payloads stay as they were)."""
 
     def __init__(self, session: zenoh.Session, ns: str, comp: str, key: bytes | None = None):
@@ -149,10 +146,7 @@ class ZenohTicks:
 
     def report(self, tick: int, seqs: dict[str, int], samples: dict[str, bytes], next_s: float | None = None) -> None:
         """``samples`` are not sent: a participant off the link reads its ports through zenoh."""
-        body = {"tick": tick, "seqs": seqs}
-        if next_s is not None:
-            body["next_s"] = next_s
-        data = encode(body)
+        data = report_message(tick, seqs, next_s)
         self._done_pub.put(data, attachment=None if self._key is None else tag(self._key, self._comp, data))
 
     def recv(self) -> bytes | None:
@@ -208,7 +202,7 @@ class LockstepClock:
     def __init__(self, session: zenoh.Session, ns: str, comp: str, link: str | None = None,
                  key: bytes | None = None):
         """``link``: the master's link address (same machine), else ticks come through Zenoh.
-        ``key``: the run's key (:mod:`genomz.runtime.clock_auth`), by default the one the
+        ``key``: the run's key (:mod:`genomz.runtime.lockstep.auth`), by default the one the
         launcher put in the environment, if any."""
         self._comp = comp
         self._cond = threading.Condition()
@@ -373,18 +367,14 @@ class LockstepClock:
             self._take_tick(data)
 
     def _take_tick(self, data: bytes) -> None:
-        try:
-            body = decode(data)[2]
-            samples = body.get("samples")
-            if samples:
-                self._ports.take_relayed(checked_samples(samples))
-            if body.get("part"):  # more samples of the tick that follows
-                return
-            tick, t_s, seqs = body["tick"], body["t_s"], checked_seqs(body.get("seqs") or {})
-            if not is_seq(tick) or type(t_s) is not float or not math.isfinite(t_s):
-                return
-        except (ValueError, KeyError, TypeError, AttributeError, IndexError):  # not the master's
+        message = parsed_tick(data)
+        if message is None:  # not the master's
             return
+        if message.samples:
+            self._ports.take_relayed(message.samples)
+        if message.tick is None:  # a part: more samples of the tick that follows
+            return
+        tick, t_s, seqs = message.tick, message.t_s, message.seqs
         if tick <= self._tick:
             if tick == self._tick and self._reported:  # the master missed our report: resend
                 self._resend_report()

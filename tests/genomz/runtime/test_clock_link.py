@@ -5,11 +5,9 @@ import socket
 import threading
 
 from genomz.model import Port
-from genomz.runtime.clock_auth import new_key, seal
-from genomz.runtime.clock_link import (
-    HELLO_EVERY_S, MAX_DATAGRAM, TICK_PART_BYTES, MasterLink, ParticipantLink, new_link_address,
-    relayed, tick_datagrams,
-)
+from genomz.runtime.lockstep.auth import new_key, seal
+from genomz.runtime.lockstep.link import HELLO_EVERY_S, MAX_DATAGRAM, MasterLink, ParticipantLink, new_link_address, relayed
+from genomz.runtime.lockstep.wire import TICK_PART_BYTES, tick_datagrams
 from genomz.transport import unpack_sample
 from genomz.types import Array, Str, Struct, decode, encode
 from tests.support import wait_for

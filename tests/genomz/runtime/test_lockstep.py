@@ -16,9 +16,11 @@ import msgpack
 import pytest
 
 import genomz
-from genomz.runtime.clock_link import MasterLink, ParticipantLink, new_link_address, tick_datagrams
-from genomz.runtime.lockstep import CENSUS_TICK, MAX_SKIP_S, ClockMaster, done_key
-from genomz.runtime.lockstep_clock import LockstepClock, PinnedPorts
+from genomz.runtime.lockstep import (
+    CENSUS_TICK, MAX_SKIP_S, ClockMaster, LockstepClock, MasterLink, ParticipantLink, PinnedPorts, done_key,
+    new_link_address,
+)
+from genomz.runtime.lockstep.wire import tick_datagrams
 from genomz.process import ComponentPlan, ProcessPlan
 from genomz.procs import stop_processes
 from genomz.transport import alive_key, clock_key, open_session, pack_sample, unpack_sample

@@ -20,10 +20,10 @@ import pytest
 import genomz
 from genomz.process import ComponentPlan, ProcessPlan
 from genomz.procs import stop_processes
-from genomz.runtime.clock_auth import CLOCK_KEY_ENV, TAG_BYTES, new_key
-from genomz.runtime.clock_link import MasterLink, new_link_address
-from genomz.runtime.lockstep import CENSUS_TICK, ClockMaster, done_key
-from genomz.runtime.lockstep_clock import LockstepClock
+from genomz.runtime.lockstep import (
+    CENSUS_TICK, CLOCK_KEY_ENV, ClockMaster, LockstepClock, MasterLink, done_key, new_key, new_link_address,
+)
+from genomz.runtime.lockstep.auth import TAG_BYTES
 from genomz.transport import clock_key, pack_sample
 from genomz.types import encode
 from tests.support import ROOT, unique_ns, wait_for
