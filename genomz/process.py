@@ -6,9 +6,11 @@ The launcher (:mod:`genomz.deploy`) writes the plan: the namespace, the clock, t
 settings and, per component, its spec, parameters, in-port connections and drivers. The
 process runs until SIGINT/SIGTERM or until every component it hosts was killed.
 
-This is where the runtime meets the rest of genomz: it composes the hosts with the recording
-(a :class:`~genomz.record.tap.Tap` handed to them as their sink), the signals and the
-scheduling of the exec tasks, none of which the runtime itself imports.
+This is where the runtime meets the rest of genomz, the one composition root: it composes the
+hosts with the session, their clock, the recording (a :class:`~genomz.record.tap.Tap` handed to
+them as their sink), the signals and the scheduling of the exec tasks, none of which the runtime
+itself imports. ``genomz run`` hosts its one component through :func:`run_plan` too, with a
+:class:`Front` of its own (its lines, and its refusal of a name already alive).
 """
 
 from __future__ import annotations
@@ -20,8 +22,11 @@ import sys
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Protocol
 
+import zenoh
+
+from genomz.model import Component
 from genomz.record.tap import Tap
 from genomz.runtime.host import ComponentHost
 from genomz.runtime.loader import load_component
@@ -29,7 +34,7 @@ from genomz.runtime.scheduling import TaskScheduling
 from genomz.signals import forward_signals
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, ZenohSettings, open_session
 
-__all__ = ["ProcessPlan", "ComponentPlan", "run_plan", "PASSWORD_ENV"]
+__all__ = ["ProcessPlan", "ComponentPlan", "Front", "DeploymentFront", "run_plan", "task_scheduling", "PASSWORD_ENV"]
 
 PASSWORD_ENV = "GENOMZ_ZENOH_PASSWORD"
 """Where the launcher puts the components' password: the plan names the user, never the password."""
@@ -76,8 +81,41 @@ class ProcessPlan:
         return json.dumps(asdict(self), indent=1)
 
 
-def _log(process: str, comp: str):
-    return lambda msg: print(f"[{process}/{comp}] {msg}", file=sys.stderr, flush=True)
+class Front(Protocol):
+    """What a process tells whoever started it, and what it asks them: the launcher's processes
+    (:class:`DeploymentFront`) and ``genomz run`` each have their own."""
+
+    def admit(self, session: zenoh.Session, ns: str, comp: Component) -> bool:
+        """Whether ``comp`` may be hosted (False: the process hosts nothing and exits 1)."""
+
+    def log(self, comp: str) -> Callable[[str], None]:
+        """Where the host of ``comp`` writes its lines."""
+
+    def up(self, host: ComponentHost) -> None:
+        """``host`` started."""
+
+    def down(self, hosts: list[ComponentHost]) -> None:
+        """Every host was shut down."""
+
+
+class DeploymentFront:
+    """A deployment process's lines on stderr, ``[PROCESS/COMP] ...``; it hosts what it is given
+    (the launcher checked the namespace)."""
+
+    def __init__(self, plan: ProcessPlan):
+        self._plan = plan
+
+    def admit(self, session: zenoh.Session, ns: str, comp: Component) -> bool:
+        return True
+
+    def log(self, comp: str) -> Callable[[str], None]:
+        return lambda msg: print(f"[{self._plan.name}/{comp}] {msg}", file=sys.stderr, flush=True)
+
+    def up(self, host: ComponentHost) -> None:
+        print(f"[{self._plan.name}] {host.component.name} up ({self._plan.clock})", file=sys.stderr, flush=True)
+
+    def down(self, hosts: list[ComponentHost]) -> None:
+        pass
 
 
 def _zenoh_settings(plan: ProcessPlan) -> ZenohSettings | None:
@@ -99,24 +137,30 @@ def task_scheduling(plan: ProcessPlan) -> TaskScheduling:
     return scheduling
 
 
-def run_plan(plan: ProcessPlan) -> int:
+def run_plan(plan: ProcessPlan, components: list[Component] | None = None, front: Front | None = None) -> int:
+    """Host the plan's components (``components``: already loaded, one per :attr:`ProcessPlan.components`;
+    None: loaded from their specs) on one session, until SIGINT/SIGTERM or until every one was
+    killed; 0, or 1 when ``front`` refused one."""
+    front = front or DeploymentFront(plan)
     scheduling = task_scheduling(plan)
+    loaded = components if components is not None else [load_component(c.spec, Path(c.base)) for c in plan.components]
     session = open_session(_zenoh_settings(plan))
     hosts: list[ComponentHost] = []
     tap = Tap(plan.tap["path"], plan.tap.get("key_exprs", [])) if plan.tap else None
     stop = threading.Event()
     restore_signals = forward_signals([signal.SIGTERM], lambda _: stop.set())
     try:
-        for c in plan.components:
-            comp = load_component(c.spec, Path(c.base))
+        for c, comp in zip(plan.components, loaded):
+            if not front.admit(session, plan.ns, comp):
+                return 1
             host = ComponentHost(comp, ns=plan.ns, params=c.params, connections=c.connections,
                                  drivers=c.drivers, clock=plan.clock, session=session,
                                  scheduling=scheduling,
                                  clock_link=plan.clock_link,
                                  sink=tap, max_payload_bytes=c.max_payload_bytes,
-                                 log=_log(plan.name, comp.name))
+                                 log=front.log(comp.name))
             hosts.append(host.start())
-            print(f"[{plan.name}] {comp.name} up ({plan.clock})", file=sys.stderr, flush=True)
+            front.up(host)
         while not stop.wait(0.2):
             if all(h.stopped.is_set() for h in hosts):
                 break
@@ -129,6 +173,7 @@ def run_plan(plan: ProcessPlan) -> int:
             tap.close()
         session.close()
         restore_signals()
+    front.down(hosts)
     return 0
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import signal
+import sys
 import time
 from typing import TYPE_CHECKING, Any, Callable, Iterator
 
@@ -29,10 +29,12 @@ from genomz.cli.values import (
     add_timeout, component_name, extract_field, find_port, find_service, inputs_from_args, positive_int, split_target,
 )
 from genomz.client import Client, ComponentProxy, PortReader, RemoteError, Request, Sample, is_alive, remote_error
-from genomz.signals import forward_signals
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 
 if TYPE_CHECKING:
+    import zenoh
+
+    from genomz.model import Component
     from genomz.runtime.host import ComponentHost
 
 __all__ = ["add_verbs", "wait_for", "samples_until"]
@@ -116,55 +118,62 @@ def _component(args: argparse.Namespace, name: str) -> ComponentProxy:
 
 
 def _run(args: argparse.Namespace) -> int:
+    """Host one component through the deployment processes' :func:`~genomz.process.run_plan`:
+    a plan of one component, on the realtime clock."""
     from genomz.cli.gen import gen_component
     from genomz.model import DeclarationError
-    from genomz.runtime.host import ComponentHost
+    from genomz.process import ComponentPlan, ProcessPlan, run_plan, task_scheduling
     from genomz.runtime.loader import load_component
-    from genomz.runtime.scheduling import TaskScheduling
-    from genomz.transport import open_session
+    from genomz.transport import default_ns
 
-    console = args.console
     try:
         comp = gen_component(args) if args.spec.endswith(".gen") else load_component(args.spec)
     except DeclarationError as e:
         raise UsageError(str(e)) from None
-    session = open_session()
+    plan = ProcessPlan(name=comp.name, ns=args.ns or default_ns(), realtime_priority=args.priority,
+                       components=[ComponentPlan(spec=args.spec, max_payload_bytes=args.max_payload_bytes)])
     try:
-        try:
-            host = ComponentHost(comp, ns=args.ns, scheduling=TaskScheduling(priority=args.priority),
-                                 max_payload_bytes=args.max_payload_bytes, session=session)
-        except ValueError as e:
-            raise UsageError(f"--priority: {e}") from None
-        if is_alive(session, host.ns, comp.name, RUN_ALIVE_CHECK_S):
-            console.error("run", f"a component {comp.name!r} is already alive in namespace {host.ns!r}; "
-                                 f"stop it, or run this one in another namespace (--ns OTHER)")
-            return 1
-        return _host_until_stopped(console, host, args.json)
-    finally:
-        session.close()
+        task_scheduling(plan)  # a bad priority is a usage error, said before anything opens
+    except ValueError as e:
+        raise UsageError(f"--priority: {e}") from None
+    return run_plan(plan, [comp], RunFront(args.console, args.json))
 
 
-def _host_until_stopped(console: Console, host: ComponentHost, as_json: bool) -> int:
-    host.start()
-    forward_signals([signal.SIGTERM], lambda _: host.shutdown())  # for the process's life
-    try:
-        _say_hosting(console, host, "running", as_json)
-        host.wait()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        host.shutdown()
-    if as_json:
-        _say_hosting(console, host, "stopped", as_json)
-    return 0
+class RunFront:
+    """``genomz run``'s side of :func:`~genomz.process.run_plan`: it refuses a component whose name
+    is already alive in the namespace, says when hosting starts and (``--json``) stops, and its
+    host's lines are ``[COMP] ...``."""
 
+    def __init__(self, console: Console, as_json: bool):
+        self._console = console
+        self._as_json = as_json
+        self._ns = ""
 
-def _say_hosting(console: Console, host: ComponentHost, status: str, as_json: bool) -> None:
-    if as_json:
-        console.print_json({"component": host.component.name, "ns": host.ns, "status": status})
-    else:
-        console.err.write(f"{host.component.name} {status} in namespace {host.ns}\n")
-        console.err.flush()
+    def admit(self, session: zenoh.Session, ns: str, comp: Component) -> bool:
+        self._ns = ns
+        if not is_alive(session, ns, comp.name, RUN_ALIVE_CHECK_S):
+            return True
+        self._console.error("run", f"a component {comp.name!r} is already alive in namespace {ns!r}; "
+                                   f"stop it, or run this one in another namespace (--ns OTHER)")
+        return False
+
+    def log(self, comp: str) -> Callable[[str], None]:
+        return lambda msg: print(f"[{comp}] {msg}", file=sys.stderr, flush=True)
+
+    def up(self, host: ComponentHost) -> None:
+        self._say(host.component.name, "running")
+
+    def down(self, hosts: list[ComponentHost]) -> None:
+        if self._as_json:
+            for host in hosts:
+                self._say(host.component.name, "stopped")
+
+    def _say(self, comp: str, status: str) -> None:
+        if self._as_json:
+            self._console.print_json({"component": comp, "ns": self._ns, "status": status})
+        else:
+            self._console.err.write(f"{comp} {status} in namespace {self._ns}\n")
+            self._console.err.flush()
 
 
 def _list(args: argparse.Namespace) -> int:

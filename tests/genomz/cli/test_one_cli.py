@@ -313,6 +313,26 @@ def test_run_json_prints_a_line_when_hosting_starts_and_one_when_it_stops():
     assert proc.returncode == 0 and json.loads(out) == {"component": "demo", "ns": ns, "status": "stopped"}
 
 
+def test_run_hosts_through_the_deployment_processes_run_plan_with_a_plan_of_one_component(monkeypatch):
+    import genomz.process
+
+    given = {}
+    monkeypatch.setattr(genomz.process, "run_plan",
+                        lambda plan, components, front: given.update(plan=plan, names=[c.name for c in components]) or 0)
+    args = cli.parse_command(cli.build_parser(), ["run", DEMO, "--ns", "some_ns", "--priority", "7",
+                                                  "--max-payload-bytes", "4096"])
+    assert cli.dispatch(args, cli.Console(out=io.StringIO(), err=io.StringIO())) == 0
+    plan = given["plan"]
+    assert given["names"] == ["demo"] and (plan.name, plan.ns, plan.clock, plan.realtime_priority) == (
+        "demo", "some_ns", "realtime", 7)
+    assert [(c.spec, c.max_payload_bytes) for c in plan.components] == [(DEMO, 4096)]
+
+
+def test_run_with_a_bad_priority_is_a_usage_error_before_anything_is_hosted():
+    r = genomz_cmd("run", DEMO, "--ns", NOBODY, "--priority", "0")
+    assert r.returncode == 2 and "--priority: expected a SCHED_FIFO priority in [1, 99], got 0" in r.stderr
+
+
 # -- completion -----------------------------------------------------------------------------------
 
 def complete(line: str, tmp_path: Path, ns: str | None = None) -> list[str]:
