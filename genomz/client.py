@@ -3,7 +3,7 @@
 ::
 
     import genomz
-    with genomz.connect(ns="h2bis") as g:
+    with genomz.connect(ns="lab") as g:
         demo = g.component("demo", timeout=5.0)
         demo.SetSpeed(speed=0.5)
         rq = demo.MoveDistance(distance=1.0, wait=False)
@@ -96,7 +96,7 @@ def is_alive(session: zenoh.Session, ns: str, name: str, timeout_s: float) -> bo
 
 
 def connect(ns: str | None = None, settings: ZenohSettings | None = None) -> "Client":
-    """Open a client on namespace ``ns`` (default ``$GENOMZ_NS`` or ``h2bis``)."""
+    """Open a client on namespace ``ns`` (default ``$GENOMZ_NS`` or ``genomz``)."""
     return Client(ns, settings)
 
 

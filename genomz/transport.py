@@ -45,7 +45,7 @@ from genomz.types import decode, encode
 __all__ = [
     "ZenohSettings", "open_session", "port_key", "request_key", "result_key", "interface_key",
     "alive_key", "alive_prefix", "clock_key", "trace_key", "pack_sample", "unpack_sample",
-    "RELIABLE", "default_ns", "Sample", "DEFAULT_MAX_PAYLOAD_BYTES",
+    "RELIABLE", "DEFAULT_NS", "NS_ENV", "default_ns", "Sample", "DEFAULT_MAX_PAYLOAD_BYTES",
 ]
 
 RELIABLE = zenoh.CongestionControl.BLOCK
@@ -54,9 +54,16 @@ LOSSY = zenoh.CongestionControl.DROP
 DEFAULT_MAX_PAYLOAD_BYTES = 1 << 20
 """The largest request or port sample a component decodes (1 MiB); larger ones are refused by
 their size alone. A deployment and a component may set another bound (``max_payload_bytes``)."""
+DEFAULT_NS = "genomz"
+"""The namespace when none is given (neither ``--ns`` nor ``$GENOMZ_NS``, nor a deployment's
+``namespace``): the middleware's own, no application's."""
+NS_ENV = "GENOMZ_NS"
+"""Where a user chooses the namespace of every command and client."""
+
+
 def default_ns() -> str:
-    """The namespace used when none is given: ``$GENOMZ_NS``, else ``h2bis``."""
-    return os.environ.get("GENOMZ_NS") or "h2bis"
+    """The namespace used when none is given: ``$GENOMZ_NS``, else :data:`DEFAULT_NS`."""
+    return os.environ.get(NS_ENV) or DEFAULT_NS
 
 
 def port_key(ns: str, comp: str, port: str) -> str:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Sequence, TextIO
 
 from genomz.client import Client, NoAnswer, RemoteError, connect
-from genomz.transport import default_ns
+from genomz.transport import DEFAULT_NS, NS_ENV, default_ns
 
 __all__ = [
     "Console", "UsageError", "parse_command", "dispatch", "exit_code_for", "describe_remote_error",
@@ -28,7 +28,7 @@ __all__ = [
 
 EXIT_OK, EXIT_THREW, EXIT_USAGE, EXIT_NO_ANSWER = 0, 1, 2, 3
 EXIT_STOPPED = 130
-NS_HELP = "namespace (default $GENOMZ_NS or h2bis)"
+NS_HELP = f"namespace (default $GENOMZ_NS or {DEFAULT_NS})"
 """The help of ``--ns``, before the verb and after it; after it, it overrides the one before (or
 its default), so a verb's ``--ns`` leaves the value alone unless given."""
 INPUT_ERRORS = frozenset({"genomz::bad_input", "genomz::unknown_service", "genomz::unknown_activity"})
@@ -147,7 +147,7 @@ def parse_command(parser: argparse.ArgumentParser, argv: Sequence[str], ns: str 
     except _BadCommandLine as e:
         _refuse(e, _verb_of(parser, argv), "--json" in argv, err or sys.stderr)
     given = getattr(args, "ns", None)
-    args.ns_explicit = given is not None or ns_explicit or bool(os.environ.get("GENOMZ_NS"))
+    args.ns_explicit = given is not None or ns_explicit or bool(os.environ.get(NS_ENV))
     args.ns = given if given is not None else ns or default_ns()
     args.extra = extra
     args.parser = parser

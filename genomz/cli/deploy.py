@@ -15,11 +15,9 @@ from pathlib import Path
 from genomz.cli.values import positive_s
 from genomz.deploy.model import Deployment, DeploymentError, in_namespace, load
 from genomz.runtime.loader import LOAD_TIMEOUT_S
-from genomz.transport import default_ns
+from genomz.transport import NS_ENV, default_ns
 
 __all__ = ["add_verbs", "model_summary"]
-
-NS_ENV = "GENOMZ_NS"
 
 
 def add_verbs(subparsers: argparse._SubParsersAction) -> None:

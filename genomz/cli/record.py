@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Sequence
 from genomz.cli.console import NS_HELP, Console
 from genomz.signals import forward_signals
 from genomz.excerpt import excerpt
-from genomz.transport import default_ns
+from genomz.transport import DEFAULT_NS, default_ns
 
 if TYPE_CHECKING:
     from genomz.client import Client
@@ -80,7 +80,7 @@ def _add_replay(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="republish a recording with its original timing")
     p.add_argument("file")
     p.add_argument("--ns", default=argparse.SUPPRESS,
-                   help="namespace to replay into, whatever the recorded one (default $GENOMZ_NS or h2bis)")
+                   help=f"namespace to replay into, whatever the recorded one (default $GENOMZ_NS or {DEFAULT_NS})")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=[], metavar="GLOB",
@@ -214,7 +214,7 @@ def _merge(args: argparse.Namespace) -> int:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         return _fail("merge", f"{deployment_file}: not a readable TOML file: {excerpt(str(e), 200)}", 2, console)
     record = raw.get("record") if isinstance(raw.get("record"), dict) else {}
-    ns = raw.get("namespace", "h2bis")  # the deployment's default
+    ns = raw.get("namespace", DEFAULT_NS)  # the deployment's default
     output = Path(args.output) if args.output else run_dir / str(record.get("path", "session.mcap"))
     if os.path.lexists(output):
         return _fail("merge", f"{output} exists: give another --output, or remove it", 2, console)

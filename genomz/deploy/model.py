@@ -22,7 +22,7 @@ from genomz.deploy.specs import (RESTART_POLICIES, ComponentSpec, Cores, Deploym
                                  ProcessSpec, ProgressSpec, RecordSpec, ZenohSpec)
 from genomz.excerpt import excerpt
 from genomz.runtime.loader import LOAD_TIMEOUT_S
-from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
+from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, DEFAULT_NS
 
 __all__ = [
     "Deployment", "ProcessSpec", "ComponentSpec", "ZenohSpec", "MissionSpec", "ProgressSpec", "RecordSpec", "FoxgloveSpec",
@@ -110,7 +110,7 @@ def with_namespace(text: str, ns: str) -> str:
 def _validate(raw: dict, r: Reader, file: Path, text: str, load_timeout_s: float) -> Deployment:
     check_values(raw, r)
     r.known(raw, [], TOP)
-    ns = r.get(raw, [], "namespace", str, "h2bis")
+    ns = r.get(raw, [], "namespace", str, DEFAULT_NS)
     if not NAMESPACE.fullmatch(ns):
         raise r.fail(["namespace"], "expected letters, digits, - and _ only")
     clock, rate, pace, priority, cpu_latency, stuck_after_s = read_clock(raw, r)

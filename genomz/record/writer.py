@@ -7,7 +7,7 @@ message of a key, counts sequence gaps per channel, and closes the chunk in prog
 
 Embedding (a deployment's ``[record]`` section)::
 
-    with Recorder("run.mcap", ns="h2bis", session=session,
+    with Recorder("run.mcap", ns="lab", session=session,
                   metadata={META_DEPLOYMENT: {"path": path, "text": text}}):
         ...  # the deployment runs
 """

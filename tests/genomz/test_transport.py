@@ -9,7 +9,7 @@ import pytest
 
 from genomz.excerpt import EXCERPT_CHARS, excerpt
 from genomz.transport import (
-    ZenohSettings, alive_key, alive_prefix, clock_key, default_ns, interface_key,
+    ZenohSettings, alive_key, alive_prefix, clock_key, DEFAULT_NS, default_ns, interface_key,
     pack_sample, port_key, request_key, result_key, trace_key, unpack_sample,
 )
 
@@ -34,8 +34,8 @@ def test_the_key_layout():
     assert clock_key("ns") == "ns/@clock"
 
 
-def test_the_namespace_defaults_to_h2bis_unless_set(clean_env):
-    assert default_ns() == "h2bis"
+def test_the_namespace_defaults_to_the_middleware_s_own_unless_set(clean_env):
+    assert default_ns() == DEFAULT_NS == "genomz"
     clean_env.setenv("GENOMZ_NS", "lab")
     assert default_ns() == "lab"
 

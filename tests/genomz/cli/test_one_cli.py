@@ -24,6 +24,7 @@ from genomz.cli.bandwidth import BandwidthMeter, bandwidth_line
 from genomz.cli.render import wrap_type
 from genomz.cli.shell import Shell
 from genomz.procs import stop_processes
+from genomz.transport import DEFAULT_NS
 from tests.genomz.cli.cli_support import genomz_cmd
 from tests.support import DEMO, ROOT, hosted, unique_ns
 
@@ -137,7 +138,7 @@ def test_ns_explicit_when_ns_is_given_before_or_after_the_verb_or_by_the_environ
     monkeypatch.delenv("GENOMZ_NS", raising=False)
     parser = cli.build_parser()
     assert cli.parse_command(parser, ["list"]).ns_explicit is False
-    assert cli.parse_command(parser, ["list"]).ns == "h2bis"
+    assert cli.parse_command(parser, ["list"]).ns == DEFAULT_NS == "genomz"
     for argv in (["--ns", "eco2", "list"], ["list", "--ns", "eco2"], ["launch", "f.toml", "--ns", "eco2"],
                  ["replay", "f.mcap", "--ns", "eco2"]):
         args = cli.parse_command(parser, argv)
@@ -168,7 +169,7 @@ def test_the_shell_started_with_ns_runs_its_lines_in_it_as_chosen(monkeypatch, c
     finally:
         shell.close()
         plain.close()
-    assert seen == [("eco2", True), ("other", True), ("h2bis", False)]
+    assert seen == [("eco2", True), ("other", True), (DEFAULT_NS, False)]
 
 
 # -- list --all, doc COMP/PORT, whole types ---------------------------------------------------

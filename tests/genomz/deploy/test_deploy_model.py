@@ -295,3 +295,10 @@ def test_a_file_over_one_mebibyte_is_refused_unparsed(tmp_path):
     with pytest.raises(DeploymentError) as e:
         load(big)
     assert str(e.value) == f"{big}: larger than 1048576 bytes: not a deployment file"
+
+
+def test_a_deployment_that_names_no_namespace_is_in_the_middleware_s_own(tmp_path):
+    f = tmp_path / "d.toml"
+    f.write_text(f'[component.demo]\nspec = "{ROOT}/components/demo.py"\n')
+    assert load(f).namespace == "genomz"
+    assert load(ROOT / "deploy" / "blackboard.toml").namespace == load(ROOT / "deploy" / "components.toml").namespace == "h2bis"
