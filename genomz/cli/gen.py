@@ -1,6 +1,6 @@
 """``genomz gen``: read a GenoM3 specification as genom3 does (exit 0 accepted, 1 semantic
 error, 2 syntax or input error), print it as JSON or write it as a genomz declaration with
-codel stubs; and ``genomz run FILE.gen --codels PACKAGE`` (docs/genom3.md)."""
+codel stubs; and ``genomz run FILE.gen [--codels PACKAGE]`` (docs/genom3.md)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,8 @@ def add_verbs(sub: argparse._SubParsersAction) -> None:
     run = sub.choices.get("run")
     if run is not None:
         run.add_argument("--codels", metavar="PACKAGE",
-                         help="for a .gen spec: the Python package holding its codels, by name")
+                         help="for a .gen spec: the Python package holding its codels, by name "
+                              "(default: codels/<name>/codels.py in the project folder, beside the spec's folder)")
         add_spec_options(run)
 
 
@@ -78,7 +79,7 @@ def _gen(args: argparse.Namespace) -> int:
 
 
 def gen_component(args: argparse.Namespace) -> Component:
-    """``genomz run FILE.gen --codels PACKAGE``: the declaration to host (DeclarationError
+    """``genomz run FILE.gen [--codels PACKAGE]``: the declaration to host (DeclarationError
     when it cannot be)."""
     from genomz.gen.mapping import component_from_gen
     return component_from_gen(args.spec, args.codels, args.include, args.define, args.opaque_missing)

@@ -6,7 +6,6 @@ an activity's validate codel, an attribute reaching into ids members' members. T
 
 from __future__ import annotations
 
-import importlib
 import importlib.util
 import inspect
 import sys
@@ -14,10 +13,10 @@ from pathlib import Path
 from types import ModuleType, SimpleNamespace
 from typing import Any, Callable, Iterable, Mapping
 
-from genomz.model import Codel, Field, Function, Task
+from genomz.model import Codel, DeclarationError, Field, Function, Task
 from genomz.types import Struct
 
-__all__ = ["fsm_task", "sequence", "validated", "copying_function", "codels_beside"]
+__all__ = ["fsm_task", "sequence", "validated", "copying_function", "codels_path", "codels_beside"]
 
 
 def fsm_task(name: str, period_s: float | None, codels: Iterable[Codel], doc: str = "") -> Task:
@@ -160,13 +159,21 @@ def _combined(name: str, body: Callable[[dict], Any], codels: list[Codel], hidde
     return Codel(run, reads=reads, writes=writes)
 
 
+def codels_path(spec: str, name: str) -> Path:
+    """Where the codels of component ``name``, declared in ``spec`` (a ``.gen`` or the declaration
+    ``genomz gen --python`` wrote), are by the project's rule: ``codels/<name>/codels.py`` in the
+    project folder, the one above the spec's own (``components/``)."""
+    return Path(spec).resolve().parent.parent / "codels" / name / "codels.py"
+
+
 def codels_beside(declaration: str, name: str) -> ModuleType:
-    """The codels of a declaration ``genomz gen --python`` wrote: ``codels/<name>/codels.py``
-    beside its ``components/`` folder (loaded from there, whatever else ``codels`` names on
-    ``sys.path``), else the module ``codels.<name>.codels``."""
-    path = Path(declaration).resolve().parent.parent / "codels" / name / "codels.py"
+    """The codels of ``name``, declared in ``declaration``: the file :func:`codels_path` names,
+    loaded from there (whatever else ``codels`` names on ``sys.path``); a
+    :class:`~genomz.model.DeclarationError` when it is not there."""
+    path = codels_path(declaration, name)
     if not path.is_file():
-        return importlib.import_module(f"codels.{name}.codels")
+        raise DeclarationError(f"{declaration}: no codels for {name}: {path} is not a file "
+                               f"(codels/{name}/codels.py in the project folder, beside the spec's folder)")
     module_name = f"genomz_codels_{name}_{abs(hash(str(path)))}"
     if module_name in sys.modules:
         return sys.modules[module_name]

@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from types import ModuleType
 from typing import Any, Callable, Iterable
 
 from genomz.gen.build import RCodel, RComponent, RField, RService, RTask
-from genomz.gen.compose import copying_function, fsm_task, sequence, validated
+from genomz.gen.compose import codels_beside, codels_path, copying_function, fsm_task, sequence, validated
 from genomz.model import (
     Activity, Attribute, Codel, Component, DeclarationError, ExceptionDecl, Field, Function, Port, Task,
 )
@@ -44,6 +45,12 @@ def codels_of_package(package: str, wanted: Iterable[str]) -> dict[str, Callable
     modules = [root]
     for info in pkgutil.iter_modules(getattr(root, "__path__", [])):
         modules.append(importlib.import_module(f"{package}.{info.name}"))
+    return _functions_in(modules, wanted, f"--codels {package}", "in the package or one of its modules")
+
+
+def _functions_in(modules: list[ModuleType], wanted: Iterable[str], label: str, where: str) -> dict[str, Callable[..., Any]]:
+    """The functions named ``wanted`` in the first of ``modules`` that has each; a
+    :class:`DeclarationError` (``label: no codel ...``) names those none has."""
     found: dict[str, Callable[..., Any]] = {}
     for name in wanted:
         fn = next((getattr(m, name) for m in modules if callable(getattr(m, name, None))), None)
@@ -51,8 +58,7 @@ def codels_of_package(package: str, wanted: Iterable[str]) -> dict[str, Callable
             found[name] = fn
     missing = sorted(set(wanted) - set(found))
     if missing:
-        raise DeclarationError(f"--codels {package}: no codel {', '.join(missing)} (a function of that name, "
-                               f"in the package or one of its modules)")
+        raise DeclarationError(f"{label}: no codel {', '.join(missing)} (a function of that name, {where})")
     return found
 
 
@@ -182,11 +188,10 @@ def _service(c: RComponent, s: RService, lookup: CodelLookup) -> Attribute | Fun
 
 def component_from_gen(path: str, package: str | None, include_dirs: Iterable[str] = (),
                        defines: Iterable[str] = (), opaque_missing: bool = False) -> Component:
-    """``genomz run FILE.gen --codels PACKAGE``: the file's component with the package's codels;
+    """``genomz run FILE.gen [--codels PACKAGE]``: the file's component with the package's codels,
+    or without a package those of the project's rule (:func:`~genomz.gen.compose.codels_path`);
     a :class:`DeclarationError` says why it cannot be hosted."""
     from genomz.gen import GenError, load
-    if not package:
-        raise DeclarationError(f"{path}: a .gen spec needs --codels PACKAGE (the Python package of its codels)")
     try:
         loaded = load(path, list(include_dirs), list(defines), opaque_missing)
     except GenError as e:
@@ -194,8 +199,17 @@ def component_from_gen(path: str, package: str | None, include_dirs: Iterable[st
     c = loaded.main()
     if c is None or c.kind != "component":
         raise DeclarationError(f"{path}: declares no component")
-    functions = codels_of_package(package, codel_names(c))
+    functions = codels_of_package(package, codel_names(c)) if package else _codels_by_rule(path, c)
     return to_component(c, functions.__getitem__)
+
+
+def _codels_by_rule(path: str, c: RComponent) -> dict[str, Callable[..., Any]]:
+    """The codels of ``c`` in ``codels/<name>/codels.py`` of the project (no ``--codels`` given)."""
+    try:
+        module = codels_beside(path, c.name)
+    except DeclarationError as e:
+        raise DeclarationError(f"{e}; or give --codels PACKAGE") from None
+    return _functions_in([module], codel_names(c), str(codels_path(path, c.name)), "in that file")
 
 
 def codel_names(c: RComponent) -> list[str]:

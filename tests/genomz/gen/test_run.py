@@ -7,7 +7,9 @@ from pathlib import Path
 import pytest
 
 from genomz.cli import main
+from genomz.gen.compose import codels_beside
 from genomz.gen.mapping import component_from_gen
+from genomz.model import DeclarationError
 from tests.support import ROOT
 
 DEMO_GEN = str(ROOT / "components" / "demo.gen")
@@ -20,8 +22,25 @@ def refusal(capsys, *args: str) -> str:
     return err
 
 
-def test_a_gen_spec_needs_its_codels(capsys):
-    assert "needs --codels PACKAGE" in refusal(capsys, DEMO_GEN)
+def test_a_gen_spec_without_codels_package_takes_the_codels_file_of_its_project():
+    comp = component_from_gen(DEMO_GEN, None)
+    start = comp.task("motion").start.fn
+    assert start.__name__ == "publish_initial" and Path(start.__code__.co_filename) == ROOT / "codels" / "demo" / "codels.py"
+
+
+def test_a_gen_spec_with_neither_codels_package_nor_file_is_refused_in_one_line(tmp_path: Path, capsys):
+    spec = tmp_path / "components" / "demo.gen"
+    spec.parent.mkdir()
+    spec.write_text(Path(DEMO_GEN).read_text())
+    err = refusal(capsys, str(spec))
+    assert f"no codels for demo: {tmp_path / 'codels' / 'demo' / 'codels.py'} is not a file" in err
+    assert "or give --codels PACKAGE" in err
+
+
+def test_a_declaration_s_codels_are_never_looked_for_as_a_codels_module(tmp_path: Path):
+    """``codels.demo.codels`` is importable here: a declaration elsewhere still does not get it."""
+    with pytest.raises(DeclarationError, match="no codels for demo: .* is not a file"):
+        codels_beside(str(tmp_path / "components" / "demo.py"), "demo")
 
 
 def test_a_package_lacking_codels_is_named_with_them(capsys):
