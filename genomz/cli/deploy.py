@@ -17,11 +17,9 @@ from genomz.deploy.model import Deployment, DeploymentError, in_namespace, load
 from genomz.deploy.reader import Reader, read_toml
 from genomz.deploy.wiring import unconnected, unconnected_warnings
 from genomz.runtime.loader import LOAD_TIMEOUT_S
-from genomz.transport import default_ns
+from genomz.transport import NS_ENV, default_ns
 
 __all__ = ["add_verbs", "model_summary"]
-
-NS_ENV = "GENOMZ_NS"
 
 
 def add_verbs(subparsers: argparse._SubParsersAction) -> None:

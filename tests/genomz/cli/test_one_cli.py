@@ -24,6 +24,7 @@ from genomz.cli.bandwidth import BandwidthMeter, bandwidth_line
 from genomz.cli.render import wrap_type
 from genomz.cli.shell import Shell
 from genomz.procs import stop_processes
+from genomz.transport import DEFAULT_NS
 from tests.genomz.cli.cli_support import genomz_cmd
 from tests.support import DEMO, ROOT, hosted, unique_ns
 
@@ -137,7 +138,7 @@ def test_ns_explicit_when_ns_is_given_before_or_after_the_verb_or_by_the_environ
     monkeypatch.delenv("GENOMZ_NS", raising=False)
     parser = cli.build_parser()
     assert cli.parse_command(parser, ["list"]).ns_explicit is False
-    assert cli.parse_command(parser, ["list"]).ns == "h2bis"
+    assert cli.parse_command(parser, ["list"]).ns == DEFAULT_NS == "genomz"
     for argv in (["--ns", "eco2", "list"], ["list", "--ns", "eco2"], ["launch", "f.toml", "--ns", "eco2"],
                  ["replay", "f.mcap", "--ns", "eco2"]):
         args = cli.parse_command(parser, argv)
@@ -168,7 +169,7 @@ def test_the_shell_started_with_ns_runs_its_lines_in_it_as_chosen(monkeypatch, c
     finally:
         shell.close()
         plain.close()
-    assert seen == [("eco2", True), ("other", True), ("h2bis", False)]
+    assert seen == [("eco2", True), ("other", True), (DEFAULT_NS, False)]
 
 
 # -- list --all, doc COMP/PORT, whole types ---------------------------------------------------
@@ -311,6 +312,26 @@ def test_run_json_prints_a_line_when_hosting_starts_and_one_when_it_stops():
     finally:
         stop_processes([proc], [(signal.SIGINT, 5.0), (signal.SIGKILL, 5.0)])
     assert proc.returncode == 0 and json.loads(out) == {"component": "demo", "ns": ns, "status": "stopped"}
+
+
+def test_run_hosts_through_the_deployment_processes_run_plan_with_a_plan_of_one_component(monkeypatch):
+    import genomz.process
+
+    given = {}
+    monkeypatch.setattr(genomz.process, "run_plan",
+                        lambda plan, components, front: given.update(plan=plan, names=[c.name for c in components]) or 0)
+    args = cli.parse_command(cli.build_parser(), ["run", DEMO, "--ns", "some_ns", "--priority", "7",
+                                                  "--max-payload-bytes", "4096"])
+    assert cli.dispatch(args, cli.Console(out=io.StringIO(), err=io.StringIO())) == 0
+    plan = given["plan"]
+    assert given["names"] == ["demo"] and (plan.name, plan.ns, plan.clock, plan.realtime_priority) == (
+        "demo", "some_ns", "realtime", 7)
+    assert [(c.spec, c.max_payload_bytes) for c in plan.components] == [(DEMO, 4096)]
+
+
+def test_run_with_a_bad_priority_is_a_usage_error_before_anything_is_hosted():
+    r = genomz_cmd("run", DEMO, "--ns", NOBODY, "--priority", "0")
+    assert r.returncode == 2 and "--priority: expected a SCHED_FIFO priority in [1, 99], got 0" in r.stderr
 
 
 # -- completion -----------------------------------------------------------------------------------
