@@ -56,6 +56,7 @@ sys.path.insert(0, str(ROOT))
 
 from genomz.deploy import Deployment, load  # noqa: E402
 from genomz.deploy.cpu import cpu_time_s  # noqa: E402
+from genomz.deploy.resolve import resolve  # noqa: E402
 from genomz.deploy.specs import ComponentSpec  # noqa: E402
 from genomz.model import STATE_PORT, Activity, Codel, Component, Port, Throw  # noqa: E402
 from genomz.runtime.activity import ActivityInstance, exception_reply  # noqa: E402
@@ -297,7 +298,7 @@ def mission_in_process(out_dir: Path, profile: bool = False, deployment: Path = 
     """The monolith, here: the mission phase timed (and profiled, with ``profile``), then the
     session written and the report run on it."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    d = load(deployment)
+    d = resolve(load(deployment))
     assert d.rate_hz and d.mission is not None
     with open(out_dir / "monolith.log", "w") as logs:
         monolith = Monolith(d, lambda text: print(text, file=logs, flush=True))
@@ -466,7 +467,7 @@ def sample_path_cpu_s(path: Path, deployment: Path = DEPLOYMENT) -> dict[str, fl
     from genomz.runtime.ports import decode_sample
     from genomz.transport import ZenohSettings, open_session, unpack_sample
 
-    d = load(deployment)
+    d = resolve(load(deployment))
     process_of = {comp: p.name for p in d.processes for comp in p.components}
     readers = in_ports_by_source(d)
     samples: dict[tuple[str, str], list[bytes]] = {}

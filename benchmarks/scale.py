@@ -154,8 +154,9 @@ def launch_timed(deployment: Path, run_dir: Path, out: Path, warmup: int, ticks:
     from genomz.deploy.cpu import CpuAccount
     from genomz.deploy.launch import Launcher
     from genomz.deploy.model import load
+    from genomz.deploy.resolve import resolve
 
-    launcher = Launcher(load(deployment), run_dir, out=open(run_dir.parent / f"{run_dir.name}.out", "w"))
+    launcher = Launcher(resolve(load(deployment)), run_dir, out=open(run_dir.parent / f"{run_dir.name}.out", "w"))
     stamps = TickStamps(marks=(warmup, warmup + ticks))
     account = CpuAccount()
     window: list[int] = []

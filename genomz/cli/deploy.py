@@ -68,9 +68,12 @@ def _error(verb: str, args: argparse.Namespace, text: str) -> None:
 
 
 def _load(verb: str, args: argparse.Namespace) -> Deployment | None:
-    """The validated deployment in the namespace it runs in, or None after saying why."""
+    """The validated deployment, resolved (its specs loaded and checked against), in the
+    namespace it runs in, or None after saying why."""
+    from genomz.deploy.resolve import resolve
+
     try:
-        d = load(args.file, args.set, load_timeout_s=args.load_timeout)
+        d = resolve(load(args.file, args.set), load_timeout_s=args.load_timeout)
         given = explicit_ns(args)
         return in_namespace(d, *given) if given else d
     except DeploymentError as e:

@@ -2,7 +2,10 @@
 
 A deployment (TOML) says which components run, in which processes, on which clock, with which
 drivers and parameters, over which Zenoh set-up (see ``docs/deployment.md``). :func:`load`
-refuses a bad file with a :class:`DeploymentError` naming the file, the line and the key.
+refuses a bad file with a :class:`DeploymentError` naming the file, the line and the key. It
+reads the file alone: it loads no spec and imports no part of the runtime. Loading the specs
+and checking the file against their declarations is the next step,
+:func:`genomz.deploy.resolve.resolve`.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from genomz.deploy.project import project_root
 from genomz.deploy.reader import (MAX_NESTING, REDACTED, DeploymentError, Reader, check_values, read_toml,
                                   redact)
 from genomz.deploy.sections import (TOP, read_clock, read_components, read_cpus, read_foxglove, read_mission,
@@ -21,7 +25,6 @@ from genomz.deploy.sections import (TOP, read_clock, read_components, read_cpus,
 from genomz.deploy.specs import (RESTART_POLICIES, ComponentSpec, Cores, Deployment, FoxgloveSpec, MissionSpec,
                                  ProcessSpec, ProgressSpec, RecordSpec, ZenohSpec)
 from genomz.excerpt import excerpt
-from genomz.runtime.loader import LOAD_TIMEOUT_S
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 
 __all__ = [
@@ -32,17 +35,15 @@ __all__ = [
 NAMESPACE = re.compile(r"[A-Za-z0-9_\-]+")
 
 
-def load(path: str | Path, overrides: list[str] | None = None,
-         load_timeout_s: float = LOAD_TIMEOUT_S) -> Deployment:
-    """Parse, override (``key=value``) and validate a deployment file. Its component specs are
-    first loaded in a child process, at most ``load_timeout_s`` in all (a spec that exits or
-    hangs at import is refused), then here."""
+def load(path: str | Path, overrides: list[str] | None = None) -> Deployment:
+    """Parse, override (``key=value``) and validate a deployment file, on its own: its
+    components' declarations are not loaded (:func:`genomz.deploy.resolve.resolve` does)."""
     file = Path(path)
     text, raw = read_toml(file)
     r = Reader(file, text)
     for o in overrides or []:
         apply_override(raw, o, r)
-    return _validate(raw, r, file, text, load_timeout_s)
+    return _validate(raw, r, file, text)
 
 
 def apply_override(raw: dict, override: str, r: Reader | None = None) -> None:
@@ -107,7 +108,7 @@ def with_namespace(text: str, ns: str) -> str:
     return changed if ok else text
 
 
-def _validate(raw: dict, r: Reader, file: Path, text: str, load_timeout_s: float) -> Deployment:
+def _validate(raw: dict, r: Reader, file: Path, text: str) -> Deployment:
     check_values(raw, r)
     r.known(raw, [], TOP)
     ns = r.get(raw, [], "namespace", str, "h2bis")
@@ -116,7 +117,7 @@ def _validate(raw: dict, r: Reader, file: Path, text: str, load_timeout_s: float
     clock, rate, pace, priority, cpu_latency, stuck_after_s = read_clock(raw, r)
     max_payload_bytes = r.count(raw, [], "max_payload_bytes", DEFAULT_MAX_PAYLOAD_BYTES)
     zenoh = read_zenoh(raw, r)
-    components = read_components(raw, r, file.parent, max_payload_bytes, load_timeout_s)
+    components = read_components(raw, r, max_payload_bytes)
     processes = read_processes(raw, r, components)
     mission = read_mission(raw, r, components)
     record = read_record(raw, r, ns)
@@ -124,5 +125,5 @@ def _validate(raw: dict, r: Reader, file: Path, text: str, load_timeout_s: float
     return Deployment(file, redact(text, list(zenoh.users.values())), ns, clock, rate, pace, zenoh, processes,
                       components, mission, record, read_report(raw, r), priority,
                       read_cpus(raw, r, processes, record, foxglove), cpu_latency, max_payload_bytes, stuck_after_s,
-                      foxglove)
+                      foxglove, project=project_root(file), reader=r)
 

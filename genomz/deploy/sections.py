@@ -1,25 +1,18 @@
 """The sections of a deployment file, each read and checked into its part of the model:
 ``[clock]``, ``[component.NAME]``, ``[[process]]``, ``[zenoh]``, ``[mission]``, ``[report]``,
-``[record]``, ``[foxglove]`` and ``[cpus]``. Every refusal is located (:class:`~genomz.deploy.reader.Reader`)."""
+``[record]``, ``[foxglove]`` and ``[cpus]``. Every refusal is located (:class:`~genomz.deploy.reader.Reader`).
+The file alone: no spec is loaded and the runtime is not imported here (what needs the
+declarations is checked by :mod:`genomz.deploy.resolve`)."""
 
 from __future__ import annotations
 
 import re
-from pathlib import Path
-from typing import Any
-
 from genomz.deploy.reader import Reader, did_you_mean
 from genomz.deploy.specs import (RECORD_MODES, RESTART_POLICIES, ComponentSpec, Cores, FoxgloveSpec, MissionSpec,
                                  ProcessSpec, ProgressSpec, RecordSpec, ZenohSpec)
-from genomz.model import Component, DeclarationError
-from genomz.runtime.drivers import driver_choices
 from genomz.record.filters import FilterError, record_filter
-from genomz.runtime.loader import LoadTimeout, describe_load_error, load_component_within, probe_components
-from genomz.runtime.lockstep import STUCK_AFTER_S
-from genomz.runtime.scheduling import check_priority
 from genomz.excerpt import excerpt
 from genomz.foxglove.access import SERVICE_ENTRY, is_loopback
-from genomz.types import ValidationError, fields_of
 
 __all__ = ["read_clock", "read_components", "read_processes", "read_zenoh", "read_mission", "read_report",
            "read_record", "read_foxglove", "read_cpus", "TOP"]
@@ -86,7 +79,7 @@ MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 100_000.0
 (1e-300 Hz would be ticks of 1e300 s, every task's period rounded up to one), of at least 10 µs."""
 
 
-def read_clock(raw: dict, r: Reader) -> tuple[str, float | None, float | None, int | None, int | None, float]:
+def read_clock(raw: dict, r: Reader) -> tuple[str, float | None, float | None, int | None, int | None, float | None]:
     c = r.get(raw, [], "clock", dict, {"mode": "realtime"})
     r.known(c, ["clock"], ("mode", "rate_hz", "pace", "priority", "cpu_latency_us", "stuck_after_s"))
     mode = r.get(c, ["clock"], "mode", str, "realtime")
@@ -99,73 +92,40 @@ def read_clock(raw: dict, r: Reader) -> tuple[str, float | None, float | None, i
     priority = r.get(c, ["clock"], "priority", int, None)
     if priority is not None and mode != "realtime":
         raise r.fail(["clock", "priority"], "a SCHED_FIFO priority is for mode = \"realtime\" (lockstep keeps no deadlines)")
-    try:
-        check_priority(priority)
-    except ValueError as e:
-        raise r.fail(["clock", "priority"], str(e)) from None
     cpu_latency = r.get(c, ["clock"], "cpu_latency_us", int, None)
     if cpu_latency is not None and not 0 <= cpu_latency <= MAX_CPU_LATENCY_US:
         raise r.fail(["clock", "cpu_latency_us"],
                      f"expected a wake-up latency in [0, {MAX_CPU_LATENCY_US}] µs, got {cpu_latency}")
-    stuck_after_s = r.positive(c, ["clock"], "stuck_after_s", STUCK_AFTER_S)
+    stuck_after_s = r.positive(c, ["clock"], "stuck_after_s", None)
     return mode, rate, pace, priority, cpu_latency, stuck_after_s
 
 
 COMPONENT_KEYS = ("spec", "params", "connections", "drivers", "max_payload_bytes")
 
 
-def read_components(raw: dict, r: Reader, base: Path, max_payload_bytes: int,
-                    load_timeout_s: float) -> dict[str, ComponentSpec]:
+def read_components(raw: dict, r: Reader, max_payload_bytes: int) -> dict[str, ComponentSpec]:
     tables = r.get(raw, [], "component", dict, {})
-    specs = {}
+    out = {}
     for name, table in tables.items():
         path = ["component", name]
         r.name(name, path, "component")
         if not isinstance(table, dict):
             raise r.fail(path, f"expected a table, got {excerpt(table)}")
         r.known(table, path, COMPONENT_KEYS)
-        specs[name] = r.text(table, path, "spec")
-    if not specs:
+        out[name] = ComponentSpec(name, r.text(table, path, "spec"), r.get(table, path, "params", dict, {}),
+                                  r.get(table, path, "connections", dict, {}), r.get(table, path, "drivers", dict, {}),
+                                  None, r.count(table, path, "max_payload_bytes", max_payload_bytes))
+    if not out:
         raise r.fail(["component"], "no component declared")
-    refused = probe_components(list(dict.fromkeys(specs.values())), base, load_timeout_s)
-    out = {}
-    for name, table in tables.items():
-        path = ["component", name]
-        if specs[name] in refused:
-            raise r.fail(path + ["spec"], refused[specs[name]])
-        decl = _declaration(specs[name], base, r, path, load_timeout_s)
-        c = ComponentSpec(name, specs[name], r.get(table, path, "params", dict, {}),
-                          r.get(table, path, "connections", dict, {}), r.get(table, path, "drivers", dict, {}),
-                          decl, r.count(table, path, "max_payload_bytes", max_payload_bytes))
-        _check_component(r, path, c, decl)
-        out[name] = c
+    for name, c in out.items():
+        _check_component(r, ["component", name], c)
     return out
 
 
-def _declaration(spec: str, base: Path, r: Reader, path: list[Any], load_timeout_s: float) -> Component:
-    """The declaration ``spec`` holds, loaded here within the same bound as in the child that
-    loaded it first (a spec that behaves otherwise here, exits or hangs, still cannot end or
-    freeze the checker)."""
-    try:
-        decl = load_component_within(spec, base, load_timeout_s)
-    except LoadTimeout as e:
-        raise r.fail(path + ["spec"], str(e)) from None
-    except (Exception, SystemExit) as e:  # the user's module failed: say so, located
-        raise r.fail(path + ["spec"], describe_load_error(spec, e)) from None
-    if decl.name != path[-1]:
-        raise r.fail(path, f"the spec declares component {decl.name!r}, not {path[-1]!r}")
-    return decl
-
-
-def _check_component(r: Reader, path: list, c: ComponentSpec, decl: Component) -> None:
-    try:
-        decl.ids.validate(c.params, "")
-    except ValidationError as e:
-        raise r.fail(path + ["params"] + ([e.path] if e.path else []), e.reason) from e
+def _check_component(r: Reader, path: list, c: ComponentSpec) -> None:
+    """What the file alone says of a component's connections and drivers (what its declaration
+    says of them: :mod:`genomz.deploy.resolve`)."""
     for local, remote in c.connections.items():
-        port = next((p for p in decl.ports if p.name == local), None)
-        if port is None or port.direction != "in":
-            raise r.fail(path + ["connections", local], f"{c.name} has no in port {local!r}")
         if not isinstance(remote, str) or not _REMOTE_PORT.fullmatch(remote.strip("/")):
             raise r.fail(path + ["connections", local], f"expected COMPONENT or COMPONENT/PORT, got {excerpt(remote)}")
     for slot, choice in c.drivers.items():
@@ -173,11 +133,6 @@ def _check_component(r: Reader, path: list, c: ComponentSpec, decl: Component) -
         if not isinstance(kind, str) and not (isinstance(choice, dict) and kind is None):
             raise r.fail(path + ["drivers", slot], f"expected a driver kind or {{ kind = ..., settings }}, "
                                                    f"got {excerpt(choice)}")
-    try:
-        driver_choices(decl, c.drivers)
-    except DeclarationError as e:
-        slot = next((s for s in c.drivers if s in str(e)), None)
-        raise r.fail(path + ["drivers"] + ([slot] if slot else []), str(e).split(": ", 1)[1]) from e
 
 
 _REMOTE_PORT = re.compile(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)?")
@@ -322,30 +277,12 @@ def read_mission(raw: dict, r: Reader, components: dict[str, ComponentSpec]) -> 
     path = ["mission"]
     r.known(m, path, ("call", "args", "timeout_s", "progress"))
     call = r.get(m, path, "call", str)
-    comp, _, service = call.partition(".")
-    decl = _declaration_of(comp, components, r, path + ["call"], f"unknown component {excerpt(comp)!r}")
-    try:
-        s = decl.service(service)
-    except KeyError:
-        raise r.fail(path + ["call"], f"{comp} has no service {excerpt(service)!r}"
-                     + did_you_mean(service, [x.name for x in decl.services])) from None
+    comp = call.partition(".")[0]
+    if comp not in components:
+        raise r.fail(path + ["call"], f"unknown component {excerpt(comp)!r}")
     args = r.get(m, path, "args", dict, {})
-    try:
-        decl.inputs_of(s).validate(args, "")
-    except ValidationError as e:
-        raise r.fail(path + ["args"] + ([e.path] if e.path else []), e.reason) from e
     timeout = r.positive(m, path, "timeout_s", None)
     return MissionSpec(call, args, timeout, _progress(m, r, components))
-
-
-def _declaration_of(comp: str, components: dict[str, ComponentSpec], r: Reader, path: list[Any],
-                    unknown: str) -> Component:
-    """The loaded declaration of component ``comp``; refused at ``path`` with ``unknown``."""
-    if comp not in components:
-        raise r.fail(path, unknown)
-    decl = components[comp].declaration
-    assert decl is not None
-    return decl
 
 
 def _progress(m: dict, r: Reader, components: dict[str, ComponentSpec]) -> ProgressSpec | None:
@@ -355,17 +292,11 @@ def _progress(m: dict, r: Reader, components: dict[str, ComponentSpec]) -> Progr
     path = ["mission", "progress"]
     r.known(p, path, ("port", "fields"))
     name = r.get(p, path, "port", str)
-    comp, _, port = name.partition("/")
-    decl = _declaration_of(comp, components, r, path + ["port"], f"unknown component {excerpt(comp)!r} (expected "
-                           f"COMPONENT/PORT)" + did_you_mean(comp, list(components)))
-    outs = [x.name for x in decl.ports if x.direction == "out"]
-    if port not in outs:
-        raise r.fail(path + ["port"], f"{comp} has no out port {excerpt(port)!r}" + did_you_mean(port, outs))
-    known = list(fields_of(decl.port(port).type))
+    comp = name.partition("/")[0]
+    if comp not in components:
+        raise r.fail(path + ["port"], f"unknown component {excerpt(comp)!r} (expected COMPONENT/PORT)"
+                     + did_you_mean(comp, list(components)))
     fields = r.texts(p, path, "fields")
-    for i, f in enumerate(fields):
-        if f not in known:
-            raise r.fail(path + ["fields", str(i)], f"{name} has no field {excerpt(f)!r}" + did_you_mean(f, known))
     if not fields:
         raise r.fail(path + ["fields"], "name at least one field to show")
     return ProgressSpec(name, list(fields))
@@ -446,18 +377,10 @@ def _foxglove_user(raw: dict, fox: dict, r: Reader) -> str | None:
 
 
 def _module_name(table: dict, path: list[str], key: str, r: Reader) -> str:
-    """A module name that can be found (its packages are imported to find it)."""
+    """A module name (that it can be found is checked when resolved: it imports its packages)."""
     module = r.get(table, path, key, str)
     if not re.fullmatch(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*", module):
         raise r.fail(path + [key], f"expected a module name (a.b.c), got {excerpt(module)!r}")
-    import importlib.util
-
-    try:
-        found = importlib.util.find_spec(module)  # imports the packages above it
-    except (Exception, SystemExit) as e:
-        raise r.fail(path + [key], f"cannot find {module}: {type(e).__name__}: {excerpt(str(e))}") from None
-    if found is None:
-        raise r.fail(path + [key], f"no module {module!r}")
     return module
 
 

@@ -129,7 +129,7 @@ class Processes:
             task_cpus=self.cpus.tasks_of(spec.name),
             tap=tap,
             zenoh=dataclasses.asdict(settings),
-            components=[ComponentPlan(spec=c.spec, base=str(self.d.base.resolve()), params=c.params,
+            components=[ComponentPlan(spec=str(c.path or c.spec), base=str(self.d.base.resolve()), params=c.params,
                                       connections=c.connections, drivers=c.drivers,
                                       max_payload_bytes=c.max_payload_bytes)
                         for c in (self.d.components[n] for n in spec.components)])

@@ -1,5 +1,6 @@
 """The deployment model: plain dataclasses of what a validated deployment file says
-(:func:`genomz.deploy.model.load` builds them; see ``docs/deployment.md``)."""
+(:func:`genomz.deploy.model.load` builds them, :func:`genomz.deploy.resolve.resolve` adds the
+components' declarations; see ``docs/deployment.md``)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from genomz.deploy.reader import Reader
 from genomz.model import Component
-from genomz.runtime.lockstep import STUCK_AFTER_S
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 
 __all__ = ["Deployment", "ProcessSpec", "ComponentSpec", "ZenohSpec", "MissionSpec", "ProgressSpec", "RecordSpec", "FoxgloveSpec",
@@ -25,8 +26,12 @@ class ComponentSpec:
     connections: dict[str, str] = field(default_factory=dict)
     drivers: dict[str, Any] = field(default_factory=dict)
     declaration: Component | None = None
+    """Its declaration, once resolved (:func:`genomz.deploy.resolve.resolve`)."""
     max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES
     """The largest request or in-port sample the component decodes."""
+    path: Path | None = None
+    """The file the spec was found in, once resolved (None: a module name); the deployment's
+    processes load that file."""
 
 
 @dataclass
@@ -153,13 +158,17 @@ class Deployment:
     deployment runs (Linux's CPU latency QoS, held by the launcher); None: no request."""
     max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES
     """The deployment-wide bound on requests and in-port samples (a component may set its own)."""
-    stuck_after_s: float = STUCK_AFTER_S
+    stuck_after_s: float | None = None
     """``clock.stuck_after_s``: wall seconds a lockstep tick may wait for a report before the
-    run ends, naming whom it waited for."""
+    run ends, naming whom it waited for (None: the clock master's default, filled in when resolved)."""
     foxglove: FoxgloveSpec | None = None
     """``[foxglove]``: the Foxglove server the launcher starts, if any."""
     namespace_from: str | None = None
     """Where :attr:`namespace` came from when not from the file: ``--ns`` or ``$GENOMZ_NS``."""
+    project: Path = field(default_factory=Path.cwd)
+    """The folder its specs, codels and modules are imported from (:mod:`genomz.deploy.project`)."""
+    reader: Reader | None = field(default=None, repr=False, compare=False)
+    """Where its keys are in the file, for the refusals of the resolution step."""
 
     def namespace_text(self) -> str:
         """``h2bis``, or ``eco2 (from --ns)`` when the command line gave it."""

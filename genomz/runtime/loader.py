@@ -13,19 +13,28 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+from typing import Sequence
 
 from genomz.model import Component, DeclarationError
 from genomz.excerpt import excerpt
 
-__all__ = ["load_component", "load_component_within", "probe_components", "describe_load_error", "LoadTimeout",
+__all__ = ["load_component", "load_component_within", "spec_file", "probe_components", "describe_load_error", "LoadTimeout",
            "LOAD_TIMEOUT_S"]
 
 
-def load_component(spec: str, base: Path | None = None) -> Component:
+Bases = Path | Sequence[Path] | None
+"""The folder, or folders in order, a relative spec path is looked up under before the current folder."""
+
+
+def load_component(spec: str, base: Bases = None) -> Component:
     """Import SPEC (``components/demo.py`` or ``components.demo``) and return its ``component``.
 
-    A relative path is looked up under ``base`` first, then the current folder. The module
-    must define a module-level ``component``; the declaration is checked before it is returned.
+    A relative path is looked up under ``base`` first (a folder, or folders in order), then the
+    current folder (:func:`spec_file`); a file inside a package is imported as that package's
+    module, with the folder above its outermost package on ``sys.path`` (so that it finds its
+    codels beside it: ``components/demo.py`` finds ``codels.demo``). A module name is looked up
+    on ``sys.path``, then in the current folder. The module must define a module-level
+    ``component``; the declaration is checked before it is returned.
     """
     module = _import(spec, base)
     comp = getattr(module, "component", None)
@@ -34,27 +43,54 @@ def load_component(spec: str, base: Path | None = None) -> Component:
     return comp.check()
 
 
-def _import(spec: str, base: Path | None):
+def spec_file(spec: str, base: Bases = None) -> Path | None:
+    """The file a path-like SPEC names: the first that exists of ``base/SPEC`` (each base in
+    order) and ``./SPEC``, or SPEC itself when absolute; None for a module name or no file."""
+    if not (spec.endswith(".py") or "/" in spec):
+        return None
+    if Path(spec).is_absolute():
+        return Path(spec) if Path(spec).is_file() else None
+    bases = [] if base is None else [base] if isinstance(base, Path) else list(base)
+    return next((p for p in (*(Path(b) / spec for b in bases), Path.cwd() / spec) if p.is_file()), None)
+
+
+def _import(spec: str, base: Bases):
     if spec.endswith(".py") or "/" in spec:
-        candidates = [Path(spec)] if Path(spec).is_absolute() else \
-            [p for p in ((base / spec) if base else None, Path.cwd() / spec) if p is not None]
-        for path in candidates:
-            if path.is_file():
-                return _import_file(path)
+        path = spec_file(spec, base)
+        if path is not None:
+            return _import_file(path)
         dotted = spec.removesuffix(".py").replace("/", ".")
-        if importlib.util.find_spec(dotted.split(".")[0]) is None:
+        if _find_module(dotted.split(".")[0]) is None:
             raise DeclarationError(f"{spec}: no such file, and no module {dotted}")
         spec = dotted  # components/demo.py names the installed components.demo too
+    _find_module(spec.split(".")[0])
     try:
         return importlib.import_module(spec)
     except ModuleNotFoundError as e:
         raise DeclarationError(f"{spec}: no such module ({e})") from e
 
 
+def _find_module(top: str):
+    """The module spec of package ``top``, looked up on ``sys.path``, then in the current
+    folder (put on ``sys.path`` when it is found there)."""
+    found = importlib.util.find_spec(top)
+    if found is None and ((Path.cwd() / top).is_dir() or (Path.cwd() / f"{top}.py").is_file()):
+        _on_path(Path.cwd())
+        found = importlib.util.find_spec(top)
+    return found
+
+
+def _on_path(folder: Path) -> None:
+    if str(folder) not in sys.path:
+        sys.path.insert(0, str(folder))
+
+
 def _import_file(path: Path):
-    """Import a file as a module; a file inside an installed package imports as that package's."""
-    dotted = _dotted_name(path.resolve())
+    """Import a file as a module; a file inside a package imports as that package's, from the
+    folder above its outermost package."""
+    dotted, root = _dotted_name(path.resolve())
     if dotted:
+        _on_path(root)
         try:
             return importlib.import_module(dotted)
         except ModuleNotFoundError:
@@ -69,21 +105,22 @@ def _import_file(path: Path):
     return module
 
 
-def _dotted_name(path: Path) -> str | None:
-    """``components.demo`` for ``.../components/demo.py`` when ``components`` is a package."""
+def _dotted_name(path: Path) -> tuple[str | None, Path]:
+    """``components.demo`` for ``.../components/demo.py`` when ``components`` is a package, and
+    the folder above its outermost package."""
     parts = [path.stem]
     folder = path.parent
     while (folder / "__init__.py").is_file():
         parts.insert(0, folder.name)
         folder = folder.parent
-    return ".".join(parts) if len(parts) > 1 else None
+    return (".".join(parts) if len(parts) > 1 else None), folder
 
 
 LOAD_TIMEOUT_S = 30.0
 """How long loading a deployment's component specs may take, all together, before it is refused."""
 
 
-def probe_components(specs: list[str], base: Path, timeout_s: float = LOAD_TIMEOUT_S) -> dict[str, str]:
+def probe_components(specs: list[str], base: Bases, timeout_s: float = LOAD_TIMEOUT_S) -> dict[str, str]:
     """Load ``specs`` in a child process, bounded by ``timeout_s``: ``{spec: why it cannot be
     loaded}`` for the first that fails (nothing when all load).
 
@@ -92,7 +129,7 @@ def probe_components(specs: list[str], base: Path, timeout_s: float = LOAD_TIMEO
     (with whatever it started) once the time is up. The child sees the caller's ``sys.path`` and
     working folder, so it finds the same modules."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p or os.getcwd() for p in sys.path))
-    child = subprocess.Popen([sys.executable, "-m", "genomz.runtime.loader", str(base), *specs],
+    child = subprocess.Popen([sys.executable, "-m", "genomz.runtime.loader", _bases_arg(base), *specs],
                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
                              env=env, start_new_session=True, preexec_fn=_killed_with_parent)
     timed_out = False
@@ -107,11 +144,17 @@ def probe_components(specs: list[str], base: Path, timeout_s: float = LOAD_TIMEO
     return _refusal(specs, _reports(out), child.returncode, timed_out, timeout_s)
 
 
+def _bases_arg(base: Bases) -> str:
+    """The child's first argument: the bases, separated by ``os.pathsep``."""
+    bases = [] if base is None else [base] if isinstance(base, Path) else list(base)
+    return os.pathsep.join(str(b) for b in bases)
+
+
 class LoadTimeout(Exception):
     """A spec's import did not return within its bound."""
 
 
-def load_component_within(spec: str, base: Path, timeout_s: float = LOAD_TIMEOUT_S) -> Component:
+def load_component_within(spec: str, base: Bases, timeout_s: float = LOAD_TIMEOUT_S) -> Component:
     """:func:`load_component` in this process, waited for at most ``timeout_s``, else
     :class:`LoadTimeout` naming the spec. For a spec :func:`probe_components` loaded in its
     child: code may tell where it runs, and sleep only here; the import left behind goes on in
@@ -187,11 +230,11 @@ def describe_load_error(spec: str, e: BaseException) -> str:
 
 
 def _probe_main(args: list[str]) -> int:
-    """The child of :func:`probe_components`: ``BASE SPEC...``; one JSON line per spec on the
+    """The child of :func:`probe_components`: ``BASES SPEC...`` (the bases separated by ``os.pathsep``); one JSON line per spec on the
     original stdout, which the specs' own output (sent to /dev/null) cannot reach."""
     reports = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
-    base, specs = Path(args[0]), args[1:]
+    base, specs = [Path(b) for b in args[0].split(os.pathsep) if b], args[1:]
     for spec in specs:
         try:
             load_component(spec, base)

@@ -7,6 +7,7 @@ monolith keeps lockstep's semantics (a reader sees its writer as of the end of t
 from __future__ import annotations
 
 from genomz.deploy import load
+from genomz.deploy.resolve import resolve
 from genomz.process import ComponentPlan
 from genomz.transport import pack_sample
 from tests.h2bis_support import PortLog, deployment, wait_for
@@ -23,7 +24,7 @@ PORTS = ["twin/truth", "twin/wheel_encoders", "twin/arm_encoders", "twin/ft_raw"
 
 def monolith_samples(ticks: int) -> dict[str, list[bytes]]:
     """The monolith's port samples over ``ticks`` ticks of the mission, packed as ports send them."""
-    monolith = Monolith(load(DEPLOYMENT), lambda _: None)
+    monolith = Monolith(resolve(load(DEPLOYMENT)), lambda _: None)
     try:
         monolith.queue_mission()
         for _ in range(ticks):
@@ -35,7 +36,7 @@ def monolith_samples(ticks: int) -> dict[str, list[bytes]]:
 
 
 def test_monolith_matches_the_lockstep_deployment_sample_for_sample(tmp_path):
-    d = load(DEPLOYMENT)
+    d = resolve(load(DEPLOYMENT))
     hosted = {name: ComponentPlan(c.spec, params=c.params, connections=c.connections, drivers=c.drivers)
               for name, c in d.components.items()}
     expected = monolith_samples(TICKS)
@@ -71,7 +72,7 @@ def test_the_thread_figures_end_with_the_line_that_gives_the_missions_outcome():
 
 
 def test_each_out_port_is_read_by_the_in_ports_the_deployment_connects_to_it():
-    readers = in_ports_by_source(load(DEPLOYMENT))
+    readers = in_ports_by_source(resolve(load(DEPLOYMENT)))
     assert readers["locomotion/wheel_cmd"] == [("twin", WHEEL_CMD)]
     assert sorted(name for name, _ in readers["locomotion/odometry"]) == ["force", "supervisor"]
     assert all(t is ODOMETRY for _, t in readers["locomotion/odometry"])

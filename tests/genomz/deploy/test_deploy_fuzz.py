@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from genomz.deploy import model, sections
+from genomz.deploy import model
 from genomz.deploy.model import Deployment, DeploymentError
 from genomz.deploy.reader import NAME, Reader
 from tests.support import ROOT
@@ -73,7 +73,7 @@ def with_value(raw: dict, path: tuple, value) -> None:
 
 def validate(raw: dict, tmp_file) -> Deployment:
     text = "# fuzzed\n"
-    return model._validate(raw, Reader(tmp_file, text), tmp_file, text, 30.0)
+    return model._validate(raw, Reader(tmp_file, text), tmp_file, text)
 
 
 def test_the_base_deployment_is_valid(tmp_path):
@@ -82,8 +82,7 @@ def test_the_base_deployment_is_valid(tmp_path):
 
 @settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(changes=st.lists(st.tuples(st.sampled_from(PATHS), values), min_size=1, max_size=3))
-def test_any_value_at_any_key_is_a_deployment_or_one_located_error(changes, tmp_path, monkeypatch):
-    monkeypatch.setattr(sections, "probe_components", lambda specs, base, timeout_s: {})
+def test_any_value_at_any_key_is_a_deployment_or_one_located_error(changes, tmp_path):
     raw = copy.deepcopy(BASE)
     for path, value in changes:
         with_value(raw, path, value)

@@ -1,4 +1,5 @@
-"""genomz check: every refusal names the file, the line and the key; --set overrides."""
+"""genomz check: every refusal names the file, the line and the key; --set overrides; the file is
+read alone (no spec loaded, no runtime imported), its specs resolved in a step of their own."""
 
 import dataclasses
 import os
@@ -8,11 +9,17 @@ import sys
 import pytest
 
 from genomz.deploy.model import DeploymentError, load
+from genomz.deploy.resolve import resolve
 from genomz.deploy.specs import ProcessSpec
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 from tests.support import ROOT
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
+
+
+def checked(path, overrides: list[str] | None = None):
+    """As ``genomz check`` does: the file read, then its specs resolved."""
+    return resolve(load(path, overrides))
 
 
 def line_of(fixture: str, text: str) -> int:
@@ -58,7 +65,7 @@ CASES = [
 @pytest.mark.parametrize("fixture,key,marker,message", CASES, ids=[c[0] for c in CASES])
 def test_each_refusal_names_file_line_and_key(fixture, key, marker, message):
     with pytest.raises(DeploymentError) as e:
-        load(FIXTURES / fixture)
+        checked(FIXTURES / fixture)
     err = e.value
     assert err.file.endswith(fixture) and err.key == key and message in err.message, str(err)
     if marker is not None:
@@ -118,7 +125,7 @@ def test_set_overrides_any_key_with_json_values():
     assert d.namespace == "other" and d.clock == "lockstep" and d.rate_hz == 50.0
     assert d.processes[0].restart == "always" and d.mission.args == {"position": -2}
     with pytest.raises(DeploymentError, match="expected a number"):
-        load(ROOT / "deploy" / "demo.toml", ["component.demo.params.speed=fast"])
+        checked(ROOT / "deploy" / "demo.toml", ["component.demo.params.speed=fast"])
     with pytest.raises(DeploymentError, match="no process named 'nope'"):
         load(ROOT / "deploy" / "demo.toml", ["process.nope.restart=always"])
 
@@ -198,7 +205,7 @@ def marked_line(fixture: str, marker: str) -> int:
 @pytest.mark.parametrize("fixture,key,marker,message", HOSTILE, ids=[c[0] for c in HOSTILE])
 def test_each_hostile_file_is_refused_with_file_line_and_key(fixture, key, marker, message):
     with pytest.raises(DeploymentError) as e:
-        load(FIXTURES / fixture)
+        checked(FIXTURES / fixture)
     err = e.value
     assert (err.file, err.line, err.key) == (str(FIXTURES / fixture), marked_line(fixture, marker), key), str(err)
     assert message in err.message, str(err)
