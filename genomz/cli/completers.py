@@ -55,8 +55,10 @@ def _completion(args: argparse.Namespace) -> int:
 def autocomplete(parser: argparse.ArgumentParser) -> None:
     """When the shell asks for completions (``_ARGCOMPLETE`` set), answer and exit; else nothing."""
     if "_ARGCOMPLETE" in os.environ:
-        import argcomplete
-
+        try:
+            import argcomplete
+        except ModuleNotFoundError:  # without the 'shell' extra: Tab completes nothing (and runs nothing)
+            raise SystemExit(EXIT_OK) from None
         argcomplete.autocomplete(parser)
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Sequence, TextIO
 
 from genomz.client import Client, NoAnswer, RemoteError, connect
+from genomz.extras import missing_extra
 from genomz.transport import default_ns
 
 __all__ = [
@@ -184,3 +185,9 @@ def dispatch(args: argparse.Namespace, console: Console) -> int:
         return EXIT_NO_ANSWER
     except RemoteError as e:
         return report_remote_error(console, args.verb, args.verb, e)
+    except ModuleNotFoundError as e:  # a library of an extra not installed: say which extra
+        needs = missing_extra(e, args.verb)
+        if needs is None:
+            raise
+        console.error(args.verb, needs)
+        return EXIT_USAGE
