@@ -11,6 +11,7 @@ comes to rest under the supervisor's eyes, its actuator loops braking) and then 
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,7 +32,8 @@ if TYPE_CHECKING:
 
 __all__ = ["go_and_write_start", "go_and_write_main", "go_and_write_stop", "mission_state", "mission_path"]
 
-ROOT = Path(__file__).resolve().parents[2]
+PROJECT_ENV = "GENOMZ_PROJECT"
+"""The deployment's project root, which the launcher hands the processes it starts (docs/deployment.md)."""
 SAFE_HOLD_S = 1.0
 """How long the premature stop keeps commanding zero before the activity throws, s."""
 INPUT_PARAMETERS = ("force_n", "writing_speed_mps", "contact_speed_mps", "board_uncertainty_m",
@@ -41,9 +43,10 @@ INPUT_PARAMETERS = ("force_n", "writing_speed_mps", "contact_speed_mps", "board_
 
 def mission_path(name: str) -> Path:
     """A mission file: as given (absolute, or relative to the current folder), else relative to
-    the project's root (``deploy/missions/blackboard.toml``)."""
+    the root of the deployment's project (``deploy/missions/blackboard.toml``)."""
     path = Path(name)
-    return path if path.is_absolute() or path.exists() else ROOT / path
+    project = os.environ.get(PROJECT_ENV)
+    return path if path.is_absolute() or path.exists() or not project else Path(project) / path
 
 
 def _mission(input):

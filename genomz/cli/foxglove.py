@@ -179,11 +179,14 @@ def _deployment(path: str | None) -> Any:
     if path is None:
         return None
     from genomz.deploy.model import DeploymentError, load
+    from genomz.deploy.project import use_project
 
     try:
-        return load(path)
+        d = load(path)
     except DeploymentError as e:
         raise UsageError(str(e)) from None
+    use_project(d.project)  # its view is imported from its project
+    return d
 
 
 def _view(module: str | None, deployment: Any) -> Any:

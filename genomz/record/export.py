@@ -426,13 +426,14 @@ def _recorded_schema(schema: Any, warn: Callable[[str], None]) -> dict:
 
 # -- the recorded deployment -------------------------------------------------------------------------
 def _recorded_deployment(record: dict | None, warn: Callable[[str], None]) -> Any:
-    """The deployment the recording holds (its ``text``), loaded as ``genomz check`` would;
-    None when there is none or it does not load. Its component specs must be relative paths
+    """The deployment the recording holds (its ``text``), read as ``genomz check`` reads it (its
+    specs are not loaded); None when there is none or it does not read. Its component specs must be relative paths
     or modules (looked up in the current folder and the installed packages): a recording is
     not trusted to name files to import elsewhere."""
     if not record or not isinstance(record.get("text"), str):
         return None
     from genomz.deploy import DeploymentError, load
+    from genomz.deploy.project import use_project
 
     text = record["text"]
     refused = _unsafe_spec(text)
@@ -443,10 +444,12 @@ def _recorded_deployment(record: dict | None, warn: Callable[[str], None]) -> An
         path = Path(folder) / "deployment.toml"
         path.write_text(text)
         try:
-            return load(path)
+            d = load(path)
         except DeploymentError as e:
             warn(f"recorded deployment not loaded: {excerpt(str(e), 300)}")
             return None
+    use_project(d.project)  # the current folder: its view is imported from there
+    return d
 
 
 def _unsafe_spec(text: str) -> str | None:

@@ -2,6 +2,7 @@
 read alone (no spec loaded, no runtime imported), its specs resolved in a step of their own."""
 
 import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -302,3 +303,26 @@ def test_a_file_over_one_mebibyte_is_refused_unparsed(tmp_path):
     with pytest.raises(DeploymentError) as e:
         load(big)
     assert str(e.value) == f"{big}: larger than 1048576 bytes: not a deployment file"
+
+
+READ_ALONE = """
+import json, sys
+from genomz.deploy.model import load
+d = load(sys.argv[1])
+print(json.dumps({"declared": [n for n, c in d.components.items() if c.declaration is not None],
+                  "imported": sorted(m for m in sys.modules if m.startswith("genomz.runtime")
+                                     or m.split(".")[0] in ("components", "codels", "sim", "numpy", "pybullet"))}))
+"""
+
+
+def test_reading_a_file_loads_no_spec_and_imports_no_runtime():
+    """In a fresh interpreter: the mission's file is read whole, and nothing of the runtime or
+    the application was imported; a spec that exits at import is not even run."""
+    for file in (ROOT / "deploy" / "blackboard.toml", FIXTURES / "spec_exits.toml"):
+        out = subprocess.run([sys.executable, "-c", READ_ALONE, str(file)], cwd=ROOT, capture_output=True,
+                             text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert json.loads(out.stdout) == {"declared": [], "imported": []}
+    with pytest.raises(DeploymentError, match="called sys.exit"):
+        resolve(load(FIXTURES / "spec_exits.toml"))
+    assert resolve(load(ROOT / "deploy" / "demo.toml")).components["demo"].declaration.name == "demo"
