@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -88,3 +91,29 @@ def test_probing_gives_up_on_a_spec_that_hangs_at_import(tmp_path):
     refused = probe_components([spec], tmp_path, timeout_s=3.0)
     assert refused == {spec: f"{spec} did not finish loading within 3 s (does it hang at import?)"}
     assert time.monotonic() - started < 60.0
+
+
+def test_relative_paths_are_looked_up_under_each_base_in_order(tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir(), second.mkdir()
+    spec_file(second, "tiny.py", GOOD)
+    assert load_component("tiny.py", base=[first, second]).name == "tiny"
+    assert probe_components(["tiny.py"], [first, second]) == {}
+    assert "no such file" in probe_components(["tiny.py"], [first])["tiny.py"]
+
+
+def test_a_package_file_finds_its_sibling_packages_from_any_folder(tmp_path):
+    """``components/demo.py`` imports ``codels.demo``: the folder above its outermost package is
+    put on the import path, so that it loads wherever the loader runs and whatever is installed."""
+    project = tmp_path / "project"
+    for package, module, text in (("decls", "tiny.py", "from tinycodels.codels import NAME\n"
+                                    "from genomz.model import Component\ncomponent = Component(name=NAME)\n"),
+                                   ("tinycodels", "codels.py", 'NAME = "tiny"\n')):
+        (project / package).mkdir(parents=True)
+        (project / package / "__init__.py").write_text("")
+        (project / package / module).write_text(text)
+    script = "import sys; from genomz.runtime.loader import load_component; print(load_component(sys.argv[1]).name)"
+    out = subprocess.run([sys.executable, "-c", script, str(project / "decls" / "tiny.py")], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=60,
+                         env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"PYTHONPATH": str(ROOT)})
+    assert (out.returncode, out.stdout.strip()) == (0, "tiny"), out.stderr
