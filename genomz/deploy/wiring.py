@@ -121,13 +121,14 @@ def _port(r: Reader, path: list[Any], decl: Component, name: str, direction: str
                        + (did_you_mean(name, names) or f" (its {direction} ports: {', '.join(names) or 'none'})"))
 
 
-def wire(raw: Mapping[str, Any], r: Reader, specs: Mapping[str, ComponentSpec]) -> None:
-    """Read and check the file's wiring, and set each component's connections to what it reads
-    (``IN_PORT -> WRITER/OUT_PORT``, from either place)."""
+def wire(raw: Mapping[str, Any], r: Reader, specs: Mapping[str, ComponentSpec]) -> list[Wire]:
+    """Read the file's wiring and set each component's connections to what it reads
+    (``IN_PORT -> WRITER/OUT_PORT``, from either place); the wires, which :func:`check_wiring`
+    checks against the declarations once they are loaded (:mod:`genomz.deploy.resolve`)."""
     wires = read_wiring(raw, r, list(specs))
-    check_wiring(wires, r, {n: c.declaration for n, c in specs.items() if c.declaration is not None})
     for c in specs.values():
         c.connections = {w.in_port: w.remote for w in wires if w.reader == c.name}
+    return wires
 
 
 def file_wiring(path: str | Path) -> dict[str, dict[str, str]]:

@@ -1,6 +1,8 @@
-"""genomz check: every refusal names the file, the line and the key; --set overrides."""
+"""genomz check: every refusal names the file, the line and the key; --set overrides; the file is
+read alone (no spec loaded, no runtime imported), its specs resolved in a step of their own."""
 
 import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -8,11 +10,17 @@ import sys
 import pytest
 
 from genomz.deploy.model import DeploymentError, load
+from genomz.deploy.resolve import resolve
 from genomz.deploy.specs import ProcessSpec
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES
 from tests.support import ROOT
 
 FIXTURES = ROOT / "tests" / "fixtures" / "deploy"
+
+
+def checked(path, overrides: list[str] | None = None):
+    """As ``genomz check`` does: the file read, then its specs resolved."""
+    return resolve(load(path, overrides))
 
 
 def line_of(fixture: str, text: str) -> int:
@@ -69,7 +77,7 @@ CASES = [
 @pytest.mark.parametrize("fixture,key,marker,message", CASES, ids=[c[0] for c in CASES])
 def test_each_refusal_names_file_line_and_key(fixture, key, marker, message):
     with pytest.raises(DeploymentError) as e:
-        load(FIXTURES / fixture)
+        checked(FIXTURES / fixture)
     err = e.value
     assert err.file.endswith(fixture) and err.key == key and message in err.message, str(err)
     if marker is not None:
@@ -129,7 +137,7 @@ def test_set_overrides_any_key_with_json_values():
     assert d.namespace == "other" and d.clock == "lockstep" and d.rate_hz == 50.0
     assert d.processes[0].restart == "always" and d.mission.args == {"position": -2}
     with pytest.raises(DeploymentError, match="expected a number"):
-        load(ROOT / "deploy" / "demo.toml", ["component.demo.params.speed=fast"])
+        checked(ROOT / "deploy" / "demo.toml", ["component.demo.params.speed=fast"])
     with pytest.raises(DeploymentError, match="no process named 'nope'"):
         load(ROOT / "deploy" / "demo.toml", ["process.nope.restart=always"])
 
@@ -209,7 +217,7 @@ def marked_line(fixture: str, marker: str) -> int:
 @pytest.mark.parametrize("fixture,key,marker,message", HOSTILE, ids=[c[0] for c in HOSTILE])
 def test_each_hostile_file_is_refused_with_file_line_and_key(fixture, key, marker, message):
     with pytest.raises(DeploymentError) as e:
-        load(FIXTURES / fixture)
+        checked(FIXTURES / fixture)
     err = e.value
     assert (err.file, err.line, err.key) == (str(FIXTURES / fixture), marked_line(fixture, marker), key), str(err)
     assert message in err.message, str(err)
@@ -313,3 +321,26 @@ def test_a_deployment_that_names_no_namespace_is_in_the_middleware_s_own(tmp_pat
     f.write_text(f'[component.demo]\nspec = "{ROOT}/components/demo.py"\n')
     assert load(f).namespace == "genomz"
     assert load(ROOT / "deploy" / "blackboard.toml").namespace == load(ROOT / "deploy" / "components.toml").namespace == "h2bis"
+
+
+READ_ALONE = """
+import json, sys
+from genomz.deploy.model import load
+d = load(sys.argv[1])
+print(json.dumps({"declared": [n for n, c in d.components.items() if c.declaration is not None],
+                  "imported": sorted(m for m in sys.modules if m.startswith("genomz.runtime")
+                                     or m.split(".")[0] in ("components", "codels", "sim", "numpy", "pybullet"))}))
+"""
+
+
+def test_reading_a_file_loads_no_spec_and_imports_no_runtime():
+    """In a fresh interpreter: the mission's file is read whole, and nothing of the runtime or
+    the application was imported; a spec that exits at import is not even run."""
+    for file in (ROOT / "deploy" / "blackboard.toml", FIXTURES / "spec_exits.toml"):
+        out = subprocess.run([sys.executable, "-c", READ_ALONE, str(file)], cwd=ROOT, capture_output=True,
+                             text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert json.loads(out.stdout) == {"declared": [], "imported": []}
+    with pytest.raises(DeploymentError, match="called sys.exit"):
+        resolve(load(FIXTURES / "spec_exits.toml"))
+    assert resolve(load(ROOT / "deploy" / "demo.toml")).components["demo"].declaration.name == "demo"
