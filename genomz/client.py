@@ -18,7 +18,6 @@ like silence).
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from functools import partial
@@ -26,6 +25,7 @@ from typing import Any, Callable, Iterator
 
 import zenoh
 
+from genomz.interface import Interface, ServiceInfo
 from genomz.transport import (
     RELIABLE, Sample, ZenohSettings, alive_key, alive_prefix, default_ns, interface_key, open_session,
     port_key, request_key, result_key, unpack_sample,
@@ -138,10 +138,12 @@ class Client:
         if not is_alive(self.session, self.ns, name, timeout):
             raise NoAnswer(self._no_component(name))
 
-    def interface(self, name: str, timeout: float = 2.0) -> dict:
+    def interface(self, name: str, timeout: float = 2.0) -> Interface:
+        """Component ``name``'s interface; :class:`genomz.interface.InterfaceError` (a ValueError)
+        when what it answered is not one."""
         for reply in self.session.get(interface_key(self.ns, name), timeout=timeout):
             if reply.ok is not None:
-                return json.loads(reply.ok.payload.to_bytes())
+                return Interface.from_bytes(reply.ok.payload.to_bytes())
         raise self._silent(name, "its interface query")
 
     def component(self, name: str, timeout: float = 5.0) -> "ComponentProxy":
@@ -167,12 +169,11 @@ class Client:
 class ComponentProxy:
     """Services as methods (``demo.SetSpeed(speed=0.5)``), ports by name."""
 
-    def __init__(self, client: Client, name: str, interface: dict):
+    def __init__(self, client: Client, name: str, interface: Interface):
         self._client = client
         self.name = name
         self.interface = interface
-        self.services = {s["name"]: s for s in interface["services"]}
-        self._input_names = {name: list(s["inputs"]["properties"]) for name, s in self.services.items()}
+        self.services: dict[str, ServiceInfo] = {s.name: s for s in interface.services}
 
     def __getattr__(self, service: str) -> Callable[..., Any]:
         if service.startswith("_") or service not in self.__dict__.get("services", {}):
@@ -189,9 +190,10 @@ class ComponentProxy:
         """Call ``service``: an attribute or function returns its outputs (a dict, or None
         when it has none); an activity returns a :class:`Request`, already waited for unless
         ``wait=False``. Positional arguments follow the declaration order of the inputs."""
-        names = self._input_names.get(service)
-        if names is None:
+        declared = self.services.get(service)
+        if declared is None:
             raise RemoteError("genomz::unknown_service", {"service": service, "known": list(self.services)})
+        names = declared.input_names()
         if len(args) > len(names):
             raise TypeError(f"{self.name}.{service} takes {len(names)} inputs, got {len(args)}")
         for n, v in zip(names, args):

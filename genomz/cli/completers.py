@@ -64,6 +64,7 @@ def live_names(kinds: tuple[str, ...], parsed_args: argparse.Namespace) -> list[
     """The live names of ``kinds`` in the namespace of ``parsed_args``: ``COMP``, ``COMP/PORT``,
     ``COMP.SERVICE``; nothing when nothing answers in :data:`LOOKUP_TIMEOUT_S`."""
     from genomz.client import Client, NoAnswer
+    from genomz.interface import InterfaceError
 
     ns = getattr(parsed_args, "ns", None) or default_ns()
     try:
@@ -76,12 +77,12 @@ def live_names(kinds: tuple[str, ...], parsed_args: argparse.Namespace) -> list[
         for comp in names if set(kinds) - {"COMP"} else []:
             try:
                 iface = client.interface(comp, timeout=LOOKUP_TIMEOUT_S)
-            except NoAnswer:
+            except (NoAnswer, InterfaceError):
                 continue
             if "COMP/PORT" in kinds:
-                found += [f"{comp}/{p['name']}" for p in iface.get("ports", [])]
+                found += [f"{comp}/{p.name}" for p in iface.ports]
             if "COMP.SERVICE" in kinds:
-                found += [f"{comp}.{s['name']}" for s in iface.get("services", [])]
+                found += [f"{comp}.{s.name}" for s in iface.services]
         return found
     finally:
         client.close()

@@ -11,6 +11,7 @@ from prompt_toolkit.completion import CompleteEvent, Completer, Completion
 from prompt_toolkit.document import Document
 
 from genomz.client import Client, NoAnswer, PortReader
+from genomz.interface import Interface, InterfaceError
 from genomz.model import STATE_PORT
 
 __all__ = ["InterfaceCache", "LiveCompleter"]
@@ -27,7 +28,7 @@ class InterfaceCache:
         self._client = client
         self._lock = threading.Lock()
         self._names: tuple[float, list[str]] = (0.0, [])
-        self._interfaces: dict[str, tuple[float, dict]] = {}
+        self._interfaces: dict[str, tuple[float, Interface]] = {}
 
     def components(self) -> list[str]:
         with self._lock:
@@ -38,13 +39,13 @@ class InterfaceCache:
                 self._names = (time.monotonic(), names)
         return names
 
-    def interface(self, name: str) -> dict | None:
+    def interface(self, name: str) -> Interface | None:
         with self._lock:
             t, iface = self._interfaces.get(name, (0.0, None))
         if iface is None or time.monotonic() - t > CACHE_TTL_S:
             try:
                 iface = self._client.interface(name, timeout=LOOKUP_TIMEOUT_S)
-            except NoAnswer:
+            except (NoAnswer, InterfaceError):
                 return None
             with self._lock:
                 self._interfaces[name] = (time.monotonic(), iface)
@@ -92,23 +93,23 @@ class LiveCompleter(Completer):
         return []
 
     def _services(self) -> list[str]:
-        return [f"{c}.{s['name']}" for c, iface in self._interfaces() for s in iface["services"]]
+        return [f"{c}.{s.name}" for c, iface in self._interfaces() for s in iface.services]
 
     def _ports(self) -> list[str]:
-        return [f"{c}/{p['name']}" for c, iface in self._interfaces() for p in iface["ports"]]
+        return [f"{c}/{p.name}" for c, iface in self._interfaces() for p in iface.ports]
 
-    def _interfaces(self) -> list[tuple[str, dict]]:
+    def _interfaces(self) -> list[tuple[str, Interface]]:
         found = ((c, self._cache.interface(c)) for c in self._cache.components())
         return [(c, iface) for c, iface in found if iface is not None]
 
     def _input_names(self, target: str, given: list[str]) -> list[str]:
         comp, _, service = target.partition(".")
         iface = self._cache.interface(comp) if service else None
-        decl = next((s for s in (iface or {}).get("services", []) if s["name"] == service), None)
+        decl = iface.service(service) if iface is not None else None
         if decl is None:
             return []
         used = {g.split("=", 1)[0] for g in given}
-        return [f"{n}=" for n in decl["inputs"].get("properties", {}) if n not in used]
+        return [f"{n}=" for n in decl.input_names() if n not in used]
 
     def _activity_ids(self, comp: str) -> list[str]:
         return [str(a["id"]) for a in self._cache.running(comp)]

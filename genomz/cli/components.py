@@ -178,7 +178,7 @@ def _list(args: argparse.Namespace) -> int:
         return EXIT_NO_ANSWER
     interfaces = [client.interface(n, timeout=args.timeout) for n in names]
     if args.json:
-        console.print(json.dumps(interfaces))
+        console.print(json.dumps([i.raw for i in interfaces]))
         return EXIT_OK
     for i, iface in enumerate(interfaces):
         console.print(("\n" if i else "") + "\n".join(list_lines(iface)))
@@ -219,7 +219,7 @@ def _doc(args: argparse.Namespace) -> int:
     else:
         decl, lines = iface, component_doc(iface)
     if args.json:
-        args.console.print_json(decl)
+        args.console.print_json(decl.raw)
     else:
         args.console.print("\n".join(lines))
     return EXIT_OK
@@ -340,7 +340,7 @@ def _echo(args: argparse.Namespace) -> int:
         raise UsageError("--csv or --json, not both")
     comp, port = split_target(args.target, "/", "PORT")
     proxy = _component(args, comp)
-    schema = sub_schema(find_port(proxy.interface, port).get("schema", {}), args.field)
+    schema = sub_schema(find_port(proxy.interface, port).schema, args.field)
     show = _csv_printer(console, schema, args.timestamps) if args.csv else _value_printer(console, args)
     reader = proxy.port(port).subscribe()
     if reader.read() is None:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Sequence, TextIO
 
 from genomz.client import Client, NoAnswer, RemoteError, connect
+from genomz.interface import Interface, InterfaceError
 from genomz.transport import default_ns
 
 __all__ = [
@@ -109,7 +110,7 @@ def exit_code_for(name: str) -> int:
     return EXIT_USAGE if name in INPUT_ERRORS else EXIT_THREW
 
 
-def describe_remote_error(label: str, e: RemoteError, interface: dict | None = None) -> str:
+def describe_remote_error(label: str, e: RemoteError, interface: Interface | None = None) -> str:
     """What a remote exception means, for a person."""
     d = e.detail
     if e.name == "genomz::bad_input":
@@ -119,12 +120,13 @@ def describe_remote_error(label: str, e: RemoteError, interface: dict | None = N
         return f"{label}: no such service (services: {', '.join(d.get('known', []))})"
     if e.name == "genomz::unknown_activity":
         return f"{label}: no activity {d.get('id')} (finished ones are kept for a while, then forgotten)"
-    docs = {x["name"]: x.get("doc", "") for x in (interface or {}).get("exceptions", [])}
-    doc = docs.get(e.name)
+    declared = interface.exception(e.name) if interface is not None else None
+    doc = declared.doc if declared is not None else ""
     return f"{label} threw {e}{': ' + doc if doc else ''}"
 
 
-def report_remote_error(console: Console, verb: str, label: str, e: RemoteError, interface: dict | None = None) -> int:
+def report_remote_error(console: Console, verb: str, label: str, e: RemoteError,
+                        interface: Interface | None = None) -> int:
     console.error(verb, describe_remote_error(label, e, interface))
     return exit_code_for(e.name)
 
@@ -182,5 +184,8 @@ def dispatch(args: argparse.Namespace, console: Console) -> int:
     except NoAnswer as e:
         console.error(args.verb, str(e))
         return EXIT_NO_ANSWER
+    except InterfaceError as e:  # a component answered its interface query with something else
+        console.error(args.verb, f"not a genomz interface: {e}")
+        return EXIT_THREW
     except RemoteError as e:
         return report_remote_error(console, args.verb, args.verb, e)

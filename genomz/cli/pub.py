@@ -38,6 +38,7 @@ import zenoh
 from genomz.cli.console import EXIT_NO_ANSWER, EXIT_OK, Console, UsageError
 from genomz.cli.values import add_timeout, find_port, port_value, positive_hz, positive_int, split_target
 from genomz.client import ComponentProxy, NoAnswer, RemoteError
+from genomz.interface import PortInfo
 from genomz.signals import forward_signals
 from genomz.transport import RELIABLE, alive_key, interface_key, pack_sample, port_key
 
@@ -68,9 +69,9 @@ class PortWriter:
     value]`` on its key, the last one to queries, an interface with that one port, and a
     liveliness token."""
 
-    def __init__(self, session: zenoh.Session, ns: str, name: str, decl: dict, doc: str):
+    def __init__(self, session: zenoh.Session, ns: str, name: str, decl: PortInfo, doc: str):
         self.name = name
-        self.port = decl["name"]
+        self.port = decl.name
         self.remote = f"{name}/{self.port}"
         self.key = port_key(ns, name, self.port)
         self._interface = _writer_interface(name, decl, doc)
@@ -115,8 +116,9 @@ class PortWriter:
             q.undeclare()
 
 
-def _writer_interface(name: str, decl: dict, doc: str) -> dict:
-    port = dict(decl, direction="out", source=None, doc=doc)
+def _writer_interface(name: str, decl: PortInfo, doc: str) -> dict:
+    port = {"name": decl.name, "direction": "out", "doc": doc, "schema": decl.schema, "type": decl.type,
+            "lossy": decl.lossy}
     body = {"name": name, "doc": doc, "version": "", "ports": [port], "tasks": [], "services": [],
             "exceptions": [], "drivers": {}}
     body["digest"] = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
@@ -129,10 +131,10 @@ def _pub(args: argparse.Namespace) -> int:
     client = console.client(args.ns)
     proxy = client.component(comp, timeout=args.timeout)
     decl = find_port(proxy.interface, port)
-    if decl["direction"] != "in":
-        raise UsageError(f"{args.target} is an {decl['direction']} port: pub writes in ports "
+    if decl.direction != "in":
+        raise UsageError(f"{args.target} is an {decl.direction} port: pub writes in ports "
                          f"(in ports of {comp}: {', '.join(_in_ports(proxy)) or 'none'})")
-    value = port_value(args.value, decl["schema"])
+    value = port_value(args.value, decl.schema)
     previous: str | None = None
     writer = PortWriter(client.session, client.ns, f"pub-{os.getpid()}", decl,
                         f"genomz pub: a temporary writer of {args.target}")
@@ -159,7 +161,7 @@ def _pub(args: argparse.Namespace) -> int:
 
 
 def _in_ports(proxy: ComponentProxy) -> list[str]:
-    return [p["name"] for p in proxy.interface["ports"] if p["direction"] == "in"]
+    return [p.name for p in proxy.interface.in_ports()]
 
 
 def _connect(proxy: ComponentProxy, port: str, remote: str, what: str) -> dict | None:
@@ -171,13 +173,13 @@ def _connect(proxy: ComponentProxy, port: str, remote: str, what: str) -> dict |
         raise NoAnswer(f"{what}: {e}") from None
 
 
-def _previous_source(outputs: dict | None, decl: dict) -> str | None:
+def _previous_source(outputs: dict | None, decl: PortInfo) -> str | None:
     """Where the in port read before, ``COMP/PORT``, from ``connect_port``'s outputs; a
     component whose ``connect_port`` does not say: its declared source."""
     if outputs is not None and "previous" in outputs:
         return outputs["previous"]
-    declared = decl.get("source")
-    return None if not declared else declared if "/" in declared else f"{declared}/{decl['name']}"
+    declared = decl.source
+    return None if not declared else declared if "/" in declared else f"{declared}/{decl.name}"
 
 
 def _publish(writer: PortWriter, value: Any, period_s: float, count: int | None, stop: threading.Event) -> None:

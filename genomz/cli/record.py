@@ -21,6 +21,7 @@ from genomz.transport import default_ns
 
 if TYPE_CHECKING:
     from genomz.client import Client
+    from genomz.interface import Interface
     from genomz.record.filters import RecordFilter
     from genomz.record.writer import RecordingStats
 
@@ -168,7 +169,7 @@ def _components(names: list[str]) -> str:
     return f"{len(names)} component{'s' if len(names) > 1 else ''} ({', '.join(names)})"
 
 
-def _live_interfaces(client: Client, filters: Sequence[RecordFilter]) -> dict[str, dict]:
+def _live_interfaces(client: Client, filters: Sequence[RecordFilter]) -> dict[str, Interface]:
     """The interfaces, by name, of the live components the ``filters`` name (a fresh session
     sees the others' liveliness tokens only after a while: each name is waited for a moment)."""
     from genomz.client import is_alive

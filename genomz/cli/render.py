@@ -9,6 +9,7 @@ from typing import Any
 
 from genomz.cli.columns import schema_fields
 from genomz.cli.console import Console
+from genomz.interface import Interface, PortInfo, ServiceInfo
 from genomz.table import table
 
 __all__ = ["describe_schema", "input_signature", "service_usage", "wrap_type", "format_value", "is_inline",
@@ -45,11 +46,11 @@ def input_signature(name: str, schema: dict) -> str:
     return f"{text} = {json.dumps(schema['default'])}" if "default" in schema else text
 
 
-def service_usage(component: str, service: dict) -> str:
+def service_usage(component: str, service: ServiceInfo) -> str:
     """How to call it: ``demo.GotoPosition position=<float>``, optional inputs in brackets."""
-    parts = [f"{component}.{service['name']}"]
-    required = set(service["inputs"].get("required", []))
-    for name, schema in service["inputs"].get("properties", {}).items():
+    parts = [f"{component}.{service.name}"]
+    required = service.required()
+    for name, schema in service.inputs.get("properties", {}).items():
         arg = f"{name}=<{describe_schema(schema)}>"
         parts.append(arg if name in required else f"[{arg}]")
     return " ".join(parts)
@@ -68,67 +69,70 @@ def wrap_type(text: str, width: int = TYPE_WIDTH) -> list[str]:
     return lines
 
 
-def _port_rows(ports: list[dict], with_doc: bool) -> list[list[str]]:
+def _port_rows(ports: tuple[PortInfo, ...], with_doc: bool) -> list[list[str]]:
     """A table's rows for ``ports``: name, direction, the whole type wrapped over rows (and the doc)."""
     rows = []
     for p in ports:
-        first, *more = wrap_type(p["type"])
-        rows.append([p["name"], p["direction"], first] + ([p.get("doc", "")] if with_doc else []))
+        first, *more = wrap_type(p.type)
+        rows.append([p.name, p.direction, first] + ([p.doc] if with_doc else []))
         rows += [["", "", line] for line in more]
     return rows
 
 
-def list_lines(interface: dict) -> list[str]:
+def list_lines(interface: Interface) -> list[str]:
     """One component for ``genomz list``: its services (kind, inputs) and ports."""
-    services = [[s["name"], s["kind"], ", ".join(input_signature(n, p) for n, p in
-                                                  s["inputs"].get("properties", {}).items())]
-                for s in interface["services"]]
-    return [f"{interface['name']}  {interface.get('doc', '')}".rstrip(),
-            "  services:", *table(services, "    "), "  ports:", *table(_port_rows(interface["ports"], False), "    ")]
+    services = [[s.name, s.kind, ", ".join(input_signature(n, p) for n, p in s.inputs.get("properties", {}).items())]
+                for s in interface.services]
+    return [f"{interface.name}  {interface.doc}".rstrip(),
+            "  services:", *table(services, "    "), "  ports:", *table(_port_rows(interface.ports, False), "    ")]
 
 
-def component_doc(iface: dict) -> list[str]:
-    lines = [f"{iface['name']} {iface.get('version', '')}  {iface.get('doc', '')}".rstrip(), ""]
-    if iface.get("tasks"):
-        lines += ["tasks:", *table([[t["name"], _period(t["period_s"]), t.get("doc", "")]
-                                    for t in iface["tasks"]])]
-    lines += ["services:", *table([[s["name"], s["kind"], s.get("doc", "")] for s in iface["services"]])]
-    lines += ["ports:", *table(_port_rows(iface["ports"], True))]
-    if iface.get("exceptions"):
-        lines += ["exceptions:", *table([[x["name"] + " " + describe_schema(x["detail"]), x.get("doc", "")]
-                                         for x in iface["exceptions"]])]
+def component_doc(iface: Interface) -> list[str]:
+    lines = [f"{iface.name} {iface.version}  {iface.doc}".rstrip(), ""]
+    if iface.tasks:
+        lines += ["tasks:", *table([[t.name, _period(t.period_s), t.doc] for t in iface.tasks])]
+    lines += ["services:", *table([[s.name, s.kind, s.doc] for s in iface.services])]
+    lines += ["ports:", *table(_port_rows(iface.ports, True))]
+    if iface.exceptions:
+        lines += ["exceptions:", *table([[x.name + " " + describe_schema(x.detail), x.doc] for x in iface.exceptions])]
     return lines
 
 
-def service_doc(iface: dict, s: dict) -> list[str]:
+def service_doc(iface: Interface, s: ServiceInfo) -> list[str]:
     """The help text of one service: usage, inputs, outputs, exceptions, interrupts, task."""
-    where = f" in task {s['task']} ({_period(s['period_s'])})" if s.get("task") else ""
-    lines = [f"{iface['name']}.{s['name']}  {s['kind']}{where}"]
-    if s.get("doc"):
-        lines.append(f"  {s['doc']}")
-    lines += ["", f"usage: {service_usage(iface['name'], s)}"]
-    lines += _fields_doc("inputs", s["inputs"], show_required=True)
-    lines += _fields_doc("outputs", s["outputs"], show_required=False)
-    docs = {x["name"]: x for x in iface.get("exceptions", [])}
-    if s.get("throws"):
-        lines += ["throws:", *table([[t + (" " + describe_schema(docs[t]["detail"]) if t in docs else ""),
-                                      docs.get(t, {}).get("doc", "")] for t in s["throws"]])]
-    if s.get("interrupts"):
-        lines.append(f"interrupts: {', '.join(s['interrupts'])}")
+    where = f" in task {s.task} ({_period(s.period_s)})" if s.task else ""
+    lines = [f"{iface.name}.{s.name}  {s.kind}{where}"]
+    if s.doc:
+        lines.append(f"  {s.doc}")
+    lines += ["", f"usage: {service_usage(iface.name, s)}"]
+    lines += _fields_doc("inputs", s.inputs, show_required=True)
+    lines += _fields_doc("outputs", s.outputs, show_required=False)
+    if s.throws:
+        lines += ["throws:", *table([_thrown_row(iface, t) for t in s.throws])]
+    if s.interrupts:
+        lines.append(f"interrupts: {', '.join(s.interrupts)}")
     return lines
 
 
-def port_doc(iface: dict, p: dict) -> list[str]:
+def _thrown_row(iface: Interface, name: str) -> list[str]:
+    """An exception a service throws: its name and detail's type, and its doc."""
+    declared = iface.exception(name)
+    if declared is None:
+        return [name, ""]
+    return [f"{name} {describe_schema(declared.detail)}", declared.doc]
+
+
+def port_doc(iface: Interface, p: PortInfo) -> list[str]:
     """The help text of one port: direction, doc, whole type, source, and its fields with their
     types and docs (units)."""
-    lines = [f"{iface['name']}/{p['name']}  {p['direction']} port{' (lossy)' if p.get('lossy') else ''}"]
-    if p.get("doc"):
-        lines.append(f"  {p['doc']}")
-    lines += ["", "type:", *("  " + line for line in wrap_type(p["type"]))]
-    if p["direction"] == "in":
-        lines.append(f"declared source: {p.get('source') or 'none'}")
+    lines = [f"{iface.name}/{p.name}  {p.direction} port{' (lossy)' if p.lossy else ''}"]
+    if p.doc:
+        lines.append(f"  {p.doc}")
+    lines += ["", "type:", *("  " + line for line in wrap_type(p.type))]
+    if p.direction == "in":
+        lines.append(f"declared source: {p.source or 'none'}")
     rows = [[path, describe_schema(schema), schema.get("description", "")]
-            for path, schema in schema_fields(p.get("schema", {}))]
+            for path, schema in schema_fields(p.schema)]
     return lines + ["fields:", *table(rows)]
 
 

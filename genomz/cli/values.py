@@ -12,6 +12,7 @@ from typing import Any, Sequence
 from genomz.cli.console import UsageError
 from genomz.cli.render import describe_schema
 from genomz.excerpt import excerpt
+from genomz.interface import Interface, PortInfo, ServiceInfo
 from genomz.suggest import closest
 from genomz.types import (
     REQUIRED, Array, Bool, Enum, Field, Float, Int, Optional, Str, Struct, Type, ValidationError,
@@ -67,11 +68,11 @@ def parse_value(text: str, schema: dict | None = None) -> Any:
     return value
 
 
-def inputs_from_args(service: dict, tokens: Sequence[str], input_json: str | None = None) -> list[Any]:
+def inputs_from_args(service: ServiceInfo, tokens: Sequence[str], input_json: str | None = None) -> list[Any]:
     """The full input list of a call, in declaration order, defaults filled in, from
     ``name=value`` tokens, positional tokens (declaration order) and ``--input`` JSON.
     Raises :class:`UsageError` naming the argument at fault."""
-    props: dict[str, dict] = service["inputs"].get("properties", {})
+    props: dict[str, dict] = service.inputs.get("properties", {})
     names = list(props)
     given: dict[str, Any] = _json_object(input_json) if input_json is not None else {}
     for name in given:
@@ -94,7 +95,7 @@ def inputs_from_args(service: dict, tokens: Sequence[str], input_json: str | Non
         if name in given:
             raise UsageError(f"input {name!r} given twice")
         given[name] = parse_value(text, props[name])
-    missing = [n for n in service["inputs"].get("required", []) if n not in given]
+    missing = [n for n in service.inputs.get("required", []) if n not in given]
     if missing:
         n = missing[0]
         raise UsageError(f"missing input {n!r} ({describe_schema(props[n])}"
@@ -102,8 +103,8 @@ def inputs_from_args(service: dict, tokens: Sequence[str], input_json: str | Non
     return [given[n] if n in given else props[n].get("default") for n in names]
 
 
-def _check_input_name(service: dict, name: str) -> None:
-    names = list(service["inputs"].get("properties", {}))
+def _check_input_name(service: ServiceInfo, name: str) -> None:
+    names = service.input_names()
     if name not in names:
         raise UsageError(f"no input {name!r}{did_you_mean(name, names)} (inputs: {', '.join(names) or 'none'})")
 
@@ -226,21 +227,22 @@ def port_value(tokens: Sequence[str], schema: dict) -> Any:
         raise UsageError(f"field {e.path!r}: {e.reason}" if e.path else f"value: {e.reason}") from None
 
 
-def find_service(interface: dict, service: str) -> dict:
+def find_service(interface: Interface, service: str) -> ServiceInfo:
     """The declaration of ``service``, or a :class:`UsageError` that lists the known ones."""
-    return _find_declared(interface, "services", "service", service)
+    found = interface.service(service)
+    if found is None:
+        raise _not_declared(interface, "service", service, [s.name for s in interface.services])
+    return found
 
 
-def find_port(interface: dict, port: str) -> dict:
+def find_port(interface: Interface, port: str) -> PortInfo:
     """The declaration of ``port``, or a :class:`UsageError` that lists the known ones."""
-    return _find_declared(interface, "ports", "port", port)
+    found = interface.port(port)
+    if found is None:
+        raise _not_declared(interface, "port", port, [p.name for p in interface.ports])
+    return found
 
 
-def _find_declared(interface: dict, kind: str, what: str, name: str) -> dict:
-    declared = interface[kind]
-    for d in declared:
-        if d["name"] == name:
-            return d
-    known = [d["name"] for d in declared]
-    raise UsageError(f"{interface['name']} has no {what} {name!r}{did_you_mean(name, known)}"
-                     f" ({kind}: {', '.join(known)})")
+def _not_declared(interface: Interface, what: str, name: str, known: list[str]) -> UsageError:
+    return UsageError(f"{interface.name} has no {what} {name!r}{did_you_mean(name, known)}"
+                      f" ({what}s: {', '.join(known)})")

@@ -46,7 +46,8 @@ from genomz.foxglove.ports import port_message, port_schema, port_topic
 from genomz.foxglove.services import foxglove_services
 from genomz.foxglove.view import LOG, ROBOT_DESCRIPTION, SCENE, TF, Emitted, RobotView
 from genomz.foxglove.wellknown import ROBOT_DESCRIPTION_SCHEMA, log_level, timestamp
-from genomz.foxglove.wire import BoundedQueue, Interface, Refused, is_component_name, parse_interface, sample_value
+from genomz.foxglove.wire import BoundedQueue, Refused, is_component_name, parse_interface, sample_value
+from genomz.interface import Interface
 from genomz.transport import DEFAULT_MAX_PAYLOAD_BYTES, alive_prefix, clock_key, interface_key, port_key
 
 __all__ = ["LiveServer", "ServerError", "Counters"]
@@ -309,7 +310,7 @@ class LiveServer:
         name = interface.name
         self._component_gone(name)
         live = self._live[name] = _Live(interface)
-        for port in interface.out_ports:
+        for port in interface.out_ports():
             try:
                 channel = self._hub.json_channel(port_topic(name, port.name),
                                                  port_schema(port.schema, f"{name}/{port.name}", port.doc))

@@ -14,7 +14,7 @@ from typing import Any, Callable
 from genomz.client import Client, ComponentProxy, NoAnswer, RemoteError, Request
 from genomz.excerpt import excerpt
 from genomz.foxglove.ports import json_safe
-from genomz.foxglove.wire import Interface, ServiceInfo
+from genomz.interface import Interface, ServiceInfo
 
 __all__ = ["Service", "foxglove_services", "service_name", "ACTIVITY_WAIT_S", "MAX_REQUEST_BYTES"]
 
@@ -49,7 +49,7 @@ class Service:
 
 def foxglove_services(client: Client, interface: Interface) -> list[Service]:
     """One Foxglove service per service of ``interface``, calling it through ``client``."""
-    proxy = ComponentProxy(client, interface.name, interface.raw)
+    proxy = ComponentProxy(client, interface.name, interface)
     return [_service(proxy, s) for s in interface.services]
 
 

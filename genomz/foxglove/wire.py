@@ -5,21 +5,15 @@ another kind, whatever the bytes."""
 
 from __future__ import annotations
 
-import json
 import math
-import re
 from collections import deque
-from dataclasses import dataclass, field
 from typing import Any
 
+from genomz.excerpt import excerpt
+from genomz.interface import Interface, InterfaceError, is_name
 from genomz.types import decode
 
-__all__ = ["Refused", "PortInfo", "ServiceInfo", "Interface", "sample_value", "parse_interface",
-           "is_component_name", "BoundedQueue", "MAX_INTERFACE_BYTES"]
-
-MAX_INTERFACE_BYTES = 1 << 20
-"""The largest ``@interface`` reply read (a component's is a few kB)."""
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,63}")
+__all__ = ["Refused", "sample_value", "parse_interface", "is_component_name", "BoundedQueue"]
 
 
 class Refused(ValueError):
@@ -28,7 +22,7 @@ class Refused(ValueError):
 
 def is_component_name(name: str) -> bool:
     """Whether ``name`` (from a liveliness key) can name a component and its topics."""
-    return bool(_NAME.fullmatch(name))
+    return is_name(name)
 
 
 def sample_value(data: bytes, max_bytes: int) -> tuple[float, Any]:
@@ -78,61 +72,14 @@ class BoundedQueue:
         return items
 
 
-@dataclass(frozen=True)
-class PortInfo:
-    name: str
-    schema: dict
-    doc: str = ""
-
-
-@dataclass(frozen=True)
-class ServiceInfo:
-    name: str
-    kind: str
-    inputs: dict
-    outputs: dict
-    doc: str = ""
-
-
-@dataclass(frozen=True)
-class Interface:
-    """What the server uses of a component's ``@interface``: its out ports and services."""
-    name: str
-    out_ports: list[PortInfo] = field(default_factory=list)
-    services: list[ServiceInfo] = field(default_factory=list)
-    raw: dict = field(default_factory=dict)
-
-
 def parse_interface(data: bytes, name: str) -> Interface:
-    """Component ``name``'s interface from the JSON of its ``@interface`` reply; entries that do
-    not fit (a port without a name or a schema, say) are left out, an interface that is not
-    an object with port and service lists is refused."""
-    if len(data) > MAX_INTERFACE_BYTES:
-        raise Refused(f"interface of {len(data)} bytes, over {MAX_INTERFACE_BYTES}")
+    """Component ``name``'s interface from the JSON of its ``@interface`` reply, checked by
+    :meth:`genomz.interface.Interface.from_bytes`; one that is not a genomz interface, or is
+    another component's, is refused saying why."""
     try:
-        raw = json.loads(data)
-    except (ValueError, RecursionError) as e:
-        raise Refused(f"interface is not JSON: {type(e).__name__}") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("ports"), list) \
-            or not isinstance(raw.get("services", []), list):
-        raise Refused("interface is not an object with ports and services")
-    ports = [PortInfo(p["name"], p["schema"], _text(p.get("doc"))) for p in raw["ports"]
-             if isinstance(p, dict) and p.get("direction") == "out" and _is_name(p.get("name"))
-             and isinstance(p.get("schema"), dict)]
-    services = [ServiceInfo(s["name"], _text(s.get("kind")), s["inputs"], _object(s.get("outputs")),
-                            _text(s.get("doc")))
-                for s in raw.get("services", [])
-                if isinstance(s, dict) and _is_name(s.get("name")) and isinstance(s.get("inputs"), dict)]
-    return Interface(name, ports, services, raw)
-
-
-def _is_name(value: Any) -> bool:
-    return isinstance(value, str) and bool(_NAME.fullmatch(value))
-
-
-def _text(value: Any) -> str:
-    return value if isinstance(value, str) else ""
-
-
-def _object(value: Any) -> dict:
-    return value if isinstance(value, dict) else {"type": "object", "properties": {}}
+        interface = Interface.from_bytes(data)
+    except InterfaceError as e:
+        raise Refused(str(e)) from None
+    if interface.name != name:
+        raise Refused(f"interface of component {excerpt(interface.name)}, not of {name}")
+    return interface

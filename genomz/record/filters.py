@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 from genomz.excerpt import excerpt
+from genomz.interface import Interface
 from genomz.model import STANDARD_SERVICES
 from genomz.record.layout import KeyInfo, KeyKind, classify_key, remap_ns
 from genomz.suggest import closest
@@ -187,7 +188,7 @@ def _key_expr(text: str) -> str:
     return key
 
 
-def check_record_filters(filters: Sequence[RecordFilter], interfaces: dict[str, dict], ns: str,
+def check_record_filters(filters: Sequence[RecordFilter], interfaces: dict[str, Interface], ns: str,
                          wait: bool) -> list[str]:
     """Check the named forms against the live components' ``interfaces`` (by name):
     :class:`FilterError` for a component that lacks the port, or for a component not alive
@@ -220,13 +221,6 @@ def _lacks(f: RecordFilter, members: Sequence[str]) -> str:
     return f"{f.component} has no {what} {f.member!r}" + (f" (did you mean {f.component}/{hint}?)" if hint else "")
 
 
-def _members(interface: dict, kind: KeyKind) -> list[str]:
-    """The out ports (what is published) or the services of an interface, skipping what is
-    not a genomz declaration."""
-    entries = interface.get("ports" if kind is KeyKind.PORT else "services")
-    names = []
-    for e in entries if isinstance(entries, list) else []:
-        if isinstance(e, dict) and isinstance(e.get("name"), str) and (
-                kind is not KeyKind.PORT or e.get("direction", "out") == "out"):
-            names.append(e["name"])
-    return names
+def _members(interface: Interface, kind: KeyKind) -> list[str]:
+    """The out ports (what is published) or the services of an interface."""
+    return [e.name for e in (interface.out_ports() if kind is KeyKind.PORT else interface.services)]

@@ -36,6 +36,8 @@ from typing import Any
 
 import msgpack
 
+from genomz.interface import Interface, ServiceInfo
+
 __all__ = [
     "MESSAGE_ENCODING", "SCHEMA_ENCODING", "META_RECORDING", "META_INTERFACE", "META_GAPS",
     "META_DEPLOYMENT", "KeyKind", "KeyInfo", "classify_key", "remap_ns", "schema_for",
@@ -135,31 +137,31 @@ def _reply_schema(outputs: dict) -> dict:
     }}
 
 
-def _trace_event_schema(service: dict) -> dict:
+def _trace_event_schema(service: ServiceInfo) -> dict:
     request = {"type": "object", "required": ["event", "input"], "properties": {
-        "event": {"const": "request"}, "input": service["inputs"]}}
+        "event": {"const": "request"}, "input": service.inputs}}
     reply = {"type": "object", "required": ["event", "reply"], "properties": {
         "event": {"const": "reply"}, "id": {"anyOf": [{"type": "integer"}, {"type": "null"}]},
-        "reply": _reply_schema(service["outputs"])}}
+        "reply": _reply_schema(service.outputs)}}
     return {"oneOf": [request, reply]}
 
 
-def schema_for(info: KeyInfo, interface: dict | None) -> tuple[str, dict]:
+def schema_for(info: KeyInfo, interface: Interface | None) -> tuple[str, dict]:
     """The schema name and JSON Schema of the messages on ``info.key``."""
     if info.kind is KeyKind.CLOCK:
         return CLOCK_SCHEMA["title"], CLOCK_SCHEMA
     if info.kind is KeyKind.OTHER:
         return ANY_SCHEMA["title"], ANY_SCHEMA
-    entries = (interface or {}).get("ports" if info.kind is KeyKind.PORT else "services", [])
-    decl = next((e for e in entries if e.get("name") == info.name), None)
-    if decl is None:
-        return SAMPLE_SCHEMA["title"], SAMPLE_SCHEMA
-    if info.kind is KeyKind.PORT:
+    port = interface.port(info.name) if interface is not None and info.kind is KeyKind.PORT else None
+    if port is not None:
         name = f"{info.component}.{info.name}"
-        return name, _sample_schema(name, decl["schema"], decl.get("doc", ""))
-    name = f"{info.component}.{info.name}.trace"
-    return name, _sample_schema(name, _trace_event_schema(decl),
-                                f"requests to and replies of {info.component}.{info.name}")
+        return name, _sample_schema(name, port.schema, port.doc)
+    service = interface.service(info.name) if interface is not None and info.kind is KeyKind.TRACE else None
+    if service is not None:
+        name = f"{info.component}.{info.name}.trace"
+        return name, _sample_schema(name, _trace_event_schema(service),
+                                    f"requests to and replies of {info.component}.{info.name}")
+    return SAMPLE_SCHEMA["title"], SAMPLE_SCHEMA
 
 
 # -- JSON form, for export ------------------------------------------------------------------
@@ -221,6 +223,5 @@ class GapCounter:
         self._last = seq
 
 
-def interface_metadata(ns: str, interface: dict) -> dict[str, str]:
-    return {"ns": ns, "component": str(interface.get("name", "")),
-            "digest": str(interface.get("digest", "")), "interface": json.dumps(interface)}
+def interface_metadata(ns: str, interface: Interface) -> dict[str, str]:
+    return {"ns": ns, "component": interface.name, "digest": interface.digest, "interface": json.dumps(interface.raw)}

@@ -4,13 +4,13 @@ its ``@interface`` answered with the recorded text; per replayed port, the last 
 a late joiner (as an out port does); per service, an error saying that this is a replay.
 
 The interfaces come from the recording's metadata (:data:`genomz.record.layout.META_INTERFACE`),
-hostile like any byte of a file: a record that is not a genomz interface, or whose names are
-not identifiers, is left out (its samples are still replayed).
+hostile like any byte of a file: a record that is not a genomz interface
+(:meth:`genomz.interface.Interface.from_bytes` refuses it), or not the one of the component
+and namespace it is filed under, is left out (its samples are still replayed).
 """
 
 from __future__ import annotations
 
-import json
 import threading
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -18,6 +18,7 @@ from typing import Iterable, Sequence
 import zenoh
 from mcap.records import Metadata
 
+from genomz.interface import Interface, InterfaceError
 from genomz.record.filters import is_name, is_namespace
 from genomz.record.layout import META_INTERFACE, remap_ns
 from genomz.transport import RELIABLE, alive_key, alive_prefix, interface_key, request_key
@@ -47,15 +48,11 @@ def recorded_interfaces(metadata: Iterable[Metadata]) -> list[RecordedInterface]
             continue
         ns, comp, text = m.metadata.get("ns", ""), m.metadata.get("component"), m.metadata.get("interface", "")
         try:
-            interface = json.loads(text)
-        except ValueError:
+            interface = Interface.from_bytes(text.encode())
+        except InterfaceError:
             continue
-        if not (isinstance(interface, dict) and is_name(comp) and interface.get("name") == comp
-                and is_namespace(ns) and isinstance(interface.get("services"), list)):
-            continue
-        services = interface["services"]
-        names = tuple(s["name"] for s in services if isinstance(s, dict) and is_name(s.get("name")))
-        found[(ns, comp)] = RecordedInterface(ns, comp, text.encode(), names)
+        if is_name(comp) and interface.name == comp and is_namespace(ns):
+            found[(ns, comp)] = RecordedInterface(ns, comp, text.encode(), tuple(s.name for s in interface.services))
     return list(found.values())
 
 

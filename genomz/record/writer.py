@@ -31,6 +31,7 @@ import mcap.writer
 import zenoh
 
 import genomz
+from genomz.interface import Interface, InterfaceError
 from genomz.record.layout import (
     FLUSH_PERIOD_S, MESSAGE_ENCODING, META_GAPS, META_INTERFACE, META_RECORDING, SCHEMA_ENCODING, GapCounter,
     KeyInfo, KeyKind, classify_key, interface_metadata, sample_stamp, schema_for,
@@ -47,8 +48,6 @@ INTERFACE_TIMEOUT_S = 1.0
 """How long the writer waits for a component's ``@interface`` before using a generic schema."""
 _STOP = object()
 _MAX_TIME_NS = 2**64 - 1
-_BAD_INTERFACE = (KeyError, TypeError, AttributeError, ValueError, IndexError, RecursionError)
-"""What describing a component from an interface that is not a genomz one raises."""
 
 
 def default_key_exprs(ns: str) -> list[str]:
@@ -100,7 +99,7 @@ class SessionWriter:
         self._find_interfaces = find_interfaces
         self._channels: dict[str, _Channel] = {}
         self._schemas: dict[str, int] = {}
-        self._interfaces: dict[str, dict | None] = {}
+        self._interfaces: dict[str, Interface | None] = {}
         self._last_log_ns = 0
         self.first_log_ns: int | None = None
         self._own_file = stream is None
@@ -166,20 +165,21 @@ class SessionWriter:
         """Keep them by the component's key (a reply to ``<ns>/*/@interface`` may come on that
         wildcard key: the name inside is what counts), each written once as metadata."""
         for interface in interfaces:
-            self.add_interface(interface_key(ns, str(interface.get("name", ""))), interface)
+            name = interface.get("name") if isinstance(interface, dict) else None
+            self.add_interface(interface_key(ns, str(name or "")), interface)
 
     def add_interface(self, key: str, interface: dict) -> None:
         """The interface a component answers on ``key`` (``<ns>/<comp>/@interface``), written
         once as metadata."""
         if self._interfaces.get(key) is None:
             try:
-                metadata = interface_metadata(key.rsplit("/", 2)[0], interface)
-            except _BAD_INTERFACE:
+                parsed = Interface.from_json(interface)
+            except InterfaceError:
                 return  # not a genomz interface (a forged reply, a damaged tap): generic schemas
-            self._interfaces[key] = interface
-            self._mcap.add_metadata(META_INTERFACE, metadata)
+            self._interfaces[key] = parsed
+            self._mcap.add_metadata(META_INTERFACE, interface_metadata(key.rsplit("/", 2)[0], parsed))
 
-    def _interface_of(self, info: KeyInfo) -> dict | None:
+    def _interface_of(self, info: KeyInfo) -> Interface | None:
         """The component's interface, looked for once (None if not found)."""
         if info.interface_key not in self._interfaces:
             self._interfaces[info.interface_key] = None
@@ -190,18 +190,14 @@ class SessionWriter:
     def _open_channel(self, key: str) -> _Channel:
         info = classify_key(key)
         interface = self._interface_of(info) if info.kind in (KeyKind.PORT, KeyKind.TRACE) else None
-        try:
-            name, schema = schema_for(info, interface)
-        except _BAD_INTERFACE:
-            interface = None
-            name, schema = schema_for(info, None)
+        name, schema = schema_for(info, interface)
         text = json.dumps(schema, sort_keys=True)
         schema_id = self._schemas.get(text)
         if schema_id is None:
             schema_id = self._schemas[text] = self._mcap.register_schema(
                 name, SCHEMA_ENCODING, text.encode())
         channel_id = self._mcap.register_channel(
-            key, MESSAGE_ENCODING, schema_id, info.channel_metadata((interface or {}).get("digest")))
+            key, MESSAGE_ENCODING, schema_id, info.channel_metadata(interface.digest if interface is not None else None))
         channel = self._channels[key] = _Channel(channel_id, info)
         return channel
 

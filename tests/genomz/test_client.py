@@ -12,6 +12,7 @@ import pytest
 
 import genomz
 from genomz.client import BadInput, Interrupted, NoAnswer, RemoteError
+from genomz.interface import Interface
 from tests.support import DEMO, ROOT, hosted, unique_ns
 
 TOKEN_ONLY = """
@@ -144,7 +145,7 @@ def test_a_wait_whose_held_status_query_goes_unanswered_asks_again_and_gets_the_
     ns = unique_ns("client_late")
     with script_process(RESULT_ANSWERER, ns, "2", "token"), genomz.connect(ns=ns) as client:
         client.wait_alive("late", timeout=15)
-        proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
+        proxy = genomz.client.ComponentProxy(client, "late", Interface("late"))
         assert proxy.request(1).wait(timeout=30) == {"n": 2}
 
 
@@ -152,7 +153,7 @@ def test_a_wait_on_a_component_gone_ends_at_its_first_unanswered_query():
     ns = unique_ns("client_gone")
     with script_process(RESULT_ANSWERER, ns, "0", "none") as said, genomz.connect(ns=ns) as client:
         client.wait_alive("witness", timeout=15)  # its queryable reachable, "late" never alive
-        proxy = genomz.client.ComponentProxy(client, "late", {"services": []})
+        proxy = genomz.client.ComponentProxy(client, "late", Interface("late"))
         with pytest.raises(NoAnswer, match="no component 'late'"):
             proxy.request(1).wait(timeout=30)
     assert said == ["1"]

@@ -46,7 +46,7 @@ def test_list_json_is_the_interfaces(demo):
     r = run("list", "--json")
     assert r.returncode == 0
     (iface,) = json.loads(r.stdout)
-    assert iface["name"] == "demo" and iface["digest"] == demo.interface["digest"]
+    assert iface["name"] == "demo" and iface["digest"] == demo.interface.digest
 
 
 def test_ns_is_read_anywhere_on_the_line_and_from_the_environment(demo):

@@ -195,13 +195,13 @@ def test_doc_of_a_port_has_direction_type_and_fields_with_units(demo):
     j = json.loads(run("doc", "demo/Mobile", "--json").stdout)
     assert j["name"] == "Mobile" and j["direction"] == "out" and j["schema"]["properties"]["speed"]["description"] == "m/s"
     assert json.loads(run("doc", "demo.SetSpeed", "--json").stdout)["kind"] == "attribute"
-    assert json.loads(run("doc", "demo", "--json").stdout)["digest"] == demo.interface["digest"]
+    assert json.loads(run("doc", "demo", "--json").stdout)["digest"] == demo.interface.digest
     bad = run("doc", "demo/Mobil")
     assert bad.returncode == 2 and "demo has no port 'Mobil'; did you mean Mobile?" in bad.stderr
 
 
 def test_list_and_doc_show_whole_port_types_wrapped_never_cut(demo):
-    whole = next(p["type"] for p in demo.interface["ports"] if p["name"] == "genom_state")
+    whole = next(p["type"] for p in demo.interface.raw["ports"] if p["name"] == "genom_state")
     assert len(whole) > 200
     listed = run("list")
     assert all(len(line) <= 100 for line in listed.stdout.splitlines())  # wrapped

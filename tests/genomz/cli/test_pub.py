@@ -60,7 +60,7 @@ def test_pub_feeds_the_in_port_while_it_runs_then_connects_it_back_to_its_source
         with genomz.connect(NS) as g:
             assert wait_for(lambda: f"pub-{pub.pid}" in g.components(), 10)  # a writer of its own, alive
             iface = g.interface(f"pub-{pub.pid}")
-            assert [(p["name"], p["direction"], p["type"]) for p in iface["ports"]] == [("In", "out", "float")]
+            assert [(p["name"], p["direction"], p["type"]) for p in iface.raw["ports"]] == [("In", "out", "float")]
         assert probe.Read()["x"] == 7.5
     finally:
         code, out, err = end(pub)

@@ -4,7 +4,8 @@ import pytest
 
 from genomz.cli.console import UsageError
 from genomz.cli.values import extract_field, find_port, find_service, inputs_from_args, parse_value, split_target
-from tests.genomz.cli.test_render import OPTIONAL
+from genomz.interface import Interface
+from tests.genomz.cli.test_render import MOVE, OPTIONAL
 
 
 def test_values_are_json_when_they_parse_else_text_and_text_for_a_string_input():
@@ -20,12 +21,13 @@ def test_optional_inputs_take_their_default_when_not_given():
 def test_a_mistyped_input_or_service_is_told_the_closest_name():
     with pytest.raises(UsageError, match=r"^no input 'sped'; did you mean speed\? \(inputs: to, speed, label\)$"):
         inputs_from_args(OPTIONAL, ["sped=1"])
-    iface = {"name": "c", "services": [OPTIONAL]}
+    ports = [{"name": n, "direction": "out", "schema": {}} for n in ("Pose", "Mobile")]
+    iface = Interface.from_json({"name": "c", "services": [MOVE], "ports": ports})
     with pytest.raises(UsageError, match=r"^c has no service 'mo'; did you mean Move\? \(services: Move\)$"):
         find_service(iface, "mo")
     with pytest.raises(UsageError, match=r"^c has no port 'Mobil'; did you mean Mobile\? \(ports: Pose, Mobile\)$"):
-        find_port({"name": "c", "ports": [{"name": "Pose"}, {"name": "Mobile"}]}, "Mobil")
-    assert find_port({"name": "c", "ports": [{"name": "Pose"}]}, "Pose") == {"name": "Pose"}
+        find_port(iface, "Mobil")
+    assert find_port(iface, "Pose").name == "Pose"
 
 
 def test_fields_and_targets_are_read_or_refused_in_one_line():

@@ -49,7 +49,7 @@ def test_server_info_and_one_json_channel_per_out_port_with_its_schema():
     with demo_served("fox_info") as (demo, server, fox):
         fox.until(lambda: fox.server_info and fox.channel("/demo/Mobile") and fox.channel("/demo/genom_state"))
         assert {"services", "time"} <= set(fox.server_info["capabilities"])
-        ports = {p["name"]: p for p in demo.interface["ports"] if p["direction"] == "out"}
+        ports = {p["name"]: p for p in demo.interface.raw["ports"] if p["direction"] == "out"}
         served_topics = {c["topic"] for c in fox.channels.values()}
         assert served_topics == {f"/demo/{name}" for name in ports} | {"/log"}  # no view: ports, warnings
         for name, port in ports.items():
@@ -94,7 +94,7 @@ def test_services_are_callable_from_foxglove_an_activity_answering_when_it_ends(
     with demo_served("fox_services") as (demo, server, fox):
         names = fox.until(lambda: {s["name"] for s in fox.services.values()} >= {"/demo/MoveDistance", "/demo/GetSpeed"}
                           and {s["name"] for s in fox.services.values()})
-        assert {f"/demo/{s['name']}" for s in demo.interface["services"]} - {"/demo/kill", "/demo/connect_port"} == names
+        assert {f"/demo/{s['name']}" for s in demo.interface.raw["services"]} - {"/demo/kill", "/demo/connect_port"} == names
         started = time.monotonic()
         assert fox.call("/demo/MoveDistance", {"distance": 0.05}) == {"output": {"position": pytest.approx(0.05)}}
         assert time.monotonic() - started > 0.3  # 5 cm at 0.1 m/s: it waited for the end

@@ -87,7 +87,7 @@ def lockstep_served(tmp_path: Path, prefix: str, *view: str) -> Iterator[tuple[g
 def test_every_port_of_every_component_is_a_channel_and_every_time_is_simulated(tmp_path):
     with lockstep_served(tmp_path, "fox_lockstep", "--view", VIEW) as (client, fox, clock, early):
         expected = {f"/{c}/{p['name']}" for c in COMPONENTS
-                    for p in client.interface(c)["ports"] if p["direction"] == "out"}
+                    for p in client.interface(c).raw["ports"] if p["direction"] == "out"}
         assert "/twin/truth" in expected and "/supervisor/genom_state" in expected
         fox.until(lambda: expected <= {ch["topic"] for ch in fox.channels.values()}, 30)
         truth, tf = fox.subscribe("/twin/truth"), fox.subscribe("/tf")

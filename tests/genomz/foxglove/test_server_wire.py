@@ -42,21 +42,30 @@ def test_a_sample_gives_its_time_and_value():
 INTERFACE = {"name": "demo", "ports": [
     {"name": "Mobile", "direction": "out", "schema": {"type": "object"}, "doc": "d"},
     {"name": "cmd", "direction": "in", "schema": {"type": "object"}},
-    {"name": "bad name/../x", "direction": "out", "schema": {}}, {"name": "noschema", "direction": "out"}, "junk",
-], "services": [{"name": "Go", "kind": "activity", "inputs": {"type": "object"}}, {"name": "NoInputs"}, 7]}
+], "services": [{"name": "Go", "kind": "activity", "inputs": {"type": "object"}}]}
 
 
-def test_an_interface_keeps_its_out_ports_and_services_that_fit():
+def test_an_interface_gives_its_out_ports_and_services():
     interface = parse_interface(json.dumps(INTERFACE).encode(), "demo")
-    assert [p.name for p in interface.out_ports] == ["Mobile"]
+    assert [p.name for p in interface.out_ports()] == ["Mobile"]
     assert [s.name for s in interface.services] == ["Go"]
     assert interface.services[0].outputs == {"type": "object", "properties": {}}
 
 
-@pytest.mark.parametrize("data", [b"", b"[" * 5000, b"[]", b'{"ports": 3}', b"\xff\xfe", b" " * (2 << 20)])
+@pytest.mark.parametrize("entry,why", [
+    ({"name": "bad name/../x", "direction": "out", "schema": {}}, r"ports\[2\]\.name: .* is not a name"),
+    ({"name": "noschema", "direction": "out"}, r"ports\[2\]\.schema: missing"), ("junk", r"ports\[2\]: not an object"),
+])
+def test_an_interface_with_an_entry_that_does_not_fit_is_refused_naming_it(entry, why):
+    with pytest.raises(Refused, match=why):
+        parse_interface(json.dumps(dict(INTERFACE, ports=INTERFACE["ports"] + [entry])).encode(), "demo")
+
+
+@pytest.mark.parametrize("data", [b"", b"[" * 5000, b"[]", b'{"ports": 3}', b"\xff\xfe", b" " * (2 << 20),
+                                  json.dumps(dict(INTERFACE, name="other")).encode()])
 def test_an_interface_that_is_not_one_is_refused(data):
     with pytest.raises(Refused):
-        parse_interface(data, "x")
+        parse_interface(data, "demo")
 
 
 def test_component_names_are_plain_words():

@@ -43,9 +43,9 @@ def demo(request, tmp_path_factory):
 def test_initial_speed_and_interface(demo):
     _, d = demo
     assert d.GetSpeed() == {"speed": 0.1}
-    services = {s["name"]: s["kind"] for s in d.interface["services"]}
+    services = {s["name"]: s["kind"] for s in d.interface.raw["services"]}
     assert services == {"SetSpeed": "attribute", "GetSpeed": "attribute", "GotoPosition": "activity",
                         "MoveDistance": "activity", "Stop": "function", "kill": "function",
                         "abort_activity": "function", "connect_port": "function"}
-    assert [p["name"] for p in d.interface["ports"]] == ["Mobile", "genom_state"]
-    assert d.interface["tasks"][0]["period_s"] == pytest.approx(0.01)
+    assert [p["name"] for p in d.interface.raw["ports"]] == ["Mobile", "genom_state"]
+    assert d.interface.raw["tasks"][0]["period_s"] == pytest.approx(0.01)

@@ -173,7 +173,7 @@ def session(tmp_path_factory) -> Session:
             recorder.cleanup()
             for s in subs:
                 s.undeclare()
-        interface = client.interface("demo")
+        interface = client.interface("demo").raw
     return Session(path, ns, received, interface)
 
 

@@ -369,9 +369,11 @@ def test_record_filters_become_key_expressions_of_the_namespace(text, key_expr, 
 
 
 def test_hostile_interface_records_are_not_served():
-    good = {"name": "demo", "services": [{"name": "Stop"}, {"name": "a/*"}, {"name": 3}]}
+    good = {"name": "demo", "ports": [], "services": [{"name": "Stop", "inputs": {"type": "object"}}]}
+    hostile = dict(good, name="hostile", services=[{"name": "a/*", "inputs": {}}])
     records = [
         Metadata(META_INTERFACE, {"ns": "t", "component": "demo", "interface": json.dumps(good)}),
+        Metadata(META_INTERFACE, {"ns": "t", "component": "hostile", "interface": json.dumps(hostile)}),
         Metadata(META_INTERFACE, {"ns": "t", "component": "bad", "interface": "{not json"}),
         Metadata(META_INTERFACE, {"ns": "t", "component": "list", "interface": "[1, 2]"}),
         Metadata(META_INTERFACE, {"ns": "t", "component": "a/*", "interface": json.dumps({"name": "a/*", "services": []})}),

@@ -66,7 +66,7 @@ def test_wildcard_queries_run_no_service_and_discovery_still_answers():
         assert proc.poll() is None
         assert d.GetSpeed() == {"speed": 0.3}
         assert d.MoveDistance(distance=0.0, wait=False).id == 1  # no activity was started before
-        assert client.interface("demo")["name"] == "demo"
+        assert client.interface("demo").name == "demo"
         assert [k for k, _ in replies(s, f"{ns}/*/@interface")] == [f"{ns}/demo/@interface"]
 
 
