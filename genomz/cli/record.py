@@ -295,7 +295,7 @@ def _replay_started(args: argparse.Namespace, source_ns: str, served: list[str],
 def _export(args: argparse.Namespace) -> int:
     from mcap.exceptions import McapError
 
-    from genomz.record.export import ExportError, export_json, why_not_mcap
+    from genomz.foxglove.export import ExportError, export_json, why_not_mcap
     from genomz.record.output import why_not_write
 
     console = args.console
@@ -311,7 +311,7 @@ def _export(args: argparse.Namespace) -> int:
     progress = _ProgressLine(console.err) if console.live and not args.json else None
     try:
         stats = export_json(args.file, args.output, force=args.force, view=args.view, time_mode=args.time,
-                            log_dir=args.log_dir, progress=progress)
+                            log_dir=args.log_dir, progress=progress, load_deployment=_recorded_deployment)
     except ExportError as e:
         console.error("export", str(e))
         return 2
@@ -326,6 +326,43 @@ def _export(args: argparse.Namespace) -> int:
         console.error("export", f"{stats.damage}; exported what came before it")
         return 1
     return 0
+
+
+def _recorded_deployment(text: str) -> object:
+    """A recording's deployment file (its text) loaded as ``genomz check`` would, for its view;
+    a ValueError says why not. Its component specs must be relative paths or modules (looked up
+    in the current folder and the installed packages): a recording is not trusted to name files
+    to import elsewhere."""
+    import tempfile
+
+    from genomz.deploy import DeploymentError, load
+
+    refused = _unsafe_spec(text)
+    if refused:
+        raise ValueError(refused)
+    with tempfile.TemporaryDirectory(prefix="genomz-export-") as folder:
+        path = Path(folder) / "deployment.toml"
+        path.write_text(text)
+        try:
+            return load(path)
+        except DeploymentError as e:
+            raise ValueError(str(e)) from None
+
+
+def _unsafe_spec(text: str) -> str | None:
+    """Why a recorded deployment is not loaded (not TOML; a spec outside the current folder), or None."""
+    import tomllib
+
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        return f"not TOML: {excerpt(str(e))}"
+    components = raw.get("component", {})
+    for name, table in (components.items() if isinstance(components, dict) else ()):
+        spec = table.get("spec") if isinstance(table, dict) else None
+        if isinstance(spec, str) and (Path(spec).is_absolute() or ".." in Path(spec).parts):
+            return f"component {excerpt(name)}: spec {excerpt(spec)} is outside the current folder"
+    return None
 
 
 def _say_exported(args: argparse.Namespace, stats) -> None:

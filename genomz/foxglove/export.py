@@ -8,7 +8,8 @@ Raw channels, as JSON with their JSON Schemas: a port ``<ns>/<c>/port/<p>`` beco
 it: ``/<ns>/<c>/<p>``. Byte strings become base64 text; NaN and infinities, null.
 
 Beside them, the well-known channels of a robot view (:mod:`genomz.foxglove.view`: the
-recording's deployment's ``[foxglove] view``, or the one given): ``/robot_description`` (and the
+recording's deployment's ``[foxglove] view``, or the one given; the caller loads the recorded
+deployment, the exporter knows no deployment file): ``/robot_description`` (and the
 URDF as an attachment), ``/tf``, ``/scene`` and ``/log`` (protobuf), from the view's input ports'
 samples in file order; the processes' log files on ``/log`` too.
 
@@ -27,9 +28,7 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
-import tomllib
 from bisect import bisect_right
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -48,7 +47,7 @@ from genomz.record.output import written_at_the_end
 from genomz.record.reader import MAGIC, RecordedMessage, RecordingDamaged, RecordingReader, time_range_ns
 from genomz.types import decode
 
-__all__ = ["ExportStats", "ExportError", "export_json", "why_not_mcap", "META_EXPORT", "TIME_CLOCK", "TIME_WALL",
+__all__ = ["ExportStats", "ExportError", "DeploymentLoader", "export_json", "why_not_mcap", "META_EXPORT", "TIME_CLOCK", "TIME_WALL",
            "CLOCK_PRESCAN_MESSAGES"]
 
 META_EXPORT = "genomz.export"
@@ -65,6 +64,11 @@ _MAX_TIME_S = 2**63 / 1e9
 
 class ExportError(Exception):
     """The export cannot be made: the view given cannot be loaded."""
+
+
+DeploymentLoader = Callable[[str], Any]
+"""Loads the text of the recorded deployment file into what a view's ``make_view`` takes; a
+``ValueError`` says why it does not load."""
 
 
 @dataclass
@@ -94,21 +98,25 @@ class _Options:
     view: str | None
     log_dir: Path | None
     progress: Callable[[float], None] | None
+    load_deployment: DeploymentLoader | None
 
 
 def export_json(source: str | os.PathLike[str], output: str | os.PathLike[str], force: bool = False, *,
                 view: str | None = None, time_mode: str | None = None, log_dir: str | os.PathLike[str] | None = None,
-                progress: Callable[[float], None] | None = None) -> ExportStats:
+                progress: Callable[[float], None] | None = None,
+                load_deployment: DeploymentLoader | None = None) -> ExportStats:
     """Export ``source`` into ``output``, written whole or not at all (it appears once complete;
     an existing one is replaced only with ``force``). Of a damaged source, what comes before
     the damage is exported, and ``stats.damage`` says what. ``view``: the view module (default:
     the recorded deployment's); ``time_mode``: ``clock`` or ``wall`` (default: module
     docstring); ``log_dir``: the processes' log files (default: the recording's folder);
-    ``progress(fraction)`` is called now and then. :class:`ExportError` when the view given
-    cannot be loaded."""
+    ``progress(fraction)`` is called now and then; ``load_deployment`` loads the recorded
+    deployment (None: the recorded deployment is not read, and only ``view`` gives a view).
+    :class:`ExportError` when the view given cannot be loaded."""
     reader = RecordingReader(source)
     stats = ExportStats(time=time_mode or (TIME_CLOCK if _is_lockstep(source) else TIME_WALL))
-    options = _Options(stats.time, view, Path(log_dir) if log_dir is not None else Path(source).parent, progress)
+    options = _Options(stats.time, view, Path(log_dir) if log_dir is not None else Path(source).parent, progress,
+                       load_deployment)
     with written_at_the_end(output, force) as f:
         writer = mcap.writer.Writer(f, enable_data_crcs=True)
         writer.start(library=f"genomz {genomz.__version__}")
@@ -297,7 +305,7 @@ class _Output:
         namespace, the view, the robot description and the static scene."""
         metadata = {r.name: dict(r.metadata) for r in self.reader.metadata}
         self.ns = metadata.get(META_RECORDING, {}).get("ns", "")
-        deployment = _recorded_deployment(metadata.get(META_DEPLOYMENT), self._note)
+        deployment = _recorded_deployment(metadata.get(META_DEPLOYMENT), self.options.load_deployment, self._note)
         module = self.options.view or _view_of(deployment)
         if module is None:
             self._note("no robot view (no [foxglove] view in the recorded deployment): no /tf, /scene, "
@@ -425,41 +433,16 @@ def _recorded_schema(schema: Any, warn: Callable[[str], None]) -> dict:
 
 
 # -- the recorded deployment -------------------------------------------------------------------------
-def _recorded_deployment(record: dict | None, warn: Callable[[str], None]) -> Any:
-    """The deployment the recording holds (its ``text``), loaded as ``genomz check`` would;
-    None when there is none or it does not load. Its component specs must be relative paths
-    or modules (looked up in the current folder and the installed packages): a recording is
-    not trusted to name files to import elsewhere."""
-    if not record or not isinstance(record.get("text"), str):
+def _recorded_deployment(record: dict | None, load: DeploymentLoader | None, warn: Callable[[str], None]) -> Any:
+    """The deployment the recording holds (its ``text``), loaded by ``load``; None when there
+    is none, or no ``load``, or it does not load (``warn`` says why)."""
+    if not record or not isinstance(record.get("text"), str) or load is None:
         return None
-    from genomz.deploy import DeploymentError, load
-
-    text = record["text"]
-    refused = _unsafe_spec(text)
-    if refused:
-        warn(f"recorded deployment not loaded: {refused}")
-        return None
-    with tempfile.TemporaryDirectory(prefix="genomz-export-") as folder:
-        path = Path(folder) / "deployment.toml"
-        path.write_text(text)
-        try:
-            return load(path)
-        except DeploymentError as e:
-            warn(f"recorded deployment not loaded: {excerpt(str(e), 300)}")
-            return None
-
-
-def _unsafe_spec(text: str) -> str | None:
     try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        return f"not TOML: {excerpt(str(e))}"
-    components = raw.get("component", {})
-    for name, table in (components.items() if isinstance(components, dict) else ()):
-        spec = table.get("spec") if isinstance(table, dict) else None
-        if isinstance(spec, str) and (Path(spec).is_absolute() or ".." in Path(spec).parts):
-            return f"component {excerpt(name)}: spec {excerpt(spec)} is outside the current folder"
-    return None
+        return load(record["text"])
+    except ValueError as e:
+        warn(f"recorded deployment not loaded: {excerpt(str(e), 300)}")
+        return None
 
 
 def _view_of(deployment: Any) -> str | None:

@@ -1,4 +1,5 @@
-"""Recording sessions as MCAP: record, taps and their merge, info, replay, export, plot.
+"""Recording sessions as MCAP: record, taps and their merge, info, replay, plot (the export for
+Foxglove is :mod:`genomz.foxglove.export`).
 
 Each concern is a module of its own, imported by what needs it (a process that records through
 a tap loads neither the MCAP writer nor the readers): :mod:`~genomz.record.writer` (the

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from genomz.record.export import export_json
+from genomz.foxglove.export import export_json
 from genomz.record.info import summarize
 from genomz.record.reader import MAX_CHUNK_BYTES, RecordingDamaged, recorded_ns, time_range_ns
 from genomz.transport import pack_sample

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-import genomz.record.export as export_module
+import genomz.foxglove.export as export_module
 from genomz.record.reader import RecordingReader
 from tests.record_support import make_recording
 from tests.support import ROOT, unique_ns
