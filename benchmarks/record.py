@@ -126,7 +126,7 @@ def latency(seconds: float, rounds: int, tmp: Path) -> dict[str, np.ndarray]:
 
 
 def start_recorder(path: Path, ns: str) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, "-m", "genomz.record", "record", "-o", str(path), "--ns", ns],
+    proc = subprocess.Popen([sys.executable, "-m", "genomz.cli", "record", "-o", str(path), "--ns", ns],
                             cwd=ROOT, stderr=subprocess.PIPE, text=True)
     proc.stderr.readline()
     time.sleep(0.3)
@@ -152,7 +152,7 @@ def replay_errors(path: Path, rate: float) -> dict:
     arrivals: list[float] = []
     with genomz.connect(ns=ns) as client:
         sub = client.session.declare_subscriber(f"{ns}/**", lambda s: arrivals.append(time.perf_counter()))
-        done = subprocess.run([sys.executable, "-m", "genomz.record", "replay", str(path), "--ns", ns,
+        done = subprocess.run([sys.executable, "-m", "genomz.cli", "replay", str(path), "--ns", ns,
                                "--rate", str(rate)], cwd=ROOT, capture_output=True, text=True)
         time.sleep(0.2)
         sub.undeclare()

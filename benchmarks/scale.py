@@ -445,7 +445,7 @@ def measure_recording(rate_hz: float, seconds: float, folder: Path) -> dict:
     ns = unique_ns(f"rec{int(rate_hz)}")
     half = RECORD_CHANNELS // RECORD_PUBLISHERS
     path = folder / f"{ns}.mcap"
-    recorder = subprocess.Popen([sys.executable, "-m", "genomz.record", "record", "-o", str(path), "--ns", ns],
+    recorder = subprocess.Popen([sys.executable, "-m", "genomz.cli", "record", "-o", str(path), "--ns", ns],
                                 cwd=ROOT, stderr=subprocess.PIPE, text=True)
     try:
         recorder.stderr.readline()  # it says where it records once it subscribes

@@ -156,6 +156,21 @@ def test_the_client_needs_no_runtime_module():
                 + offences(["genomz.client"], ("genomz.runtime",), "the client needs no runtime module"))
 
 
+def test_recording_knows_nothing_of_foxglove_and_foxglove_no_deployment():
+    assert_none(offences(genomz_modules("genomz.record"), ("genomz.foxglove", "genomz.deploy", "genomz.cli"),
+                         "genomz/record imports neither Foxglove, deployments nor the CLI (foxglove uses record)")
+                + offences(genomz_modules("genomz.foxglove"), ("genomz.deploy", "genomz.cli"),
+                           "genomz/foxglove imports neither deployments nor the CLI (its callers load them)"))
+
+
+def test_the_interface_model_imports_only_the_standard_library_and_excerpt():
+    found = [f"genomz.interface:{i.line}: imports {i.name} (the interface model is read by the client and "
+             f"hosting: the standard library and genomz.excerpt only)"
+             for i in imports_of("genomz.interface")
+             if i.name.split(".")[0] not in sys.stdlib_module_names and i.name != "genomz.excerpt"]
+    assert_none(found)
+
+
 def test_hosting_imports_no_heavy_library():
     found = []
     for entry in HOSTING_ENTRY_POINTS:
