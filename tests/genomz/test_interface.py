@@ -4,6 +4,8 @@ is not a genomz interface refused naming the field at fault."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import pytest
 from hypothesis import given, settings
@@ -11,7 +13,8 @@ from hypothesis import strategies as st
 
 from genomz.interface import MAX_INTERFACE_BYTES, Interface, InterfaceError, PortInfo
 from genomz.runtime.loader import load_component
-from tests.support import ROOT
+from genomz.transport import alive_key, interface_key, open_session
+from tests.support import ROOT, unique_ns
 
 
 @pytest.fixture(scope="module")
@@ -128,3 +131,20 @@ def test_any_json_is_an_interface_or_refused_with_an_interface_error(raw):
         return
     assert all(isinstance(p.schema, dict) and p.direction in ("in", "out") for p in i.ports)
     assert all(isinstance(s.inputs, dict) for s in i.services)
+
+
+def test_a_verb_whose_component_answers_no_interface_says_which_field_in_one_line():
+    ns = unique_ns("iface_bad")
+    session = open_session()
+    try:
+        bad = json.dumps({"name": "fake", "ports": "none", "services": []}).encode()
+        queryable = session.declare_queryable(interface_key(ns, "fake"), lambda q: q.reply(q.key_expr, bad))
+        token = session.liveliness().declare_token(alive_key(ns, "fake"))
+        done = subprocess.run([sys.executable, "-m", "genomz.cli", "doc", "fake", "--ns", ns, "--timeout", "10"],
+                              cwd=ROOT, capture_output=True, text=True, timeout=60)
+        token.undeclare()
+        queryable.undeclare()
+    finally:
+        session.close()
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.splitlines() == ["genomz doc: not a genomz interface: ports: not a list: 'none'"]
