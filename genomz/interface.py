@@ -188,8 +188,8 @@ def _service(s: dict, where: str) -> ServiceInfo:
     task = s.get("task")
     if task is not None and not is_name(task):
         raise InterfaceError(f"{where}task: {_shown(task)} is not a name")
-    return ServiceInfo(_name(s, "name", where), _object(s, "inputs", where, required=True),
-                       _object(s, "outputs", where), _text(s, "kind", where), _text(s, "doc", where),
+    return ServiceInfo(_name(s, "name", where), _fields(s, "inputs", where, required=True),
+                       _fields(s, "outputs", where), _text(s, "kind", where), _text(s, "doc", where),
                        _texts(s, "throws", where), _texts(s, "interrupts", where), task,
                        _seconds(s, "period_s", where, None), s)
 
@@ -203,7 +203,7 @@ def _exception(x: dict, where: str) -> ExceptionInfo:
     name = x.get("name")
     if not isinstance(name, str) or not name:
         raise InterfaceError(f"{where}name: {_shown(name)} is not an exception name")
-    return ExceptionInfo(name, _object(x, "detail", where), _text(x, "doc", where))
+    return ExceptionInfo(name, _fields(x, "detail", where), _text(x, "doc", where))
 
 
 def _name(entry: dict, key: str, where: str) -> str:
@@ -236,6 +236,19 @@ def _object(entry: dict, key: str, where: str, required: bool = False) -> dict:
     if not isinstance(value, dict):
         raise InterfaceError(f"{where}{key}: {'missing' if key not in entry else 'not an object: ' + _shown(value)}")
     return value
+
+
+def _fields(entry: dict, key: str, where: str, required: bool = False) -> dict:
+    """The JSON Schema of a struct (inputs, outputs, an exception's detail): an object whose
+    ``properties``, if any, are objects and whose ``required``, if any, names some of them."""
+    schema = _object(entry, key, where, required)
+    props = schema.get("properties", {})
+    if not isinstance(props, dict) or not all(isinstance(p, dict) for p in props.values()):
+        raise InterfaceError(f"{where}{key}.properties: not an object of schemas: {_shown(props)}")
+    needed = schema.get("required", [])
+    if not isinstance(needed, list) or not all(isinstance(n, str) and n in props for n in needed):
+        raise InterfaceError(f"{where}{key}.required: not a list of its properties: {_shown(needed)}")
+    return schema
 
 
 def _seconds(entry: dict, key: str, where: str, default: float | None) -> float | None:
