@@ -29,14 +29,7 @@ APPLICATION_LAYER = "application"
 """The Layers table's row of the H2bis application: the middleware never imports its packages."""
 PICTURE_BEGIN = "<!-- import picture: drawn from the code by `python tests/test_architecture.py --picture` -->"
 PICTURE_END = "<!-- end of the import picture -->"
-ALLOWED_AGAINST_THE_ORDER = {
-    ("genomz.record.__main__", "genomz.cli"):
-        "`python -m genomz.record` runs the CLI's record verb: the recorder process's entry point",
-    ("genomz.record.export", "genomz.foxglove"):
-        "the Foxglove exporter still lives in genomz/record/; its place is with the Foxglove code",
-    ("genomz.record.export", "genomz.deploy"):
-        "the exporter makes the robot's view from the deployment the recording embeds, read by genomz.deploy",
-}
+ALLOWED_AGAINST_THE_ORDER: dict[tuple[str, str], str] = {}
 """The imports known to go against the layer order: ``(importer, imported package or module)``
 and why. An entry the code no longer needs fails too (remove it)."""
 ROBOT_TOOLS = ("h2bis.report", "h2bis.views")
@@ -255,6 +248,21 @@ def test_the_lockstep_master_and_participant_import_neither_each_other():
     master, participant = "genomz.runtime.lockstep.master", "genomz.runtime.lockstep.participant"
     assert_none(offences([master], (participant,), "the master takes what both share from lockstep.wire")
                 + offences([participant], (master,), "a participant takes what both share from lockstep.wire"))
+
+
+def test_recording_knows_nothing_of_foxglove_and_foxglove_no_deployment():
+    assert_none(offences(genomz_modules("genomz.record"), ("genomz.foxglove", "genomz.deploy", "genomz.cli"),
+                         "genomz/record imports neither Foxglove, deployments nor the CLI (foxglove uses record)")
+                + offences(genomz_modules("genomz.foxglove"), ("genomz.deploy", "genomz.cli"),
+                           "genomz/foxglove imports neither deployments nor the CLI (its callers load them)"))
+
+
+def test_the_interface_model_imports_only_the_standard_library_and_excerpt():
+    found = [f"genomz.interface:{i.line}: imports {i.name} (the interface model is read by the client and "
+             f"hosting: the standard library and genomz.excerpt only)"
+             for i in imports_of("genomz.interface")
+             if i.name.split(".")[0] not in sys.stdlib_module_names and i.name != "genomz.excerpt"]
+    assert_none(found)
 
 
 def test_hosting_imports_no_heavy_library():
