@@ -48,8 +48,6 @@ class PortInfo:
     type: str = ""
     """The type as the declaration spells it (``{x: float, y: float}``)."""
     doc: str = ""
-    source: str | None = None
-    """The ``COMPONENT/PORT`` an in port reads by default, when its declaration names one."""
     lossy: bool = False
     raw: dict = field(default_factory=dict, compare=False, repr=False)
     """The entry as it came."""
@@ -174,14 +172,11 @@ def _port(p: dict, where: str) -> PortInfo:
     direction = p.get("direction")
     if direction not in ("in", "out"):
         raise InterfaceError(f"{where}direction: {_shown(direction)} is neither 'in' nor 'out'")
-    source = p.get("source")
-    if source is not None and not isinstance(source, str):
-        raise InterfaceError(f"{where}source: not a string or null: {_shown(source)}")
     lossy = p.get("lossy", False)
     if not isinstance(lossy, bool):
         raise InterfaceError(f"{where}lossy: not a boolean: {_shown(lossy)}")
     return PortInfo(_name(p, "name", where), direction, _object(p, "schema", where, required=True),
-                    _text(p, "type", where), _text(p, "doc", where), source, lossy, p)
+                    _text(p, "type", where), _text(p, "doc", where), lossy, p)
 
 
 def _service(s: dict, where: str) -> ServiceInfo:

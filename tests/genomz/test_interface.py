@@ -49,15 +49,6 @@ def test_the_helpers_find_entries_by_name_and_direction(supervisor):
     assert i.exception(thrown) is not None
 
 
-def test_an_in_port_may_name_its_source_or_not():
-    base = {"name": "c", "services": [], "ports": [{"name": "cmd", "direction": "in", "schema": {}}]}
-    assert Interface.from_json(base).port("cmd").source is None
-    base["ports"][0]["source"] = None
-    assert Interface.from_json(base).port("cmd").source is None
-    base["ports"][0]["source"] = "other/out"
-    assert Interface.from_json(base).port("cmd") == PortInfo("cmd", "in", {}, source="other/out")
-
-
 def _with(supervisor: dict, path: list, value: object) -> dict:
     """A copy of ``supervisor`` with the entry at ``path`` set to ``value`` (deleted when ``...``)."""
     copy = json.loads(json.dumps(supervisor))
@@ -81,7 +72,6 @@ def _with(supervisor: dict, path: list, value: object) -> dict:
     (["ports", 0, "direction"], "sideways", r"^ports\[0\]\.direction: 'sideways' is neither"),
     (["ports", 0, "schema"], ..., r"^ports\[0\]\.schema: missing$"),
     (["ports", 0, "schema"], [1], r"^ports\[0\]\.schema: not an object"),
-    (["ports", 0, "source"], 3, r"^ports\[0\]\.source: not a string or null"),
     (["ports", 0, "lossy"], "yes", r"^ports\[0\]\.lossy: not a boolean"),
     (["services", 0, "inputs"], ..., r"^services\[0\]\.inputs: missing$"),
     (["services", 0, "inputs", "properties"], [], r"^services\[0\]\.inputs\.properties: not an object of schemas"),
@@ -120,7 +110,7 @@ _JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | s
 
 @given(st.fixed_dictionaries({"name": st.sampled_from(["c", "a/b", 3]),
                               "ports": st.lists(st.dictionaries(
-                                  st.sampled_from(["name", "direction", "schema", "source", "lossy", "doc"]), _JSON)
+                                  st.sampled_from(["name", "direction", "schema", "lossy", "doc"]), _JSON)
                                   | _JSON, max_size=3),
                               "services": st.lists(st.dictionaries(
                                   st.sampled_from(["name", "inputs", "outputs", "kind", "throws", "task"]), _JSON)
