@@ -40,6 +40,7 @@ def load_families(only: list[str]) -> list[ModuleType]:
             continue
         spec = importlib.util.spec_from_file_location(f"doors_{path.stem}", path)
         module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # a dataclass of the module looks its module up there
         spec.loader.exec_module(module)
         modules.append(module)
     missing = set(only) - {m.__name__.removeprefix("doors_") for m in modules}

@@ -152,6 +152,8 @@ def request_keys(quick: bool) -> list[dict]:
         d = demo.proxy
         d.SetSpeed(speed=SPEED)
         motion = d.MoveDistance(distance=9.0, wait=False)
+        if not wait_for(lambda: motion.poll()["status"] == "running", 30):  # a loaded machine starts it late
+            raise RuntimeError("the demo's MoveDistance did not start running within 30 s")
         session = demo.client.session
 
         def intact() -> bool:
